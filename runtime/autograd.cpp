@@ -1,0 +1,135 @@
+// Reverse-mode differentiation over the tape of recorded ops.
+#include <algorithm>
+
+#include "runtime/device.h"
+#include "runtime/error.h"
+#include "runtime/graph.h"
+
+namespace vkp {
+
+namespace {
+
+struct CountPush {
+  uint32_t count;
+};
+struct FillPush {
+  uint32_t count;
+  float value;
+};
+
+}  // namespace
+
+void Graph::record(const std::string& op, const std::vector<Tensor>& inputs, const std::vector<Tensor>& outputs,
+                   BackwardFn backward) {
+  bool needs = std::any_of(inputs.begin(), inputs.end(), [](const Tensor& t) { return t.valid() && t.requires_grad(); });
+  if (!needs) return;
+  TapeEntry e;
+  e.op = op;
+  for (const Tensor& t : inputs) e.inputs.push_back(t.valid() ? t.id() : -1);
+  for (const Tensor& t : outputs) {
+    info(t).requires_grad = true;
+    e.outputs.push_back(t.id());
+  }
+  e.backward = std::move(backward);
+  tape_.push_back(std::move(e));
+}
+
+Tensor Graph::grad(Tensor t) const {
+  int g = grads_.at(size_t(t.id()));
+  return g < 0 ? Tensor() : Tensor(const_cast<Graph*>(this), g);
+}
+
+void Graph::accumulate_grad(int id, Tensor g) {
+  int& slot = grads_[size_t(id)];
+  if (slot < 0) {
+    slot = g.id();
+    return;
+  }
+  Tensor sum = temporary("grad." + info(id).name, info(id).shape);
+  Node n;
+  n.op = "grad_accumulate";
+  n.kernel = "runtime/accumulate";
+  n.set_push(CountPush{uint32_t(sum.numel())});
+  n.bindings = {{slot, Access::Read}, {g.id(), Access::Read}, {sum.id(), Access::Write}};
+  n.groups = grid_1d(sum.numel(), 256);
+  dispatch(std::move(n));
+  slot = sum.id();
+}
+
+Tensor Graph::materialize_parameter_grad(Tensor param, Tensor g) {
+  const TensorInfo& p = info(param);
+  Slice slot;
+  if (!eager()) {
+    const auto& entry = parameters_->entry(p.parameter);
+    slot = {&parameters_->grads(), entry.offset * 4, uint64_t(entry.numel) * 4};
+  }
+  TensorInfo& gi = info(g);
+  if (!eager() && gi.role == TensorRole::Temporary && gi.view_of < 0) {
+    // The last gradient node writes straight into the parameter's gradient slot: no copy.
+    gi.role = TensorRole::Gradient;
+    gi.parameter = p.parameter;
+    gi.slice = slot;
+    return g;
+  }
+  TensorInfo t;
+  t.name = "grad." + p.name;
+  t.shape = p.shape;
+  t.role = TensorRole::Gradient;
+  t.parameter = p.parameter;
+  t.slice = slot;
+  bool own_slot = eager();
+  Tensor out = add_tensor(std::move(t));
+  if (own_slot) info(out).slice = persistent_->allocate(info(out).bytes(), info(out).name);
+  Node n;
+  n.op = "grad_to_parameter";
+  n.kernel = "runtime/copy";
+  n.set_push(CountPush{uint32_t(out.numel())});
+  n.bindings = {{g.id(), Access::Read}, {out.id(), Access::Write}};
+  n.groups = grid_1d(out.numel(), 256);
+  dispatch(std::move(n));
+  return out;
+}
+
+void Graph::backward(Tensor loss) {
+  if (loss.numel() != 1) fail("backward: loss '{}' must be a scalar, has shape {}", loss.name(), shape_str(loss.shape()));
+  if (!loss.requires_grad()) fail("backward: loss '{}' does not depend on any parameter or gradient input", loss.name());
+  if (!eager() && !parameters_->materialized()) parameters_->materialize(*device_);
+  retain(loss);
+  Tensor seed = temporary("grad." + loss.name(), loss.shape());
+  Node fill;
+  fill.op = "grad_seed";
+  fill.kernel = "runtime/fill";
+  fill.set_push(FillPush{1, 1.0f});
+  fill.bindings = {{seed.id(), Access::Write}};
+  dispatch(std::move(fill));
+  grads_[size_t(loss.id())] = seed.id();
+
+  for (size_t i = tape_.size(); i-- > 0;) {
+    const TapeEntry& e = tape_[i];
+    GradList grad_outputs;
+    bool any = false;
+    for (int out : e.outputs) {
+      int g = grads_[size_t(out)];
+      grad_outputs.push_back(g < 0 ? Tensor() : Tensor(this, g));
+      any |= g >= 0;
+    }
+    if (!any) continue;
+    GradList grad_inputs = e.backward(grad_outputs);
+    if (grad_inputs.size() != e.inputs.size())
+      fail("backward of '{}' returned {} gradients for {} inputs", e.op, grad_inputs.size(), e.inputs.size());
+    for (size_t k = 0; k < e.inputs.size(); ++k) {
+      int in = e.inputs[k];
+      if (in < 0 || !info(in).requires_grad || !grad_inputs[k].valid()) continue;
+      if (grad_inputs[k].shape() != info(in).shape)
+        fail("backward of '{}': gradient for input {} ('{}') has shape {}, the input has {}", e.op, k,
+             info(in).name, shape_str(grad_inputs[k].shape()), shape_str(info(in).shape));
+      accumulate_grad(in, grad_inputs[k]);
+    }
+  }
+  for (size_t id = 0; id < tensors_.size(); ++id) {
+    if (tensors_[id].role != TensorRole::Parameter || tensors_[id].view_of >= 0 || grads_[id] < 0) continue;
+    grads_[id] = materialize_parameter_grad(Tensor(this, int(id)), Tensor(this, grads_[id])).id();
+  }
+}
+
+}  // namespace vkp

@@ -1,0 +1,462 @@
+#include "runtime/device.h"
+
+#include <algorithm>
+#include <cstdlib>
+#include <cstring>
+#include <iostream>
+
+#include "runtime/error.h"
+#include "runtime/kernels.h"
+
+namespace vkp {
+
+const char* vk_result_name(VkResult result) {
+  switch (result) {
+    case VK_SUCCESS: return "VK_SUCCESS";
+    case VK_NOT_READY: return "VK_NOT_READY";
+    case VK_TIMEOUT: return "VK_TIMEOUT";
+    case VK_INCOMPLETE: return "VK_INCOMPLETE";
+    case VK_ERROR_OUT_OF_HOST_MEMORY: return "VK_ERROR_OUT_OF_HOST_MEMORY (out of host memory)";
+    case VK_ERROR_OUT_OF_DEVICE_MEMORY: return "VK_ERROR_OUT_OF_DEVICE_MEMORY (out of device memory)";
+    case VK_ERROR_INITIALIZATION_FAILED: return "VK_ERROR_INITIALIZATION_FAILED";
+    case VK_ERROR_DEVICE_LOST: return "VK_ERROR_DEVICE_LOST (the device was lost; a kernel may have faulted)";
+    case VK_ERROR_MEMORY_MAP_FAILED: return "VK_ERROR_MEMORY_MAP_FAILED";
+    case VK_ERROR_LAYER_NOT_PRESENT: return "VK_ERROR_LAYER_NOT_PRESENT";
+    case VK_ERROR_EXTENSION_NOT_PRESENT: return "VK_ERROR_EXTENSION_NOT_PRESENT";
+    case VK_ERROR_FEATURE_NOT_PRESENT: return "VK_ERROR_FEATURE_NOT_PRESENT";
+    case VK_ERROR_INCOMPATIBLE_DRIVER: return "VK_ERROR_INCOMPATIBLE_DRIVER (no Vulkan driver found)";
+    case VK_ERROR_TOO_MANY_OBJECTS: return "VK_ERROR_TOO_MANY_OBJECTS";
+    case VK_ERROR_OUT_OF_POOL_MEMORY: return "VK_ERROR_OUT_OF_POOL_MEMORY";
+    default: return "VkResult error";
+  }
+}
+
+void check_vk(VkResult result, const char* what) {
+  if (result != VK_SUCCESS) fail("Vulkan: {} failed: {} ({})", what, vk_result_name(result), int(result));
+}
+
+const char* to_string(KernelProfile profile) { return profile == KernelProfile::Cpu ? "cpu" : "gpu"; }
+
+std::string DeviceProfile::type_name() const {
+  switch (type) {
+    case VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU: return "discrete GPU";
+    case VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU: return "integrated GPU";
+    case VK_PHYSICAL_DEVICE_TYPE_VIRTUAL_GPU: return "virtual GPU";
+    case VK_PHYSICAL_DEVICE_TYPE_CPU: return "CPU";
+    default: return "other";
+  }
+}
+
+std::string DeviceProfile::vendor_name() const {
+  switch (vendor_id) {
+    case 0x10de: return "NVIDIA";
+    case 0x1002: return "AMD";
+    case 0x8086: return "Intel";
+    case 0x106b: return "Apple";
+    case 0x13b5: return "ARM";
+    case 0x5143: return "Qualcomm";
+    case 0x10005: return "Mesa";
+    default: return fmt::format("0x{:x}", vendor_id);
+  }
+}
+
+std::string DeviceProfile::describe() const {
+  auto yes = [](bool b) { return b ? "yes" : "no"; };
+  std::string heaps;
+  for (uint64_t h : heap_sizes) heaps += fmt::format("{}{:.1f} GiB", heaps.empty() ? "" : ", ", h / 1073741824.0);
+  return fmt::format(
+      "  name:                 {}\n"
+      "  vendor / type:        {} / {}\n"
+      "  driver / api:         {} / {}.{}.{}\n"
+      "  subgroup size:        {} (arithmetic ops: {})\n"
+      "  shared memory:        {} KiB, {} invocations per workgroup\n"
+      "  max storage buffer:   {} MiB (offset alignment {} B), max allocation {} MiB\n"
+      "  heaps:                {} (host-visible device memory: {})\n"
+      "  int64 / atomics:      {} / int64 {} , float32 add {}\n"
+      "  fp16:                 {}\n"
+      "  push descriptors:     {}\n"
+      "  timestamps:           {} ({} ns per tick)\n"
+      "  kernel profile:       {}\n",
+      name, vendor_name(), type_name(), driver, VK_API_VERSION_MAJOR(api_version), VK_API_VERSION_MINOR(api_version),
+      VK_API_VERSION_PATCH(api_version), subgroup_size, yes(subgroup_arithmetic), max_shared_memory / 1024,
+      max_workgroup_invocations, max_storage_buffer_range >> 20, min_storage_buffer_offset_alignment,
+      max_allocation_size >> 20, heaps, yes(host_visible_device_memory), yes(int64), yes(int64_atomics),
+      yes(float32_atomic_add), yes(float16), yes(push_descriptors), yes(timestamps), timestamp_period_ns,
+      to_string(kernel_profile));
+}
+
+std::atomic<int>& Device::validation_error_count() {
+  static std::atomic<int> count{0};
+  return count;
+}
+
+namespace {
+
+bool env_flag(const char* name) {
+  const char* v = std::getenv(name);
+  return v && *v && std::strcmp(v, "0") != 0;
+}
+
+VKAPI_ATTR VkBool32 VKAPI_CALL on_validation_message(VkDebugUtilsMessageSeverityFlagBitsEXT severity,
+                                                     VkDebugUtilsMessageTypeFlagsEXT,
+                                                     const VkDebugUtilsMessengerCallbackDataEXT* data, void*) {
+  if (severity & VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT) {
+    Device::validation_error_count()++;
+    std::cerr << "[vkpose validation error] " << data->pMessage << "\n";
+  } else if (severity & VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT) {
+    std::cerr << "[vkpose validation warning] " << data->pMessage << "\n";
+  }
+  return VK_FALSE;
+}
+
+bool has_extension(const std::vector<VkExtensionProperties>& list, const char* name) {
+  return std::any_of(list.begin(), list.end(), [&](const auto& e) { return std::strcmp(e.extensionName, name) == 0; });
+}
+
+struct InstanceHandle {
+  VkInstance instance = VK_NULL_HANDLE;
+  VkDebugUtilsMessengerEXT messenger = VK_NULL_HANDLE;
+  bool validation = false;
+};
+
+InstanceHandle create_instance(bool validation) {
+  uint32_t count = 0;
+  vkEnumerateInstanceExtensionProperties(nullptr, &count, nullptr);
+  std::vector<VkExtensionProperties> extensions(count);
+  vkEnumerateInstanceExtensionProperties(nullptr, &count, extensions.data());
+
+  std::vector<const char*> enabled;
+  VkInstanceCreateFlags flags = 0;
+  if (has_extension(extensions, VK_KHR_PORTABILITY_ENUMERATION_EXTENSION_NAME)) {
+    enabled.push_back(VK_KHR_PORTABILITY_ENUMERATION_EXTENSION_NAME);  // MoltenVK
+    flags |= VK_INSTANCE_CREATE_ENUMERATE_PORTABILITY_BIT_KHR;
+  }
+  std::vector<const char*> layers;
+  if (validation) {
+    vkEnumerateInstanceLayerProperties(&count, nullptr);
+    std::vector<VkLayerProperties> available(count);
+    vkEnumerateInstanceLayerProperties(&count, available.data());
+    const char* layer = "VK_LAYER_KHRONOS_validation";
+    bool found = std::any_of(available.begin(), available.end(),
+                             [&](const auto& l) { return std::strcmp(l.layerName, layer) == 0; });
+    if (!found) fail("validation requested but {} is not installed (Debian: vulkan-validationlayers)", layer);
+    layers.push_back(layer);
+    enabled.push_back(VK_EXT_DEBUG_UTILS_EXTENSION_NAME);
+  }
+
+  VkApplicationInfo app{VK_STRUCTURE_TYPE_APPLICATION_INFO};
+  app.pApplicationName = "vkpose";
+  app.apiVersion = VK_API_VERSION_1_2;
+  VkInstanceCreateInfo info{VK_STRUCTURE_TYPE_INSTANCE_CREATE_INFO};
+  info.flags = flags;
+  info.pApplicationInfo = &app;
+  info.enabledLayerCount = uint32_t(layers.size());
+  info.ppEnabledLayerNames = layers.data();
+  info.enabledExtensionCount = uint32_t(enabled.size());
+  info.ppEnabledExtensionNames = enabled.data();
+
+  InstanceHandle handle;
+  VkResult result = vkCreateInstance(&info, nullptr, &handle.instance);
+  if (result == VK_ERROR_INCOMPATIBLE_DRIVER)
+    fail("no Vulkan driver found; on Debian install mesa-vulkan-drivers (lavapipe) or a GPU driver");
+  check_vk(result, "vkCreateInstance");
+  handle.validation = validation;
+  if (validation) {
+    VkDebugUtilsMessengerCreateInfoEXT messenger{VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CREATE_INFO_EXT};
+    messenger.messageSeverity =
+        VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT | VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT;
+    messenger.messageType = VK_DEBUG_UTILS_MESSAGE_TYPE_GENERAL_BIT_EXT |
+                            VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT |
+                            VK_DEBUG_UTILS_MESSAGE_TYPE_PERFORMANCE_BIT_EXT;
+    messenger.pfnUserCallback = on_validation_message;
+    auto create = reinterpret_cast<PFN_vkCreateDebugUtilsMessengerEXT>(
+        vkGetInstanceProcAddr(handle.instance, "vkCreateDebugUtilsMessengerEXT"));
+    check_vk(create(handle.instance, &messenger, nullptr, &handle.messenger), "vkCreateDebugUtilsMessengerEXT");
+  }
+  return handle;
+}
+
+void destroy_instance(InstanceHandle& handle) {
+  if (handle.messenger) {
+    auto destroy = reinterpret_cast<PFN_vkDestroyDebugUtilsMessengerEXT>(
+        vkGetInstanceProcAddr(handle.instance, "vkDestroyDebugUtilsMessengerEXT"));
+    destroy(handle.instance, handle.messenger, nullptr);
+  }
+  if (handle.instance) vkDestroyInstance(handle.instance, nullptr);
+  handle = {};
+}
+
+std::vector<VkPhysicalDevice> physical_devices(VkInstance instance) {
+  uint32_t count = 0;
+  check_vk(vkEnumeratePhysicalDevices(instance, &count, nullptr), "vkEnumeratePhysicalDevices");
+  std::vector<VkPhysicalDevice> devices(count);
+  check_vk(vkEnumeratePhysicalDevices(instance, &count, devices.data()), "vkEnumeratePhysicalDevices");
+  return devices;
+}
+
+DeviceProfile read_profile(VkPhysicalDevice physical, uint32_t index) {
+  DeviceProfile p;
+  p.index = index;
+  VkPhysicalDeviceSubgroupProperties subgroup{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SUBGROUP_PROPERTIES};
+  VkPhysicalDeviceDriverProperties driver{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_DRIVER_PROPERTIES};
+  subgroup.pNext = &driver;
+  VkPhysicalDeviceProperties2 props{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PROPERTIES_2};
+  props.pNext = &subgroup;
+  vkGetPhysicalDeviceProperties2(physical, &props);
+  const auto& limits = props.properties.limits;
+  p.name = props.properties.deviceName;
+  p.vendor_id = props.properties.vendorID;
+  p.device_id = props.properties.deviceID;
+  p.type = props.properties.deviceType;
+  p.api_version = props.properties.apiVersion;
+  p.driver = fmt::format("{} {}", driver.driverName, driver.driverInfo);
+  p.subgroup_size = subgroup.subgroupSize;
+  p.subgroup_arithmetic = (subgroup.supportedOperations & VK_SUBGROUP_FEATURE_ARITHMETIC_BIT) &&
+                          (subgroup.supportedStages & VK_SHADER_STAGE_COMPUTE_BIT);
+  p.max_shared_memory = limits.maxComputeSharedMemorySize;
+  p.max_workgroup_invocations = limits.maxComputeWorkGroupInvocations;
+  p.max_storage_buffer_range = limits.maxStorageBufferRange;
+  p.min_storage_buffer_offset_alignment = limits.minStorageBufferOffsetAlignment;
+  p.timestamps = limits.timestampComputeAndGraphics;
+  p.timestamp_period_ns = limits.timestampPeriod;
+  std::copy(std::begin(props.properties.pipelineCacheUUID), std::end(props.properties.pipelineCacheUUID),
+            p.pipeline_cache_uuid.begin());
+
+  VkPhysicalDeviceMaintenance3Properties maint3{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_MAINTENANCE_3_PROPERTIES};
+  VkPhysicalDeviceProperties2 props2{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PROPERTIES_2};
+  props2.pNext = &maint3;
+  vkGetPhysicalDeviceProperties2(physical, &props2);
+  p.max_allocation_size = maint3.maxMemoryAllocationSize;
+
+  VkPhysicalDeviceMemoryProperties memory;
+  vkGetPhysicalDeviceMemoryProperties(physical, &memory);
+  for (uint32_t i = 0; i < memory.memoryHeapCount; ++i)
+    if (memory.memoryHeaps[i].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT) p.heap_sizes.push_back(memory.memoryHeaps[i].size);
+  for (uint32_t i = 0; i < memory.memoryTypeCount; ++i) {
+    auto f = memory.memoryTypes[i].propertyFlags;
+    if ((f & VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT) && (f & VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT) &&
+        (f & VK_MEMORY_PROPERTY_HOST_COHERENT_BIT))
+      p.host_visible_device_memory = true;
+  }
+
+  VkPhysicalDeviceShaderAtomicInt64Features atomic64{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SHADER_ATOMIC_INT64_FEATURES};
+  VkPhysicalDeviceShaderAtomicFloatFeaturesEXT atomic_float{
+      VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SHADER_ATOMIC_FLOAT_FEATURES_EXT};
+  VkPhysicalDeviceShaderFloat16Int8Features f16{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SHADER_FLOAT16_INT8_FEATURES};
+  atomic64.pNext = &f16;
+  uint32_t ext_count = 0;
+  vkEnumerateDeviceExtensionProperties(physical, nullptr, &ext_count, nullptr);
+  std::vector<VkExtensionProperties> extensions(ext_count);
+  vkEnumerateDeviceExtensionProperties(physical, nullptr, &ext_count, extensions.data());
+  bool has_float_atomics = has_extension(extensions, VK_EXT_SHADER_ATOMIC_FLOAT_EXTENSION_NAME);
+  if (has_float_atomics) f16.pNext = &atomic_float;
+  VkPhysicalDeviceFeatures2 features{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2};
+  features.pNext = &atomic64;
+  vkGetPhysicalDeviceFeatures2(physical, &features);
+  p.int64 = features.features.shaderInt64;
+  p.int64_atomics = atomic64.shaderBufferInt64Atomics;
+  p.float32_atomic_add = has_float_atomics && atomic_float.shaderBufferFloat32AtomicAdd;
+  p.float16 = f16.shaderFloat16;
+  p.push_descriptors = has_extension(extensions, VK_KHR_PUSH_DESCRIPTOR_EXTENSION_NAME);
+
+  p.kernel_profile = p.type == VK_PHYSICAL_DEVICE_TYPE_CPU ? KernelProfile::Cpu : KernelProfile::Gpu;
+  if (const char* forced = std::getenv("VKPOSE_KERNEL_PROFILE"); forced && *forced) {
+    if (std::strcmp(forced, "cpu") == 0) p.kernel_profile = KernelProfile::Cpu;
+    else if (std::strcmp(forced, "gpu") == 0) p.kernel_profile = KernelProfile::Gpu;
+    else fail("VKPOSE_KERNEL_PROFILE must be 'cpu' or 'gpu', got '{}'", forced);
+  }
+  return p;
+}
+
+int type_rank(VkPhysicalDeviceType type) {
+  switch (type) {
+    case VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU: return 0;
+    case VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU: return 1;
+    case VK_PHYSICAL_DEVICE_TYPE_VIRTUAL_GPU: return 2;
+    case VK_PHYSICAL_DEVICE_TYPE_CPU: return 3;
+    default: return 4;
+  }
+}
+
+uint32_t select_device(const std::vector<DeviceProfile>& profiles, std::string selector) {
+  if (profiles.empty()) fail("no Vulkan devices found; on Debian install mesa-vulkan-drivers for lavapipe");
+  if (selector.empty())
+    if (const char* env = std::getenv("VKPOSE_DEVICE")) selector = env;
+  if (selector.empty()) {
+    uint32_t best = 0;
+    for (uint32_t i = 1; i < profiles.size(); ++i)
+      if (type_rank(profiles[i].type) < type_rank(profiles[best].type)) best = i;
+    return best;
+  }
+  bool numeric = std::all_of(selector.begin(), selector.end(), [](char c) { return c >= '0' && c <= '9'; });
+  if (numeric) {
+    unsigned long index = std::stoul(selector);
+    if (index < profiles.size()) return uint32_t(index);
+  } else {
+    auto lower = [](std::string s) {
+      std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+      return s;
+    };
+    for (uint32_t i = 0; i < profiles.size(); ++i)
+      if (lower(profiles[i].name).find(lower(selector)) != std::string::npos) return i;
+  }
+  std::string available;
+  for (const auto& p : profiles) available += fmt::format("\n  [{}] {} ({})", p.index, p.name, p.type_name());
+  fail("no Vulkan device matches '{}' (VKPOSE_DEVICE takes an index or a name substring); available:{}", selector,
+       available);
+}
+
+}  // namespace
+
+std::vector<DeviceProfile> Device::list(const std::string& selector, uint32_t* selected) {
+  InstanceHandle instance = create_instance(false);
+  std::vector<DeviceProfile> profiles;
+  try {
+    auto devices = physical_devices(instance.instance);
+    for (uint32_t i = 0; i < devices.size(); ++i) profiles.push_back(read_profile(devices[i], i));
+    if (selected) *selected = select_device(profiles, selector);
+  } catch (...) {
+    destroy_instance(instance);
+    throw;
+  }
+  destroy_instance(instance);
+  return profiles;
+}
+
+std::shared_ptr<Device> Device::open(DeviceOptions options) {
+  std::shared_ptr<Device> dev(new Device());
+  bool validation = options.validation || env_flag("VKPOSE_VALIDATION");
+  InstanceHandle instance = create_instance(validation);
+  dev->instance_ = instance.instance;
+  dev->messenger_ = instance.messenger;
+  dev->validation_ = validation;
+
+  auto devices = physical_devices(dev->instance_);
+  std::vector<DeviceProfile> profiles;
+  for (uint32_t i = 0; i < devices.size(); ++i) profiles.push_back(read_profile(devices[i], i));
+  uint32_t index = select_device(profiles, options.selector);
+  dev->physical_ = devices[index];
+  dev->profile_ = profiles[index];
+  vkGetPhysicalDeviceMemoryProperties(dev->physical_, &dev->memory_properties_);
+
+  uint32_t family_count = 0;
+  vkGetPhysicalDeviceQueueFamilyProperties(dev->physical_, &family_count, nullptr);
+  std::vector<VkQueueFamilyProperties> families(family_count);
+  vkGetPhysicalDeviceQueueFamilyProperties(dev->physical_, &family_count, families.data());
+  bool found = false;
+  for (uint32_t i = 0; i < family_count && !found; ++i)
+    if (families[i].queueFlags & VK_QUEUE_COMPUTE_BIT) dev->queue_family_ = i, found = true;
+  if (!found) fail("device '{}' has no compute queue", dev->profile_.name);
+  if (families[dev->queue_family_].timestampValidBits == 0) dev->profile_.timestamps = false;
+
+  const DeviceProfile& p = dev->profile_;
+  std::vector<const char*> extensions;
+  dev->use_push_descriptors_ = p.push_descriptors && !env_flag("VKPOSE_NO_PUSH_DESCRIPTORS");
+  if (dev->use_push_descriptors_) extensions.push_back(VK_KHR_PUSH_DESCRIPTOR_EXTENSION_NAME);
+  if (p.float32_atomic_add) extensions.push_back(VK_EXT_SHADER_ATOMIC_FLOAT_EXTENSION_NAME);
+  dev->force_staging_ = env_flag("VKPOSE_FORCE_STAGING") || !p.host_visible_device_memory;
+
+  VkPhysicalDeviceShaderAtomicFloatFeaturesEXT atomic_float{
+      VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SHADER_ATOMIC_FLOAT_FEATURES_EXT};
+  atomic_float.shaderBufferFloat32AtomicAdd = p.float32_atomic_add;
+  VkPhysicalDeviceVulkan12Features v12{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_2_FEATURES};
+  v12.shaderBufferInt64Atomics = p.int64_atomics;
+  v12.shaderFloat16 = p.float16;
+  v12.storageBuffer8BitAccess = VK_FALSE;
+  if (p.float32_atomic_add) v12.pNext = &atomic_float;
+  VkPhysicalDeviceFeatures2 features{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2};
+  features.features.shaderInt64 = p.int64;
+  features.pNext = &v12;
+
+  float priority = 1.0f;
+  VkDeviceQueueCreateInfo queue{VK_STRUCTURE_TYPE_DEVICE_QUEUE_CREATE_INFO};
+  queue.queueFamilyIndex = dev->queue_family_;
+  queue.queueCount = 1;
+  queue.pQueuePriorities = &priority;
+  VkDeviceCreateInfo info{VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO};
+  info.pNext = &features;
+  info.queueCreateInfoCount = 1;
+  info.pQueueCreateInfos = &queue;
+  info.enabledExtensionCount = uint32_t(extensions.size());
+  info.ppEnabledExtensionNames = extensions.data();
+  check_vk(vkCreateDevice(dev->physical_, &info, nullptr, &dev->device_), "vkCreateDevice");
+  vkGetDeviceQueue(dev->device_, dev->queue_family_, 0, &dev->queue_);
+  if (dev->use_push_descriptors_)
+    dev->push_descriptor_fn_ = reinterpret_cast<PFN_vkCmdPushDescriptorSetKHR>(
+        vkGetDeviceProcAddr(dev->device_, "vkCmdPushDescriptorSetKHR"));
+
+  VkCommandPoolCreateInfo pool{VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO};
+  pool.flags = VK_COMMAND_POOL_CREATE_RESET_COMMAND_BUFFER_BIT;
+  pool.queueFamilyIndex = dev->queue_family_;
+  check_vk(vkCreateCommandPool(dev->device_, &pool, nullptr, &dev->pool_), "vkCreateCommandPool");
+  VkFenceCreateInfo fence{VK_STRUCTURE_TYPE_FENCE_CREATE_INFO};
+  check_vk(vkCreateFence(dev->device_, &fence, nullptr, &dev->fence_), "vkCreateFence");
+  dev->kernels_ = std::make_unique<Kernels>(*dev, options.use_cache_file);
+  return dev;
+}
+
+Device::~Device() {
+  if (device_) vkDeviceWaitIdle(device_);
+  kernels_.reset();
+  if (fence_) vkDestroyFence(device_, fence_, nullptr);
+  if (pool_) vkDestroyCommandPool(device_, pool_, nullptr);
+  if (device_) vkDestroyDevice(device_, nullptr);
+  InstanceHandle instance{instance_, messenger_, validation_};
+  destroy_instance(instance);
+}
+
+uint32_t Device::memory_type(bool want_host_visible) const {
+  // Tensors prefer memory that is device-local and host-visible (lavapipe, integrated GPUs, resizable BAR),
+  // so uploads are a memcpy; staging buffers need host-visible memory of any kind.
+  int best = -1, best_score = -1;
+  for (uint32_t i = 0; i < memory_properties_.memoryTypeCount; ++i) {
+    auto f = memory_properties_.memoryTypes[i].propertyFlags;
+    bool host = (f & VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT) && (f & VK_MEMORY_PROPERTY_HOST_COHERENT_BIT);
+    bool local = f & VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT;
+    if (want_host_visible && !host) continue;
+    int score = want_host_visible ? (local ? 1 : 2) : (local ? 2 : 0) + (host ? 1 : 0);
+    if (score > best_score) best = int(i), best_score = score;
+  }
+  if (best < 0)
+    fail("device '{}' has no {} memory type", profile_.name, want_host_visible ? "host-visible" : "device");
+  return uint32_t(best);
+}
+
+VkCommandBuffer Device::allocate_command_buffer() {
+  VkCommandBufferAllocateInfo info{VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO};
+  info.commandPool = pool_;
+  info.level = VK_COMMAND_BUFFER_LEVEL_PRIMARY;
+  info.commandBufferCount = 1;
+  VkCommandBuffer cmd;
+  check_vk(vkAllocateCommandBuffers(device_, &info, &cmd), "vkAllocateCommandBuffers");
+  return cmd;
+}
+
+void Device::free_command_buffer(VkCommandBuffer cmd) { vkFreeCommandBuffers(device_, pool_, 1, &cmd); }
+
+VkCommandBuffer Device::begin_once() {
+  VkCommandBuffer cmd = allocate_command_buffer();
+  VkCommandBufferBeginInfo begin{VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO};
+  begin.flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT;
+  check_vk(vkBeginCommandBuffer(cmd, &begin), "vkBeginCommandBuffer");
+  return cmd;
+}
+
+void Device::end_once(VkCommandBuffer cmd) {
+  check_vk(vkEndCommandBuffer(cmd), "vkEndCommandBuffer");
+  submit_and_wait(cmd, "one-shot command buffer");
+  free_command_buffer(cmd);
+}
+
+void Device::submit_and_wait(VkCommandBuffer cmd, const char* what) {
+  VkSubmitInfo submit{VK_STRUCTURE_TYPE_SUBMIT_INFO};
+  submit.commandBufferCount = 1;
+  submit.pCommandBuffers = &cmd;
+  check_vk(vkResetFences(device_, 1, &fence_), "vkResetFences");
+  VkResult result = vkQueueSubmit(queue_, 1, &submit, fence_);
+  if (result != VK_SUCCESS) fail("Vulkan: submitting {} on '{}' failed: {}", what, profile_.name, vk_result_name(result));
+  result = vkWaitForFences(device_, 1, &fence_, VK_TRUE, UINT64_MAX);
+  if (result != VK_SUCCESS) fail("Vulkan: waiting for {} on '{}' failed: {}", what, profile_.name, vk_result_name(result));
+}
+
+}  // namespace vkp

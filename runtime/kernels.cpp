@@ -1,0 +1,164 @@
+#include "runtime/kernels.h"
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <unistd.h>
+
+#include "runtime/device.h"
+#include "runtime/embedded_kernels.h"
+#include "runtime/error.h"
+
+namespace vkp {
+
+namespace {
+
+const EmbeddedKernel* find_kernel(const std::string& name) {
+  for (size_t i = 0; i < kEmbeddedKernelCount; ++i)
+    if (name == kEmbeddedKernels[i].name) return &kEmbeddedKernels[i];
+  return nullptr;
+}
+
+std::string default_cache_dir() {
+  if (const char* xdg = std::getenv("XDG_CACHE_HOME"); xdg && *xdg) return std::string(xdg) + "/vkpose";
+  if (const char* home = std::getenv("HOME"); home && *home) return std::string(home) + "/.cache/vkpose";
+  return {};
+}
+
+std::string uuid_hex(const std::array<uint8_t, VK_UUID_SIZE>& uuid) {
+  std::string s;
+  for (uint8_t b : uuid) s += fmt::format("{:02x}", b);
+  return s;
+}
+
+}  // namespace
+
+bool Kernels::exists(const std::string& name) { return find_kernel(name) != nullptr; }
+
+std::vector<std::string> Kernels::names() {
+  std::vector<std::string> out;
+  for (size_t i = 0; i < kEmbeddedKernelCount; ++i) out.push_back(kEmbeddedKernels[i].name);
+  return out;
+}
+
+Kernels::Kernels(Device& device, bool use_cache_file) : device_(device) {
+  std::vector<char> initial;
+  if (use_cache_file) {
+    std::string dir = default_cache_dir();
+    if (!dir.empty()) {
+      const auto& p = device.profile();
+      cache_path_ = fmt::format("{}/pipelines-{:04x}-{:04x}-{}.bin", dir, p.vendor_id, p.device_id,
+                                uuid_hex(p.pipeline_cache_uuid));
+      std::ifstream in(cache_path_, std::ios::binary);
+      if (in) initial.assign(std::istreambuf_iterator<char>(in), {});
+    }
+  }
+  VkPipelineCacheCreateInfo info{VK_STRUCTURE_TYPE_PIPELINE_CACHE_CREATE_INFO};
+  info.initialDataSize = initial.size();
+  info.pInitialData = initial.empty() ? nullptr : initial.data();
+  // A cache from another driver build is rejected by the driver header check; start empty then.
+  if (vkCreatePipelineCache(device.handle(), &info, nullptr, &cache_) != VK_SUCCESS) {
+    info.initialDataSize = 0;
+    info.pInitialData = nullptr;
+    check_vk(vkCreatePipelineCache(device.handle(), &info, nullptr, &cache_), "vkCreatePipelineCache");
+  }
+}
+
+Kernels::~Kernels() {
+  try {
+    save_cache();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "vkpose: could not save the pipeline cache: %s\n", e.what());
+  }
+  VkDevice dev = device_.handle();
+  for (auto& [key, p] : pipelines_) vkDestroyPipeline(dev, p.pipeline, nullptr);
+  for (auto& [n, l] : layouts_) {
+    vkDestroyPipelineLayout(dev, l.pipeline_layout, nullptr);
+    vkDestroyDescriptorSetLayout(dev, l.set_layout, nullptr);
+  }
+  for (auto& [n, m] : modules_) vkDestroyShaderModule(dev, m, nullptr);
+  if (cache_) vkDestroyPipelineCache(dev, cache_, nullptr);
+}
+
+void Kernels::save_cache() {
+  if (cache_path_.empty() || pipelines_.empty()) return;
+  size_t size = 0;
+  check_vk(vkGetPipelineCacheData(device_.handle(), cache_, &size, nullptr), "vkGetPipelineCacheData");
+  std::vector<char> data(size);
+  check_vk(vkGetPipelineCacheData(device_.handle(), cache_, &size, data.data()), "vkGetPipelineCacheData");
+  std::filesystem::create_directories(std::filesystem::path(cache_path_).parent_path());
+  // Write beside and rename, so a crash never leaves a torn cache file.
+  std::string tmp = fmt::format("{}.tmp{}", cache_path_, ::getpid());
+  {
+    std::ofstream out(tmp, std::ios::binary);
+    out.write(data.data(), std::streamsize(size));
+    if (!out) fail("writing pipeline cache {} failed", tmp);
+  }
+  std::filesystem::rename(tmp, cache_path_);
+}
+
+const Kernels::Layout& Kernels::layout(uint32_t binding_count) {
+  auto it = layouts_.find(binding_count);
+  if (it != layouts_.end()) return it->second;
+  std::vector<VkDescriptorSetLayoutBinding> bindings(binding_count);
+  for (uint32_t i = 0; i < binding_count; ++i)
+    bindings[i] = {i, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 1, VK_SHADER_STAGE_COMPUTE_BIT, nullptr};
+  VkDescriptorSetLayoutCreateInfo set_info{VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO};
+  if (device_.use_push_descriptors()) set_info.flags = VK_DESCRIPTOR_SET_LAYOUT_CREATE_PUSH_DESCRIPTOR_BIT_KHR;
+  set_info.bindingCount = binding_count;
+  set_info.pBindings = bindings.data();
+  Layout l;
+  check_vk(vkCreateDescriptorSetLayout(device_.handle(), &set_info, nullptr, &l.set_layout),
+           "vkCreateDescriptorSetLayout");
+  VkPushConstantRange range{VK_SHADER_STAGE_COMPUTE_BIT, 0, kMaxPushConstantBytes};
+  VkPipelineLayoutCreateInfo info{VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO};
+  info.setLayoutCount = 1;
+  info.pSetLayouts = &l.set_layout;
+  info.pushConstantRangeCount = 1;
+  info.pPushConstantRanges = &range;
+  check_vk(vkCreatePipelineLayout(device_.handle(), &info, nullptr, &l.pipeline_layout), "vkCreatePipelineLayout");
+  return layouts_.emplace(binding_count, l).first->second;
+}
+
+VkDescriptorSetLayout Kernels::set_layout(uint32_t binding_count) {
+  std::lock_guard lock(mutex_);
+  return layout(binding_count).set_layout;
+}
+
+const Pipeline& Kernels::pipeline(const std::string& name, const std::vector<uint32_t>& spec, uint32_t binding_count) {
+  std::lock_guard lock(mutex_);
+  auto key = std::make_tuple(name, spec, binding_count);
+  auto it = pipelines_.find(key);
+  if (it != pipelines_.end()) return it->second;
+
+  VkShaderModule& module = modules_[name];
+  if (!module) {
+    const EmbeddedKernel* k = find_kernel(name);
+    if (!k) fail("kernel '{}' is not in the registry (is shaders/{}.comp present?)", name, name);
+    VkShaderModuleCreateInfo info{VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO};
+    info.codeSize = k->word_count * sizeof(uint32_t);
+    info.pCode = k->words;
+    check_vk(vkCreateShaderModule(device_.handle(), &info, nullptr, &module), "vkCreateShaderModule");
+  }
+  const Layout& l = layout(binding_count);
+  std::vector<VkSpecializationMapEntry> entries(spec.size());
+  for (uint32_t i = 0; i < spec.size(); ++i) entries[i] = {i, i * 4u, 4};
+  VkSpecializationInfo spec_info{uint32_t(entries.size()), entries.data(), spec.size() * 4, spec.data()};
+  VkComputePipelineCreateInfo info{VK_STRUCTURE_TYPE_COMPUTE_PIPELINE_CREATE_INFO};
+  info.stage = {VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO};
+  info.stage.stage = VK_SHADER_STAGE_COMPUTE_BIT;
+  info.stage.module = module;
+  info.stage.pName = "main";
+  info.stage.pSpecializationInfo = spec.empty() ? nullptr : &spec_info;
+  info.layout = l.pipeline_layout;
+  Pipeline p;
+  p.layout = l.pipeline_layout;
+  p.set_layout = l.set_layout;
+  VkResult result = vkCreateComputePipelines(device_.handle(), cache_, 1, &info, nullptr, &p.pipeline);
+  if (result != VK_SUCCESS) fail("creating the pipeline for kernel '{}' failed: {}", name, vk_result_name(result));
+  return pipelines_.emplace(key, p).first->second;
+}
+
+}  // namespace vkp

@@ -1,0 +1,134 @@
+#include "runtime/memory.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cstring>
+
+#include "runtime/device.h"
+#include "runtime/error.h"
+
+namespace vkp {
+
+namespace {
+std::atomic<uint64_t> g_device_bytes{0};
+}
+
+uint64_t storage_alignment(const Device& device) {
+  return std::max<uint64_t>(16, device.profile().min_storage_buffer_offset_alignment);
+}
+
+void check_binding_range(const Device& device, uint64_t bytes, const std::string& tensor_name) {
+  uint64_t limit = device.profile().max_storage_buffer_range;
+  if (bytes > limit)
+    fail("tensor '{}' needs {:.1f} MiB in one binding, more than the device's maxStorageBufferRange of {} MiB "
+         "on '{}'; split it or use a smaller batch",
+         tensor_name, bytes / 1048576.0, limit >> 20, device.profile().name);
+}
+
+DeviceBuffer::DeviceBuffer(Device& device, uint64_t bytes, std::string name, bool staging)
+    : device_(device), size_(std::max<uint64_t>(bytes, 16)), name_(std::move(name)) {
+  const auto& profile = device.profile();
+  uint64_t heap = profile.heap_sizes.empty() ? 0 : *std::max_element(profile.heap_sizes.begin(), profile.heap_sizes.end());
+  if (heap && g_device_bytes + size_ > heap)
+    fail("out of device memory: '{}' needs {:.1f} MiB but {:.1f} MiB of the {:.1f} MiB heap on '{}' are in use",
+         name_, size_ / 1048576.0, g_device_bytes / 1048576.0, heap / 1048576.0, profile.name);
+  if (profile.max_allocation_size && size_ > profile.max_allocation_size)
+    fail("'{}' needs {:.1f} MiB, more than the device's maxMemoryAllocationSize ({} MiB)", name_,
+         size_ / 1048576.0, profile.max_allocation_size >> 20);
+
+  VkBufferCreateInfo info{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
+  info.size = size_;
+  info.usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_SRC_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
+  info.sharingMode = VK_SHARING_MODE_EXCLUSIVE;
+  check_vk(vkCreateBuffer(device.handle(), &info, nullptr, &buffer_), "vkCreateBuffer");
+  VkMemoryRequirements req;
+  vkGetBufferMemoryRequirements(device.handle(), buffer_, &req);
+  VkMemoryAllocateInfo alloc{VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO};
+  alloc.allocationSize = req.size;
+  alloc.memoryTypeIndex = device.memory_type(staging);
+  VkResult result = vkAllocateMemory(device.handle(), &alloc, nullptr, &memory_);
+  if (result != VK_SUCCESS) {
+    vkDestroyBuffer(device.handle(), buffer_, nullptr);
+    fail("allocating {:.1f} MiB for '{}' on '{}' failed: {}", size_ / 1048576.0, name_, profile.name,
+         vk_result_name(result));
+  }
+  check_vk(vkBindBufferMemory(device.handle(), buffer_, memory_, 0), "vkBindBufferMemory");
+  VkPhysicalDeviceMemoryProperties props;
+  vkGetPhysicalDeviceMemoryProperties(device.physical(), &props);
+  if (props.memoryTypes[alloc.memoryTypeIndex].propertyFlags & VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT) {
+    check_vk(vkMapMemory(device.handle(), memory_, 0, VK_WHOLE_SIZE, 0, &mapped_), "vkMapMemory");
+    direct_ = staging || !device.force_staging();
+  }
+  g_device_bytes += size_;
+}
+
+DeviceBuffer::~DeviceBuffer() {
+  if (mapped_) vkUnmapMemory(device_.handle(), memory_);
+  vkDestroyBuffer(device_.handle(), buffer_, nullptr);
+  vkFreeMemory(device_.handle(), memory_, nullptr);
+  g_device_bytes -= size_;
+}
+
+void DeviceBuffer::write(uint64_t offset, const void* src, uint64_t bytes) {
+  if (offset + bytes > size_) fail("write of {} bytes at {} overruns buffer '{}' ({} bytes)", bytes, offset, name_, size_);
+  if (bytes == 0) return;
+  if (direct_) {
+    std::memcpy(static_cast<char*>(mapped_) + offset, src, bytes);
+    return;
+  }
+  DeviceBuffer staging(device_, bytes, name_ + " (upload staging)", true);
+  staging.write(0, src, bytes);
+  device_.run_once([&](VkCommandBuffer cmd) {
+    VkBufferCopy copy{0, offset, bytes};
+    vkCmdCopyBuffer(cmd, staging.handle(), buffer_, 1, &copy);
+  });
+}
+
+void DeviceBuffer::read(uint64_t offset, void* dst, uint64_t bytes) const {
+  if (offset + bytes > size_) fail("read of {} bytes at {} overruns buffer '{}' ({} bytes)", bytes, offset, name_, size_);
+  if (bytes == 0) return;
+  if (direct_) {
+    std::memcpy(dst, static_cast<const char*>(mapped_) + offset, bytes);
+    return;
+  }
+  DeviceBuffer staging(device_, bytes, name_ + " (download staging)", true);
+  device_.run_once([&](VkCommandBuffer cmd) {
+    VkBufferCopy copy{offset, 0, bytes};
+    vkCmdCopyBuffer(cmd, buffer_, staging.handle(), 1, &copy);
+  });
+  staging.read(0, dst, bytes);
+}
+
+void DeviceBuffer::fill_zero() {
+  if (direct_) {
+    std::memset(mapped_, 0, size_);
+    return;
+  }
+  device_.run_once([&](VkCommandBuffer cmd) { vkCmdFillBuffer(cmd, buffer_, 0, VK_WHOLE_SIZE, 0); });
+}
+
+Arena::Arena(Device& device, std::string name, uint64_t chunk_bytes)
+    : device_(device), name_(std::move(name)), chunk_bytes_(chunk_bytes) {}
+
+Slice Arena::allocate(uint64_t bytes, const std::string& tensor_name) {
+  check_binding_range(device_, bytes, tensor_name);
+  uint64_t align = storage_alignment(device_);
+  uint64_t padded = align_up(std::max<uint64_t>(bytes, 4), align);
+  if (chunks_.empty() || used_in_last_ + padded > chunks_.back()->size()) {
+    uint64_t size = std::max(chunk_bytes_, padded);
+    chunks_.push_back(std::make_unique<DeviceBuffer>(device_, size, fmt::format("{} chunk {}", name_, chunks_.size())));
+    chunks_.back()->fill_zero();
+    used_in_last_ = 0;
+  }
+  Slice s{chunks_.back().get(), used_in_last_, bytes};
+  used_in_last_ += padded;
+  return s;
+}
+
+uint64_t Arena::bytes_reserved() const {
+  uint64_t total = 0;
+  for (const auto& c : chunks_) total += c->size();
+  return total;
+}
+
+}  // namespace vkp

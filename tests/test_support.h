@@ -1,0 +1,26 @@
+#pragma once
+// Shared by the tests: one validated device per process, and float64 helpers.
+#include <memory>
+#include <vector>
+
+#include "runtime/device.h"
+#include "runtime/random.h"
+
+namespace vkp::test {
+
+// Opened once with the validation layer on (tests always validate, whatever VKPOSE_VALIDATION says).
+inline std::shared_ptr<Device> device() {
+  static std::shared_ptr<Device> dev = Device::open({.selector = "", .validation = true});
+  return dev;
+}
+
+inline std::vector<float> random_floats(size_t n, uint64_t seed, double lo = -1.0, double hi = 1.0) {
+  Rng rng(seed, "test");
+  std::vector<float> v(n);
+  for (float& x : v) x = float(rng.uniform(lo, hi));
+  return v;
+}
+
+inline std::vector<double> to_double(const std::vector<float>& v) { return {v.begin(), v.end()}; }
+
+}  // namespace vkp::test

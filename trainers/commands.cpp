@@ -1,0 +1,27 @@
+#include "trainers/commands.h"
+
+#include <CLI/CLI.hpp>
+
+#include "runtime/device.h"
+#include "runtime/error.h"
+
+namespace vkp::cli {
+
+void register_devices(CLI::App& app);
+
+void register_commands(CLI::App& app) { register_devices(app); }
+
+void register_devices(CLI::App& app) {
+  auto* cmd = app.add_subcommand("devices", "List Vulkan devices with their profiles; '*' marks the selected one");
+  static std::string selector;
+  cmd->add_option("--device", selector, "Device index or name substring (default: VKPOSE_DEVICE, else best)");
+  cmd->callback([] {
+    uint32_t selected = 0;
+    auto profiles = Device::list(selector, &selected);
+    for (const auto& p : profiles) {
+      fmt::print("{} [{}] {}\n{}\n", p.index == selected ? '*' : ' ', p.index, p.name, p.describe());
+    }
+  });
+}
+
+}  // namespace vkp::cli
