@@ -92,9 +92,6 @@ Tensor Graph::materialize_parameter_grad(Tensor param, Tensor g) {
 
 void Graph::backward(Tensor loss) {
   if (loss.numel() != 1) fail("backward: loss '{}' must be a scalar, has shape {}", loss.name(), shape_str(loss.shape()));
-  if (!loss.requires_grad()) fail("backward: loss '{}' does not depend on any parameter or gradient input", loss.name());
-  if (!eager() && !parameters_->materialized()) parameters_->materialize(*device_);
-  retain(loss);
   Tensor seed = temporary("grad." + loss.name(), loss.shape());
   Node fill;
   fill.op = "grad_seed";
@@ -102,10 +99,21 @@ void Graph::backward(Tensor loss) {
   fill.set_push(FillPush{1, 1.0f});
   fill.bindings = {{seed.id(), Access::Write}};
   dispatch(std::move(fill));
-  grads_[size_t(loss.id())] = seed.id();
+  backward_from(loss, seed);
+}
+
+void Graph::backward_from(Tensor output, Tensor grad_output) {
+  if (!output.requires_grad())
+    fail("backward: '{}' does not depend on any parameter or tensor that requires a gradient", output.name());
+  if (grad_output.shape() != output.shape())
+    fail("backward: seed gradient has shape {}, '{}' has {}", shape_str(grad_output.shape()), output.name(),
+         shape_str(output.shape()));
+  if (!eager() && !parameters_->materialized()) parameters_->materialize(*device_);
+  retain(output);
+  grads_[size_t(output.id())] = grad_output.id();
 
   for (size_t i = tape_.size(); i-- > 0;) {
-    const TapeEntry& e = tape_[i];
+    TapeEntry e = tape_[i];  // a copy: backward rules append to the tape while we walk it
     GradList grad_outputs;
     bool any = false;
     for (int out : e.outputs) {

@@ -30,10 +30,10 @@ std::string shape_str(const Shape& shape) {
   return s + "]";
 }
 
-const Shape& Tensor::shape() const { return graph_->info(id_).shape; }
+Shape Tensor::shape() const { return graph_->info(id_).shape; }
 int64_t Tensor::numel() const { return vkp::numel(shape()); }
 DType Tensor::dtype() const { return graph_->info(id_).dtype; }
-const std::string& Tensor::name() const { return graph_->info(id_).name; }
+std::string Tensor::name() const { return graph_->info(id_).name; }
 bool Tensor::requires_grad() const { return graph_->info(id_).requires_grad; }
 int64_t Tensor::dim(int axis) const {
   int r = rank();

@@ -124,6 +124,8 @@ class Graph {
   // Appends the gradient nodes of scalar `loss` with respect to every tensor that requires a gradient.
   // Parameter gradients land in the ParameterStore's gradient buffer.
   void backward(Tensor loss);
+  // The same from any output, seeded with `grad_output` (its shape): d sum(output * grad_output).
+  void backward_from(Tensor output, Tensor grad_output);
   Tensor grad(Tensor t) const;  // invalid when t got no gradient
   void retain(Tensor t);        // keep readable after a compiled run
 

@@ -31,12 +31,13 @@ class Tensor {
   Graph& graph() const { return *graph_; }
   int id() const { return id_; }
 
-  const Shape& shape() const;
+  // By value: the graph's tensor table grows while ops run, so references into it would dangle.
+  Shape shape() const;
   int rank() const { return int(shape().size()); }
   int64_t dim(int axis) const;  // negative axes count from the end
   int64_t numel() const;
   DType dtype() const;
-  const std::string& name() const;
+  std::string name() const;
   bool requires_grad() const;
   bool operator==(const Tensor& other) const { return graph_ == other.graph_ && id_ == other.id_; }
 
