@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Installs every Debian package vkpose needs. Idempotent: a second run only checks (about a second).
+set -euo pipefail
+
+packages=(
+  build-essential cmake pkg-config git
+  mesa-vulkan-drivers libvulkan-dev vulkan-validationlayers vulkan-tools  # lavapipe, loader, validation layer
+  glslang-tools spirv-tools                                              # GLSL -> SPIR-V at build time
+  libeigen3-dev libfmt-dev libcli11-dev nlohmann-json3-dev
+  libopencv-dev libassimp-dev
+  libgtest-dev libgmock-dev
+  libopenblas-dev libopenblas0-pthread                                   # the CPU yardstick of bench gemm
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "setup: all ${#packages[@]} packages present"
+  exit 0
+fi
+echo "setup: installing ${missing[*]}"
+SUDO=""
+[ "$(id -u)" -ne 0 ] && SUDO="sudo"
+export DEBIAN_FRONTEND=noninteractive
+if ! $SUDO apt-get install -y --no-install-recommends "${missing[@]}"; then
+  $SUDO apt-get update
+  $SUDO apt-get install -y --no-install-recommends "${missing[@]}"
+fi
