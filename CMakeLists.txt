@@ -31,7 +31,10 @@ file(GLOB VKPOSE_RUNTIME_SOURCES CONFIGURE_DEPENDS runtime/*.cpp)
 file(GLOB VKPOSE_LAYER_SOURCES CONFIGURE_DEPENDS layers/*.cpp layers/ops/*.cpp)
 file(GLOB VKPOSE_MODEL_SOURCES CONFIGURE_DEPENDS models/*.cpp)
 file(GLOB VKPOSE_TRAINER_SOURCES CONFIGURE_DEPENDS trainers/*.cpp)
-list(FILTER VKPOSE_TRAINER_SOURCES EXCLUDE REGEX ".*/main\\.cpp$")
+# The command line (main, commands, *_command.cpp, bench*.cpp) builds into the executable, not the library.
+set(VKPOSE_CLI_SOURCES ${VKPOSE_TRAINER_SOURCES})
+list(FILTER VKPOSE_CLI_SOURCES INCLUDE REGEX ".*/(main|commands|[a-z_]*_command|bench[a-z_]*)\\.cpp$")
+list(REMOVE_ITEM VKPOSE_TRAINER_SOURCES ${VKPOSE_CLI_SOURCES})
 
 add_library(vkpose STATIC ${VKPOSE_RUNTIME_SOURCES} ${VKPOSE_LAYER_SOURCES} ${VKPOSE_MODEL_SOURCES}
                           ${VKPOSE_TRAINER_SOURCES})
@@ -42,7 +45,7 @@ target_link_libraries(vkpose PUBLIC Vulkan::Vulkan fmt::fmt PRIVATE vkpose_shade
 find_library(OPENBLAS_LIB openblas PATHS /usr/lib/x86_64-linux-gnu/openblas-pthread NO_DEFAULT_PATH)
 find_path(OPENBLAS_INCLUDE cblas.h PATHS /usr/include/x86_64-linux-gnu/openblas-pthread NO_DEFAULT_PATH)
 
-add_executable(vkpose_cli trainers/main.cpp)
+add_executable(vkpose_cli ${VKPOSE_CLI_SOURCES})
 set_target_properties(vkpose_cli PROPERTIES OUTPUT_NAME vkpose)
 target_link_libraries(vkpose_cli PRIVATE vkpose CLI11::CLI11 Eigen3::Eigen)
 if(OPENBLAS_LIB AND OPENBLAS_INCLUDE)

@@ -12,10 +12,6 @@ namespace {
 struct CountPush {
   uint32_t count;
 };
-struct FillPush {
-  uint32_t count;
-  float value;
-};
 
 }  // namespace
 
@@ -63,12 +59,15 @@ Tensor Graph::materialize_parameter_grad(Tensor param, Tensor g) {
     const auto& entry = parameters_->entry(p.parameter);
     slot = {&parameters_->grads(), entry.offset * 4, uint64_t(entry.numel) * 4};
   }
-  TensorInfo& gi = info(g);
-  if (!eager() && gi.role == TensorRole::Temporary && gi.view_of < 0) {
-    // The last gradient node writes straight into the parameter's gradient slot: no copy.
-    gi.role = TensorRole::Gradient;
-    gi.parameter = p.parameter;
-    gi.slice = slot;
+  // The node that produced the gradient (or the base of the view it is) writes straight into the
+  // parameter's gradient slot: no copy. A tensor already bound to another parameter's slot is copied.
+  int base = info(g).view_of >= 0 ? info(g).view_of : g.id();
+  TensorInfo& bi = info(base);
+  if (!eager() && bi.role == TensorRole::Temporary && bi.bytes() == info(g).bytes()) {
+    bi.role = TensorRole::Gradient;
+    bi.parameter = p.parameter;
+    bi.slice = slot;
+    if (base != g.id()) info(g).role = TensorRole::Gradient;
     return g;
   }
   TensorInfo t;
@@ -92,14 +91,8 @@ Tensor Graph::materialize_parameter_grad(Tensor param, Tensor g) {
 
 void Graph::backward(Tensor loss) {
   if (loss.numel() != 1) fail("backward: loss '{}' must be a scalar, has shape {}", loss.name(), shape_str(loss.shape()));
-  Tensor seed = temporary("grad." + loss.name(), loss.shape());
-  Node fill;
-  fill.op = "grad_seed";
-  fill.kernel = "runtime/fill";
-  fill.set_push(FillPush{1, 1.0f});
-  fill.bindings = {{seed.id(), Access::Write}};
-  dispatch(std::move(fill));
-  backward_from(loss, seed);
+  // d loss / d loss = 1: a constant, uploaded once, so the replayed step spends no dispatch on it.
+  backward_from(loss, constant("grad." + loss.name(), loss.shape(), {1.0f}));
 }
 
 void Graph::backward_from(Tensor output, Tensor grad_output) {

@@ -8,8 +8,16 @@
 namespace vkp::cli {
 
 void register_devices(CLI::App& app);
+void register_bench(CLI::App& app);
+void register_train_mlp(CLI::App& train);
 
-void register_commands(CLI::App& app) { register_devices(app); }
+void register_commands(CLI::App& app) {
+  register_devices(app);
+  register_bench(app);
+  auto* train = app.add_subcommand("train", "Train a model");
+  train->require_subcommand(1);
+  register_train_mlp(*train);
+}
 
 void register_devices(CLI::App& app) {
   auto* cmd = app.add_subcommand("devices", "List Vulkan devices with their profiles; '*' marks the selected one");

@@ -1,0 +1,39 @@
+#pragma once
+// The foundation's example: an MLP learns a fixed random "teacher" network from synthetic data, trained by a
+// captured step (forward, backward, Adam) recorded once and replayed.
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <vector>
+
+namespace vkp {
+
+class Device;
+
+struct MlpConfig {
+  int inputs = 16;
+  int hidden = 64;
+  int hidden_layers = 2;
+  int outputs = 4;
+  int batch = 64;
+  int samples = 2048;   // synthetic training set size
+  int steps = 1500;
+  float lr = 3e-3f;
+  uint64_t seed = 1;
+  bool profile = false;  // timestamp every node of the step
+};
+
+struct MlpResult {
+  std::vector<float> losses;  // one per step
+  double wall_ms_per_step = 0;    // host view: upload, submit, wait, read back the loss
+  double device_ms_per_step = 0;  // from timestamps, when profiling
+  size_t nodes = 0, barriers = 0;
+  uint64_t arena_bytes = 0, unplanned_bytes = 0;
+  std::string profile_table;
+};
+
+// `progress(step, loss, steps_per_second)` is called every few steps when given.
+MlpResult train_mlp(std::shared_ptr<Device> device, const MlpConfig& config,
+                    const std::function<void(int, float, double)>& progress = {});
+
+}  // namespace vkp
