@@ -34,6 +34,14 @@ inline int normalize_axis(const char* op, const Tensor& t, int axis) {
   return a;
 }
 
+// Invocations per row for the GPU-profile row kernels (softmax, layer norm): up to 256, but no more than a
+// power of two covering the row, so that short rows do not leave most of a workgroup idle.
+inline uint32_t row_workgroup_size(int64_t cols) {
+  uint32_t n = 32;
+  while (n < 256 && int64_t(n) < cols) n *= 2;
+  return n;
+}
+
 inline Node make_node(const std::string& op, const std::string& kernel, std::vector<Binding> bindings,
                       std::array<uint32_t, 3> groups, std::vector<uint32_t> spec = {}) {
   Node n;
