@@ -70,15 +70,12 @@ Tensor Graph::materialize_parameter_grad(Tensor param, Tensor g) {
     if (base != g.id()) info(g).role = TensorRole::Gradient;
     return g;
   }
-  TensorInfo t;
-  t.name = "grad." + p.name;
-  t.shape = p.shape;
-  t.role = TensorRole::Gradient;
-  t.parameter = p.parameter;
-  t.slice = slot;
-  bool own_slot = eager();
-  Tensor out = add_tensor(std::move(t));
-  if (own_slot) info(out).slice = persistent_->allocate(info(out).bytes(), info(out).name);
+  std::string name = "grad." + p.name;
+  Shape shape = p.shape;
+  int parameter = p.parameter;
+  Tensor out = eager() ? temporary(name, shape) : bind(name, shape, TensorRole::Gradient, slot);
+  info(out).role = TensorRole::Gradient;
+  info(out).parameter = parameter;
   Node n;
   n.op = "grad_to_parameter";
   n.kernel = "runtime/copy";

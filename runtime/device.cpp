@@ -155,6 +155,13 @@ InstanceHandle create_instance(bool validation) {
   info.enabledExtensionCount = uint32_t(enabled.size());
   info.ppEnabledExtensionNames = enabled.data();
 
+  // Synchronization validation checks the recorder's barriers against every hazard the layer can see.
+  VkValidationFeatureEnableEXT sync = VK_VALIDATION_FEATURE_ENABLE_SYNCHRONIZATION_VALIDATION_EXT;
+  VkValidationFeaturesEXT features{VK_STRUCTURE_TYPE_VALIDATION_FEATURES_EXT};
+  features.enabledValidationFeatureCount = 1;
+  features.pEnabledValidationFeatures = &sync;
+  if (validation) info.pNext = &features;
+
   InstanceHandle handle;
   VkResult result = vkCreateInstance(&info, nullptr, &handle.instance);
   if (result == VK_ERROR_INCOMPATIBLE_DRIVER)

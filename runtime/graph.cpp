@@ -72,7 +72,7 @@ Tensor Graph::add_tensor(TensorInfo t) {
 
 void Graph::allocate_eager(int id) {
   TensorInfo& t = tensors_[size_t(id)];
-  if (t.view_of >= 0 || t.role == TensorRole::Parameter || t.role == TensorRole::Gradient) return;
+  if (t.view_of >= 0 || t.role == TensorRole::Parameter || t.slice.buffer) return;
   t.slice = persistent_->allocate(t.bytes(), t.name);
   if (t.role == TensorRole::Constant) t.slice.buffer->write(t.slice.offset, t.constant_data.data(), t.bytes());
   if (t.host_fill) {
@@ -174,6 +174,19 @@ Tensor Graph::view(Tensor base, const Shape& shape) {
   t.dtype = base.dtype();
   t.role = info(root).role == TensorRole::Temporary ? TensorRole::Temporary : info(root).role;
   t.view_of = root;
+  return add_tensor(std::move(t));
+}
+
+Tensor Graph::bind(const std::string& name, const Shape& shape, TensorRole role, Slice slice) {
+  if (role != TensorRole::Gradient && role != TensorRole::State)
+    fail("bind('{}'): only gradient and state tensors are bound to existing bytes", name);
+  if (slice.buffer == nullptr || slice.bytes < uint64_t(numel(shape)) * 4)
+    fail("bind('{}'): the slice does not hold shape {}", name, shape_str(shape));
+  TensorInfo t;
+  t.name = name;
+  t.shape = shape;
+  t.role = role;
+  t.slice = slice;
   return add_tensor(std::move(t));
 }
 

@@ -105,6 +105,9 @@ class Graph {
   Tensor parameter(const std::string& name, const Shape& shape, const Init& init);
   Tensor temporary(const std::string& name, const Shape& shape, DType dtype = DType::F32);
   Tensor view(Tensor base, const Shape& shape);  // same bytes, new shape (reshape)
+  // A tensor over bytes that already exist (parameter gradients, optimizer state): the planner leaves it
+  // alone and the hazard tracker sees its real byte range. `role` must be Gradient or State.
+  Tensor bind(const std::string& name, const Shape& shape, TensorRole role, Slice slice);
   // The per-run step counter (u32), incremented by the host at every replay; random ops hash it in.
   Tensor step_counter();
 

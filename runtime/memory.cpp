@@ -116,7 +116,11 @@ Slice Arena::allocate(uint64_t bytes, const std::string& tensor_name) {
   uint64_t padded = align_up(std::max<uint64_t>(bytes, 4), align);
   if (chunks_.empty() || used_in_last_ + padded > chunks_.back()->size()) {
     uint64_t size = std::max(chunk_bytes_, padded);
-    chunks_.push_back(std::make_unique<DeviceBuffer>(device_, size, fmt::format("{} chunk {}", name_, chunks_.size())));
+    try {
+      chunks_.push_back(std::make_unique<DeviceBuffer>(device_, size, fmt::format("{} chunk {}", name_, chunks_.size())));
+    } catch (const Error& e) {
+      fail("tensor '{}' ({:.1f} MiB) does not fit: {}", tensor_name, bytes / 1048576.0, e.what());
+    }
     chunks_.back()->fill_zero();
     used_in_last_ = 0;
   }

@@ -213,3 +213,31 @@ TEST(Kernels, PipelineCacheIsWrittenToDisk) {
 
 }  // namespace
 }  // namespace vkp
+
+namespace vkp {
+namespace {
+
+TEST(Graph, ExceedingTheHeapIsANamedError) {
+  const auto& profile = test::device()->profile();
+  uint64_t heap = *std::max_element(profile.heap_sizes.begin(), profile.heap_sizes.end());
+  int64_t per_input = int64_t(profile.max_storage_buffer_range / 4);
+  int count = int(heap / profile.max_storage_buffer_range) + 2;
+  Graph g(test::device());
+  Tensor total;
+  for (int i = 0; i < count; ++i) {
+    Tensor x = g.input("big" + std::to_string(i), {per_input});
+    total = total.valid() ? add(total, x) : x;
+  }
+  g.retain(total);
+  try {
+    g.compile();
+    FAIL() << "expected an out-of-memory error";
+  } catch (const Error& e) {
+    std::string m = e.what();
+    EXPECT_NE(m.find("'big"), std::string::npos) << m;
+    EXPECT_NE(m.find("heap"), std::string::npos) << m;
+  }
+}
+
+}  // namespace
+}  // namespace vkp
