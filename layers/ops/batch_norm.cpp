@@ -1,0 +1,217 @@
+#include "layers/ops/batch_norm.h"
+
+#include <cmath>
+#include <limits>
+#include <tuple>
+#include <utility>
+
+#include "layers/ops/op_support.h"
+
+namespace vkp {
+
+using namespace ops;
+
+namespace {
+
+constexpr const char* kOp = "batch_norm2d";
+
+struct StatsPush {
+  uint32_t n, c, hw;
+  float eps, momentum;
+};
+struct ChannelPush {
+  uint32_t n, c, hw;
+  float eps;
+};
+struct ElementPush {
+  uint32_t count, c, hw;
+  float eps;
+};
+
+// What the backward reads: the input and the statistics it was normalized with, either the batch's (mean and
+// 1/sqrt(var + eps)) or the running ones (mean and var; the kernels add eps themselves).
+struct Saved {
+  Tensor x, gamma, mean, stat;
+  bool batch_stats = false;
+  int64_t n = 0, c = 0, hw = 0;
+  float eps = 0;
+};
+
+void check_per_channel(const char* what, const Tensor& t, const Tensor& x) {
+  if (!t.valid()) return;
+  require_f32(kOp, t);
+  if (t.shape() != Shape{x.dim(1)})
+    fail("{}: {} '{}' has shape {}, input '{}' has {} channels (shape {})", kOp, what, t.name(), shape_str(t.shape()),
+         x.name(), x.dim(1), shape_str(x.shape()));
+}
+
+// dgamma = sum of dy * xhat and dbeta = sum of dy per channel, over N, H and W. In Train mode the input gradient
+// needs both sums too.
+std::pair<Tensor, Tensor> channel_grad_sums(const Saved& s, Tensor dy) {
+  Graph& g = s.x.graph();
+  Tensor dgamma = g.temporary("batch_norm2d_backward.gamma", {s.c});
+  Tensor dbeta = g.temporary("batch_norm2d_backward.beta", {s.c});
+  std::vector<Binding> b = {in(dy), in(s.x), in(s.mean), in(s.stat), out(dgamma), out(dbeta)};
+  uint32_t running = uint32_t(!s.batch_stats);
+  Node n = gpu_profile(g) ? make_node("batch_norm2d_backward", "batch_norm/backward_reduce_subgroup", std::move(b),
+                                      grid_1d(s.c, 1), {running, row_workgroup_size(s.n * s.hw)})
+                          : make_node("batch_norm2d_backward", "batch_norm/backward_reduce", std::move(b),
+                                      grid_1d(s.c, 8), {running});
+  n.set_push(ChannelPush{uint32_t(s.n), uint32_t(s.c), uint32_t(s.hw), s.eps});
+  g.dispatch(std::move(n));
+  return {dgamma, dbeta};
+}
+
+// Train: dx = rstd * gamma * (dy - mean(dy) - xhat * mean(dy * xhat)), the means per channel; Eval and Frozen
+// (constant statistics): dx = dy * gamma / sqrt(running_var + eps). Second derivatives are not provided.
+Tensor input_grad(const Saved& s, Tensor dy, Tensor sum_dy_xhat, Tensor sum_dy) {
+  Graph& g = s.x.graph();
+  Tensor dx = g.temporary("batch_norm2d_backward", s.x.shape());
+  bool has_gamma = s.gamma.valid();
+  // Placeholders (never read) keep every binding a real buffer: x for a missing gamma, dy for the sums in Eval.
+  std::vector<Binding> b = {in(dy),
+                            in(s.x),
+                            in(has_gamma ? s.gamma : s.x),
+                            in(s.mean),
+                            in(s.stat),
+                            in(s.batch_stats ? sum_dy_xhat : dy),
+                            in(s.batch_stats ? sum_dy : dy),
+                            out(dx)};
+  Node n = make_node("batch_norm2d_backward", "batch_norm/backward_input", std::move(b), grid_1d(s.x.numel(), 256),
+                     {uint32_t(has_gamma), uint32_t(s.batch_stats)});
+  n.set_push(ElementPush{uint32_t(s.x.numel()), uint32_t(s.c), uint32_t(s.hw), s.eps});
+  g.dispatch(std::move(n));
+  return dx;
+}
+
+}  // namespace
+
+const char* batch_norm_mode_name(BatchNormMode mode) {
+  switch (mode) {
+    case BatchNormMode::Train: return "train";
+    case BatchNormMode::Eval: return "eval";
+    case BatchNormMode::Frozen: return "frozen";
+  }
+  return "?";
+}
+
+Tensor batch_norm2d(Tensor x, Tensor gamma, Tensor beta, Tensor running_mean, Tensor running_var, BatchNormMode mode,
+                    float momentum, float eps) {
+  Graph& g = graph_of(kOp, {x, gamma, beta, running_mean, running_var});
+  if (!x.valid()) fail("{}: the input is not a valid tensor", kOp);
+  require_f32(kOp, x);
+  if (x.rank() != 4) fail("{}: input '{}' must be [N, C, H, W], has shape {}", kOp, x.name(), shape_str(x.shape()));
+  if (!running_mean.valid() || !running_var.valid())
+    fail("{}: running_mean and running_var are required (input '{}' of shape {})", kOp, x.name(), shape_str(x.shape()));
+  check_per_channel("gamma", gamma, x);
+  check_per_channel("beta", beta, x);
+  check_per_channel("running_mean", running_mean, x);
+  check_per_channel("running_var", running_var, x);
+  if (running_mean == running_var)
+    fail("{}: running_mean and running_var are the same tensor '{}'", kOp, running_mean.name());
+  if (!(eps >= 0.0f) || !std::isfinite(eps)) fail("{}: eps must be finite and non-negative, is {}", kOp, eps);
+  if (!(momentum >= 0.0f && momentum <= 1.0f)) fail("{}: momentum must be in [0, 1], is {}", kOp, momentum);
+  if (uint64_t(x.numel()) > std::numeric_limits<uint32_t>::max())
+    fail("{}: input '{}' of shape {} has more elements than 32-bit indexing allows", kOp, x.name(),
+         shape_str(x.shape()));
+
+  const Shape s = x.shape();
+  const int64_t n = s[0], c = s[1], hw = s[2] * s[3];
+  const bool train = mode == BatchNormMode::Train;
+  if (train && n * hw < 2)
+    fail("{}: training needs more than one value per channel; input '{}' has shape {}", kOp, x.name(), shape_str(s));
+
+  Saved saved{x, gamma, running_mean, running_var, train, n, c, hw, eps};
+  if (train) {
+    saved.mean = g.temporary("batch_norm2d.mean", {c});
+    saved.stat = g.temporary("batch_norm2d.rstd", {c});
+    std::vector<Binding> b = {in(x), inout(running_mean), inout(running_var), out(saved.mean), out(saved.stat)};
+    Node stats = gpu_profile(g) ? make_node("batch_norm2d", "batch_norm/stats_subgroup", std::move(b), grid_1d(c, 1),
+                                            {row_workgroup_size(n * hw)})
+                                : make_node("batch_norm2d", "batch_norm/stats", std::move(b), grid_1d(c, 8));
+    stats.set_push(StatsPush{uint32_t(n), uint32_t(c), uint32_t(hw), eps, momentum});
+    g.dispatch(std::move(stats));
+  }
+
+  Tensor y = g.temporary(kOp, s);
+  bool has_gamma = gamma.valid(), has_beta = beta.valid();
+  // A missing gamma or beta is never read by the kernel; x stands in so every binding is a real buffer.
+  std::vector<Binding> b = {in(x), in(has_gamma ? gamma : x), in(has_beta ? beta : x), in(saved.mean), in(saved.stat),
+                            out(y)};
+  Node norm = make_node(kOp, "batch_norm/normalize", std::move(b), grid_1d(x.numel(), 256),
+                        {uint32_t(has_gamma), uint32_t(has_beta), uint32_t(!train)});
+  norm.set_push(ElementPush{uint32_t(x.numel()), uint32_t(c), uint32_t(hw), eps});
+  g.dispatch(std::move(norm));
+
+  if (mode == BatchNormMode::Frozen) {
+    // Only x is an input of the recorded op: gamma and beta stay constants even when they are parameters.
+    g.record(kOp, {x}, {y},
+             [saved](const GradList& gy) -> GradList { return {input_grad(saved, gy[0], Tensor(), Tensor())}; });
+    return y;
+  }
+  g.record(kOp, {x, gamma, beta}, {y}, [saved, beta](const GradList& gy) -> GradList {
+    GradList grads(3);
+    bool want_x = saved.x.requires_grad();
+    bool want_gamma = saved.gamma.valid() && saved.gamma.requires_grad();
+    bool want_beta = beta.valid() && beta.requires_grad();
+    Tensor sum_dy_xhat, sum_dy;
+    if (want_gamma || want_beta || (want_x && saved.batch_stats))
+      std::tie(sum_dy_xhat, sum_dy) = channel_grad_sums(saved, gy[0]);
+    if (want_x) grads[0] = input_grad(saved, gy[0], sum_dy_xhat, sum_dy);
+    if (want_gamma) grads[1] = sum_dy_xhat;
+    if (want_beta) grads[2] = sum_dy;
+    return grads;
+  });
+  return y;
+}
+
+BatchNorm2d::BatchNorm2d(Graph& g, const std::string& name, int64_t channels, float momentum_, float eps_)
+    : momentum(momentum_), eps(eps_) {
+  weight = g.parameter(name + ".weight", {channels}, Init::constant(1.0));
+  bias = g.parameter(name + ".bias", {channels}, Init::zeros());
+  running_mean = g.parameter(name + ".running_mean", {channels}, Init::zeros());
+  running_var = g.parameter(name + ".running_var", {channels}, Init::constant(1.0));
+  // Buffers, not trained: without requires_grad no gradient reaches them and optimizers skip them.
+  g.info(running_mean).requires_grad = false;
+  g.info(running_var).requires_grad = false;
+}
+
+Tensor BatchNorm2d::operator()(Tensor x) const {
+  BatchNormMode mode =
+      frozen ? BatchNormMode::Frozen : (x.valid() && x.graph().training ? BatchNormMode::Train : BatchNormMode::Eval);
+  return (*this)(x, mode);
+}
+
+Tensor BatchNorm2d::operator()(Tensor x, BatchNormMode mode) const {
+  return batch_norm2d(x, weight, bias, running_mean, running_var, mode, momentum, eps);
+}
+
+FoldedConv fold_conv_bn(const std::vector<float>& conv_weight, const std::vector<float>& conv_bias,
+                        const std::vector<float>& gamma, const std::vector<float>& beta,
+                        const std::vector<float>& running_mean, const std::vector<float>& running_var, float eps) {
+  const size_t c = gamma.size();
+  if (c == 0) fail("fold_conv_bn: gamma is empty");
+  for (auto [what, v] : {std::pair{"beta", &beta}, {"running_mean", &running_mean}, {"running_var", &running_var}})
+    if (v->size() != c)
+      fail("fold_conv_bn: {} has {} values, gamma has {} (one per output channel)", what, v->size(), c);
+  if (!conv_bias.empty() && conv_bias.size() != c)
+    fail("fold_conv_bn: the convolution bias has {} values, gamma has {} (one per output channel)", conv_bias.size(),
+         c);
+  if (conv_weight.empty() || conv_weight.size() % c != 0)
+    fail("fold_conv_bn: the convolution weight has {} values, not a multiple of the {} output channels",
+         conv_weight.size(), c);
+  const size_t per_channel = conv_weight.size() / c;
+  FoldedConv folded{std::vector<float>(conv_weight.size()), std::vector<float>(c)};
+  for (size_t o = 0; o < c; ++o) {
+    if (!(double(running_var[o]) + eps > 0.0))
+      fail("fold_conv_bn: running_var[{}] + eps = {} is not positive", o, double(running_var[o]) + eps);
+    double factor = double(gamma[o]) / std::sqrt(double(running_var[o]) + double(eps));
+    for (size_t k = 0; k < per_channel; ++k)
+      folded.weight[o * per_channel + k] = float(double(conv_weight[o * per_channel + k]) * factor);
+    double b = conv_bias.empty() ? 0.0 : double(conv_bias[o]);
+    folded.bias[o] = float((b - double(running_mean[o])) * factor + double(beta[o]));
+  }
+  return folded;
+}
+
+}  // namespace vkp

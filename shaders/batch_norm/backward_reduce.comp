@@ -1,0 +1,31 @@
+#version 450
+#extension GL_GOOGLE_include_directive : require
+// Per-channel sums of the batch norm backward, one invocation per channel over N, H and W (CPU-profile
+// kernel): dgamma = sum of dy * xhat, dbeta = sum of dy, with xhat = (x - mean) * inv. inv is the batch's rstd,
+// or with RUNNING_STATS 1/sqrt(running_var + eps). Summed per image first so that long channels lose less to
+// rounding.
+#include "index.glsl"
+layout(local_size_x = 8) in;  // channels are few: one SIMD chunk per workgroup spreads them over the cores
+layout(constant_id = 0) const bool RUNNING_STATS = false;
+layout(std430, binding = 0) readonly buffer GradY { float dy[]; };
+layout(std430, binding = 1) readonly buffer X { float x[]; };
+layout(std430, binding = 2) readonly buffer Mean { float mean[]; };
+layout(std430, binding = 3) readonly buffer Stat { float stat[]; };
+layout(std430, binding = 4) writeonly buffer GradGamma { float dgamma[]; };
+layout(std430, binding = 5) writeonly buffer GradBeta { float dbeta[]; };
+layout(push_constant) uniform Push { uint n; uint c; uint hw; float eps; } pc;
+void main() {
+  uint ch = linear_invocation();
+  if (ch >= pc.c) return;
+  float mu = mean[ch];
+  float inv = RUNNING_STATS ? inversesqrt(stat[ch] + pc.eps) : stat[ch];
+  vec2 acc = vec2(0.0);
+  for (uint b = 0; b < pc.n; ++b) {
+    uint base = (b * pc.c + ch) * pc.hw;
+    vec2 image = vec2(0.0);
+    for (uint i = 0; i < pc.hw; ++i) image += vec2(dy[base + i] * (x[base + i] - mu), dy[base + i]);
+    acc += image;
+  }
+  dgamma[ch] = acc.x * inv;
+  dbeta[ch] = acc.y;
+}

@@ -1,0 +1,15 @@
+// Workgroup-wide sum of a vec2 for the GPU-profile per-channel kernels: subgroup sums, then one partial per
+// subgroup in shared memory; every invocation gets the total. Makes no assumption about the subgroup size. Call
+// it at most once per kernel, from uniform control flow (the partials are not guarded for reuse).
+#ifndef VKPOSE_BATCH_NORM_CHANNEL_SUM_GLSL
+#define VKPOSE_BATCH_NORM_CHANNEL_SUM_GLSL
+shared vec2 channel_partial[256];
+vec2 workgroup_sum(vec2 v) {
+  v = subgroupAdd(v);
+  if (subgroupElect()) channel_partial[gl_SubgroupID] = v;
+  barrier();
+  vec2 total = vec2(0.0);
+  for (uint k = 0; k < gl_NumSubgroups; ++k) total += channel_partial[k];
+  return total;
+}
+#endif

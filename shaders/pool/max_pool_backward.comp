@@ -1,0 +1,25 @@
+#version 450
+#extension GL_GOOGLE_include_directive : require
+// Gradient of max pooling, one invocation per input element: it gathers, in ascending output order, the
+// gradients of the outputs whose saved argmax is this position. Deterministic, no atomics.
+#include "index.glsl"
+#include "window.glsl"
+layout(local_size_x = 256) in;
+layout(std430, binding = 0) readonly buffer GradY { float gy[]; };
+layout(std430, binding = 1) readonly buffer Argmax { int argmax[]; };
+layout(std430, binding = 2) writeonly buffer GradX { float gx[]; };
+void main() {
+  uint i = linear_invocation();
+  if (i >= pc.planes * pc.in_h * pc.in_w) return;
+  uint iw = i % pc.in_w, ih = (i / pc.in_w) % pc.in_h, plane = i / (pc.in_w * pc.in_h);
+  uvec2 rows = covering_outputs(ih, pc.kernel_h, pc.stride_h, pc.pad_h, pc.dilation_h, pc.out_h);
+  uvec2 cols = covering_outputs(iw, pc.kernel_w, pc.stride_w, pc.pad_w, pc.dilation_w, pc.out_w);
+  int self = int(ih * pc.in_w + iw);
+  float acc = 0.0;
+  for (uint oh = rows.x; oh < rows.y; ++oh) {
+    uint row = (plane * pc.out_h + oh) * pc.out_w;
+    for (uint ow = cols.x; ow < cols.y; ++ow)
+      if (argmax[row + ow] == self) acc += gy[row + ow];
+  }
+  gx[i] = acc;
+}
