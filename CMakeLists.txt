@@ -20,6 +20,7 @@ find_package(Vulkan REQUIRED)
 find_package(fmt REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(CLI11 CONFIG REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
 find_package(GTest REQUIRED)
 find_program(GLSLANG glslangValidator REQUIRED)
 
@@ -39,7 +40,8 @@ list(REMOVE_ITEM VKPOSE_TRAINER_SOURCES ${VKPOSE_CLI_SOURCES})
 add_library(vkpose STATIC ${VKPOSE_RUNTIME_SOURCES} ${VKPOSE_LAYER_SOURCES} ${VKPOSE_MODEL_SOURCES}
                           ${VKPOSE_TRAINER_SOURCES})
 target_include_directories(vkpose PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(vkpose PUBLIC Vulkan::Vulkan fmt::fmt PRIVATE vkpose_shaders Eigen3::Eigen)
+target_link_libraries(vkpose PUBLIC Vulkan::Vulkan fmt::fmt PRIVATE vkpose_shaders Eigen3::Eigen
+                                                     nlohmann_json::nlohmann_json)
 
 # OpenBLAS only serves `vkpose bench gemm` as the CPU yardstick.
 find_library(OPENBLAS_LIB openblas PATHS /usr/lib/x86_64-linux-gnu/openblas-pthread NO_DEFAULT_PATH)

@@ -99,6 +99,30 @@ DeviceBuffer& ParameterStore::state(const std::string& name) {
   return *slot;
 }
 
+std::vector<std::string> ParameterStore::state_names() const {
+  std::vector<std::string> names;
+  for (const auto& [name, buffer] : states_) names.push_back(name);
+  return names;
+}
+
+std::vector<float> ParameterStore::read_state(const std::string& name, int index) const {
+  auto it = states_.find(name);
+  if (it == states_.end()) fail("optimizer state '{}' does not exist in this parameter store", name);
+  const Entry& e = entry(index);
+  std::vector<float> v(size_t(e.numel));
+  it->second->read(e.offset * 4, v.data(), v.size() * 4);
+  return v;
+}
+
+void ParameterStore::write_state(const std::string& name, int index, const std::vector<float>& data) {
+  if (!materialized()) fail("optimizer state '{}': the parameters are not allocated yet", name);
+  const Entry& e = entry(index);
+  if (int64_t(data.size()) != e.numel)
+    fail("optimizer state '{}' of parameter '{}': {} values written for shape {}", name, e.name, data.size(),
+         shape_str(e.shape));
+  state(name).write(e.offset * 4, data.data(), data.size() * 4);
+}
+
 std::vector<float> ParameterStore::read_values(int index) const {
   const Entry& e = entry(index);
   std::vector<float> v(size_t(e.numel));

@@ -57,12 +57,17 @@ class ParameterStore {
   DeviceBuffer& grads() const;
   // A zero-initialized buffer of the parameters' layout, created on first use (optimizer state).
   DeviceBuffer& state(const std::string& name);
+  // The state buffers created so far, by name (sorted).
+  std::vector<std::string> state_names() const;
 
   // The initial values of a parameter, deterministic in (seed, name): independent of declaration order.
   std::vector<float> initial_values(int index) const;
   std::vector<float> read_values(int index) const;
   void write_values(int index, const std::vector<float>& data);
   std::vector<float> read_grads(int index) const;
+  // One parameter's slice of a state buffer: checkpoints store state per parameter, independent of the layout.
+  std::vector<float> read_state(const std::string& name, int index) const;
+  void write_state(const std::string& name, int index, const std::vector<float>& data);
 
  private:
   uint64_t seed_;

@@ -31,6 +31,10 @@ class Rng {
   }
   uint64_t below(uint64_t n) { return next() % n; }
 
+  // The whole generator state, for checkpoints: set_state(state()) continues the same sequence.
+  uint64_t state() const { return state_; }
+  void set_state(uint64_t state) { state_ = state; }
+
  private:
   uint64_t state_;
 };

@@ -43,6 +43,8 @@ class CompiledStep {
 
   const StepStats& stats() const { return stats_; }
   uint64_t runs() const { return runs_; }
+  // Sets the run index the step counter (dropout's random stream) continues from, when resuming.
+  void set_runs(uint64_t runs) { runs_ = runs; }
   // Device time per op over the last run, sorted by total (needs compile(profile = true)).
   std::vector<OpTime> profile() const;
   double device_ms() const;  // last run, from timestamps

@@ -1,7 +1,10 @@
 #include "trainers/mlp_example.h"
 
+#include <charconv>
 #include <chrono>
 #include <cmath>
+#include <map>
+#include <nlohmann/json.hpp>
 #include <numeric>
 
 #include "layers/linear.h"
@@ -12,6 +15,7 @@
 #include "runtime/error.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
+#include "trainers/checkpoint.h"
 
 namespace vkp {
 
@@ -49,11 +53,74 @@ TeacherData make_teacher_data(const MlpConfig& c) {
   return d;
 }
 
+// Sample indices in a freshly shuffled order each epoch. Its whole state is the RNG's state before the current
+// epoch's shuffle, the epoch count and the position in the epoch: three numbers in a checkpoint.
+class EpochOrder {
+ public:
+  EpochOrder(int samples, uint64_t seed) : rng_(seed, "mlp.order"), order_(size_t(samples)), cursor_(order_.size()) {}
+
+  int next() {
+    if (cursor_ == order_.size()) start_epoch();
+    return order_[cursor_++];
+  }
+  uint64_t epochs_started() const { return epochs_; }
+
+  std::map<std::string, std::string> state() const {
+    return {{"mlp.order.rng", std::to_string(epoch_rng_state_)},
+            {"mlp.order.epoch", std::to_string(epochs_)},
+            {"mlp.order.cursor", std::to_string(cursor_)}};
+  }
+  void restore(const std::map<std::string, std::string>& state, const std::string& path) {
+    auto number = [&](const std::string& key) {
+      auto it = state.find(key);
+      if (it == state.end()) fail("mlp: checkpoint '{}' has no '{}' (data order state)", path, key);
+      uint64_t value = 0;
+      const std::string& text = it->second;
+      auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+      if (ec != std::errc() || end != text.data() + text.size())
+        fail("mlp: checkpoint '{}': '{}' is '{}', not a non-negative integer", path, key, text);
+      return value;
+    };
+    const uint64_t rng_state = number("mlp.order.rng"), epochs = number("mlp.order.epoch"),
+                   cursor = number("mlp.order.cursor");
+    if (epochs == 0) return;  // saved before the first sample was drawn
+    if (cursor > order_.size())
+      fail("mlp: checkpoint '{}': data cursor {} beyond the {} samples", path, cursor, order_.size());
+    rng_.set_state(rng_state);
+    start_epoch();  // redraws the saved epoch's order, leaving the RNG where it was
+    epochs_ = epochs;
+    cursor_ = size_t(cursor);
+  }
+
+ private:
+  void start_epoch() {
+    epoch_rng_state_ = rng_.state();
+    std::iota(order_.begin(), order_.end(), 0);
+    for (size_t i = order_.size(); i-- > 1;) std::swap(order_[i], order_[rng_.below(i + 1)]);
+    cursor_ = 0;
+    ++epochs_;
+  }
+
+  Rng rng_;
+  std::vector<int> order_;
+  size_t cursor_;
+  uint64_t epochs_ = 0;
+  uint64_t epoch_rng_state_ = 0;
+};
+
 }  // namespace
+
+std::string mlp_config_json(const MlpConfig& c) {
+  return nlohmann::json{{"inputs", c.inputs},   {"hidden", c.hidden}, {"hidden_layers", c.hidden_layers},
+                        {"outputs", c.outputs}, {"batch", c.batch},   {"samples", c.samples},
+                        {"lr", c.lr},           {"seed", c.seed},     {"optimizer", "adam"}}
+      .dump();
+}
 
 MlpResult train_mlp(std::shared_ptr<Device> device, const MlpConfig& c,
                     const std::function<void(int, float, double)>& progress) {
   if (c.batch <= 0 || c.batch > c.samples) fail("mlp: batch {} must be in [1, samples = {}]", c.batch, c.samples);
+  if (c.checkpoint_every < 0) fail("mlp: checkpoint_every {} is negative", c.checkpoint_every);
   TeacherData data = make_teacher_data(c);
 
   Graph g(device, Graph::Mode::Capture, std::make_shared<ParameterStore>(c.seed));
@@ -78,21 +145,35 @@ MlpResult train_mlp(std::shared_ptr<Device> device, const MlpConfig& c,
   result.unplanned_bytes = step.stats().unplanned_bytes;
 
   // Batches in a shuffled order per epoch, fixed by the seed.
-  Rng order_rng(c.seed, "mlp.order");
-  std::vector<int> order(size_t(c.samples));
-  std::iota(order.begin(), order.end(), 0);
-  size_t cursor = order.size();
+  EpochOrder order(c.samples, c.seed);
+  const std::string config_json = mlp_config_json(c);
+  if (!c.resume.empty()) {
+    CheckpointInfo info = load_checkpoint(c.resume, g.parameters(), &adam, config_json);
+    if (info.step >= uint64_t(c.steps))
+      fail("mlp: checkpoint '{}' is at step {}; --steps {} (the total) leaves nothing to train", c.resume, info.step,
+           c.steps);
+    order.restore(info.extra, c.resume);
+    result.first_step = int(info.step);
+    step.set_runs(info.step);  // random ops (dropout) continue their stream where the checkpoint left it
+  }
+  double checkpoint_ms = 0;  // kept out of the per-step time
+  auto save = [&](int steps_done) {
+    auto begin = std::chrono::steady_clock::now();
+    save_checkpoint(c.checkpoint, g.parameters(), &adam,
+                    {.step = uint64_t(steps_done),
+                     .epoch = order.epochs_started(),
+                     .config_json = config_json,
+                     .extra = order.state()});
+    checkpoint_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - begin).count();
+  };
+
   std::vector<float> bx(size_t(c.batch * c.inputs)), by(size_t(c.batch * c.outputs));
   double device_ms = 0;
   auto start = std::chrono::steady_clock::now();
   auto last_report = start;
-  for (int s = 0; s < c.steps; ++s) {
+  for (int s = result.first_step; s < c.steps; ++s) {
     for (int b = 0; b < c.batch; ++b) {
-      if (cursor == order.size()) {
-        for (size_t i = order.size(); i-- > 1;) std::swap(order[i], order[order_rng.below(i + 1)]);
-        cursor = 0;
-      }
-      int sample = order[cursor++];
+      int sample = order.next();
       std::copy_n(&data.x[size_t(sample * c.inputs)], c.inputs, &bx[size_t(b * c.inputs)]);
       std::copy_n(&data.y[size_t(sample * c.outputs)], c.outputs, &by[size_t(b * c.outputs)]);
     }
@@ -106,14 +187,17 @@ MlpResult train_mlp(std::shared_ptr<Device> device, const MlpConfig& c,
     auto now = std::chrono::steady_clock::now();
     if (progress && (s + 1 == c.steps || std::chrono::duration<double>(now - last_report).count() > 1.0)) {
       double elapsed = std::chrono::duration<double>(now - start).count();
-      progress(s + 1, value, (s + 1) / elapsed);
+      progress(s + 1, value, (s + 1 - result.first_step) / elapsed);
       last_report = now;
     }
+    if (!c.checkpoint.empty() && (s + 1 == c.steps || (c.checkpoint_every > 0 && (s + 1) % c.checkpoint_every == 0)))
+      save(s + 1);
   }
+  const int trained = c.steps - result.first_step;
   double total_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-  result.wall_ms_per_step = total_ms / c.steps;
+  result.wall_ms_per_step = (total_ms - checkpoint_ms) / trained;
   if (c.profile) {
-    result.device_ms_per_step = device_ms / c.steps;
+    result.device_ms_per_step = device_ms / trained;
     result.profile_table = CompiledStep::format_profile(step.profile());
   }
   return result;

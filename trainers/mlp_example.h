@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <string>
 #include <vector>
 
 namespace vkp {
@@ -21,10 +22,19 @@ struct MlpConfig {
   float lr = 3e-3f;
   uint64_t seed = 1;
   bool profile = false;  // timestamp every node of the step
+
+  // Checkpoints. With `steps` and `profile` these are not part of the config a resumed run must match.
+  std::string checkpoint;    // when set: written every `checkpoint_every` steps and after the last one
+  int checkpoint_every = 0;  // 0: only after the last step
+  std::string resume;        // a checkpoint to continue from; `steps` stays the total, counted from step 0
 };
 
+// The fields that define a run (model, data, optimizer) as JSON: the config checkpoints store and compare.
+std::string mlp_config_json(const MlpConfig& config);
+
 struct MlpResult {
-  std::vector<float> losses;  // one per step
+  int first_step = 0;             // the step of losses[0]: the checkpoint's step when resuming, else 0
+  std::vector<float> losses;      // one per step trained
   double wall_ms_per_step = 0;    // host view: upload, submit, wait, read back the loss
   double device_ms_per_step = 0;  // from timestamps, when profiling
   size_t nodes = 0, barriers = 0;

@@ -20,11 +20,16 @@ void register_train_mlp(CLI::App& train) {
   cmd->add_option("--seed", config.seed, "Seed for data, initialization and order")->capture_default_str();
   cmd->add_flag("--profile", config.profile, "Timestamp every node and print a per-op time table");
   cmd->add_option("--device", device_selector, "Device index or name substring");
+  cmd->add_option("--checkpoint", config.checkpoint, "Write a checkpoint (safetensors) here after the last step");
+  cmd->add_option("--checkpoint-every", config.checkpoint_every, "Also write the checkpoint every N steps")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--resume", config.resume, "Continue from this checkpoint up to --steps in total");
   cmd->callback([] {
     auto device = Device::open({.selector = device_selector});
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
     fmt::print("mlp: {} inputs, {} x {} hidden (ReLU), {} outputs, batch {}, {} steps, Adam lr {}\n", config.inputs,
                config.hidden_layers, config.hidden, config.outputs, config.batch, config.steps, config.lr);
+    if (!config.resume.empty()) fmt::print("resuming from {}\n", config.resume);
     MlpResult r = train_mlp(device, config, [](int step, float loss, double rate) {
       fmt::print("step {:>6}  loss {:.6f}  {:.1f} steps/s\n", step, loss, rate);
       std::fflush(stdout);
@@ -32,7 +37,11 @@ void register_train_mlp(CLI::App& train) {
     double first = r.losses.front(), last = r.losses.back();
     fmt::print("recorded step: {} dispatches, {} barriers, temporaries {:.1f} KiB planned ({:.1f} KiB without reuse)\n",
                r.nodes, r.barriers, r.arena_bytes / 1024.0, r.unplanned_bytes / 1024.0);
-    fmt::print("loss: initial {:.6f}, final {:.6f} ({:.2f}% of initial)\n", first, last, 100.0 * last / first);
+    // A resumed run's first loss is that of the step after the checkpoint.
+    std::string first_name = r.first_step ? fmt::format("step {}", r.first_step + 1) : "initial";
+    fmt::print("loss: {} {:.6f}, final {:.6f} ({:.2f}% of {})\n", first_name, first, last, 100.0 * last / first,
+               first_name);
+    if (!config.checkpoint.empty()) fmt::print("checkpoint: {} (step {})\n", config.checkpoint, config.steps);
     fmt::print("time per step: {:.3f} ms wall (upload, submit, wait, read loss)", r.wall_ms_per_step);
     if (config.profile)
       fmt::print(", {:.3f} ms on the device (timestamps), {:.3f} ms host overhead\n\n{}", r.device_ms_per_step,
