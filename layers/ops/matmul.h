@@ -1,0 +1,16 @@
+#pragma once
+// Matrix products (GEMM) and the fully connected layer with its bias and activation fused into the GEMM.
+#include "layers/ops/eltwise.h"
+#include "runtime/tensor.h"
+
+namespace vkp {
+
+// a [..., M, K] (or [..., K, M] when transpose_a) times b [..., K, N] (or [..., N, K] when transpose_b): the
+// leading (batch) dimensions must be equal, or one operand is rank 2 and shared by every batch entry (weights).
+Tensor matmul(Tensor a, Tensor b, bool transpose_a = false, bool transpose_b = false);
+
+// y = act(x weight^T + bias), PyTorch layout: x [..., in], weight [out, in], bias [out] or an invalid Tensor().
+// GELU runs as a separate elementwise op; the other activations are fused into the GEMM epilogue.
+Tensor linear(Tensor x, Tensor weight, Tensor bias, Activation act = Activation::None);
+
+}  // namespace vkp

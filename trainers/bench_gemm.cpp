@@ -1,0 +1,188 @@
+// `vkpose bench gemm`: GEMM throughput per shape through compiled graphs, the per-dispatch overhead, and
+// OpenBLAS on the same cores as the yardstick when the build found it.
+#include <CLI/CLI.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <string>
+#include <vector>
+#include <sys/resource.h>
+
+#include "layers/ops/matmul.h"
+#include "runtime/device.h"
+#include "runtime/error.h"
+#include "runtime/graph.h"
+#include "runtime/random.h"
+#include "runtime/step.h"
+
+#ifdef VKPOSE_HAVE_OPENBLAS
+#include <cblas.h>
+#endif
+
+namespace vkp::cli {
+
+namespace {
+
+struct GemmShape {
+  std::string label;
+  int64_t batch, m, n, k;
+  double flops() const { return 2.0 * double(batch) * double(m) * double(n) * double(k); }
+};
+
+std::vector<float> random_data(int64_t count, uint64_t seed) {
+  Rng rng(seed, "bench");
+  std::vector<float> v(static_cast<size_t>(count));
+  for (float& x : v) x = float(rng.uniform(-1.0, 1.0));
+  return v;
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  size_t h = v.size() / 2;
+  return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
+}
+
+double cpu_now_ms() {  // EXPERIMENT
+  rusage u;
+  getrusage(RUSAGE_SELF, &u);
+  return (u.ru_utime.tv_sec + u.ru_stime.tv_sec) * 1e3 + (u.ru_utime.tv_usec + u.ru_stime.tv_usec) * 1e-3;
+}
+double g_cpu_ms = 0;
+
+template <typename Fn>
+double median_ms(int repeats, Fn&& fn) {
+  fn();  // warm-up: pipeline creation, first-touch of memory
+  std::vector<double> ms;
+  g_cpu_ms = 1e30;
+  for (int i = 0; i < repeats; ++i) {
+    double c0 = cpu_now_ms();
+    auto t0 = std::chrono::steady_clock::now();
+    fn();
+    g_cpu_ms = std::min(g_cpu_ms, cpu_now_ms() - c0);
+    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+  }
+  return median(ms);
+}
+
+struct GemmResult {
+  double ms = 0;
+  double max_error = 0;  // sampled outputs against a float64 dot product, relative to 1 + |reference|
+};
+
+GemmResult time_gemm(const std::shared_ptr<Device>& dev, const GemmShape& s, int repeats) {
+  Graph g(dev, Graph::Mode::Capture);
+  Shape sa = s.batch > 1 ? Shape{s.batch, s.m, s.k} : Shape{s.m, s.k};
+  Shape sb = s.batch > 1 ? Shape{s.batch, s.k, s.n} : Shape{s.k, s.n};
+  Tensor a = g.input("a", sa), b = g.input("b", sb);
+  bool xta = std::getenv("XTA") != nullptr, xtb = std::getenv("XTB") != nullptr;  // EXPERIMENT
+  if (xta) a = g.input("at", sa.size() == 3 ? Shape{s.batch, s.k, s.m} : Shape{s.k, s.m});
+  if (xtb) b = g.input("bt", sb.size() == 3 ? Shape{s.batch, s.n, s.k} : Shape{s.n, s.k});
+  Tensor c = matmul(a, b, xta, xtb);
+  g.retain(c);
+  CompiledStep step = g.compile();
+  std::vector<float> ha = random_data(numel(sa), 1), hb = random_data(numel(sb), 2);
+  step.upload(a, ha);
+  step.upload(b, hb);
+  GemmResult r;
+  r.ms = median_ms(repeats, [&] { step.run(); });
+  std::vector<float> hc = step.read(c);
+  Rng pick(3, "sample");
+  for (int i = 0; i < 64; ++i) {
+    int64_t bi = int64_t(pick.below(uint64_t(s.batch))), m = int64_t(pick.below(uint64_t(s.m)));
+    int64_t n = int64_t(pick.below(uint64_t(s.n)));
+    double want = 0;
+    for (int64_t k = 0; k < s.k; ++k)
+      want += double(ha[size_t((bi * s.m + m) * s.k + k)]) * double(hb[size_t((bi * s.k + k) * s.n + n)]);
+    double got = hc[size_t((bi * s.m + m) * s.n + n)];
+    r.max_error = std::max(r.max_error, std::abs(got - want) / (1.0 + std::abs(want)));
+  }
+  return r;
+}
+
+// A step of `count` independent 8x8x8 GEMMs: its time over `count` is what one small dispatch costs.
+double dispatch_overhead_us(const std::shared_ptr<Device>& dev, int repeats, int count = 100) {
+  Graph g(dev, Graph::Mode::Capture);
+  Tensor a = g.input("a", {8, 8}), b = g.input("b", {8, 8});
+  for (int i = 0; i < count; ++i) g.retain(matmul(a, b));
+  CompiledStep step = g.compile();
+  step.upload(a, random_data(64, 1));
+  step.upload(b, random_data(64, 2));
+  return median_ms(repeats, [&] { step.run(); }) * 1e3 / count;
+}
+
+#ifdef VKPOSE_HAVE_OPENBLAS
+double openblas_ms(int64_t size, int repeats) {
+  openblas_set_num_threads(2);
+  std::vector<float> a = random_data(size * size, 1), b = random_data(size * size, 2), c(size_t(size * size));
+  int n = int(size);
+  return median_ms(repeats, [&] {
+    cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, n, n, n, 1.0f, a.data(), n, b.data(), n, 0.0f, c.data(), n);
+  });
+}
+#endif
+
+struct Options {
+  std::vector<int64_t> sizes = {256, 512, 1024, 2048};
+  int repeats = 5;
+  std::string kernel = "auto";
+  bool vit = true;
+};
+
+void run_bench_gemm(const Options& o) {
+  if (o.repeats < 1) fail("bench gemm: --repeats must be at least 1");
+  // The variant follows the device's kernel profile, read when the device opens.
+  if (o.kernel != "auto") setenv("VKPOSE_KERNEL_PROFILE", o.kernel.c_str(), 1);
+  std::shared_ptr<Device> dev = Device::open();
+  fmt::print("device: {} (kernel profile {})\n", dev->profile().name, to_string(dev->profile().kernel_profile));
+
+  std::vector<GemmShape> shapes;
+  for (int64_t s : o.sizes) shapes.push_back({fmt::format("{0}x{0}x{0}", s), 1, s, s, s});
+  if (const char* x = std::getenv("XSHAPE")) {  // EXPERIMENT
+    long m, n, k;
+    sscanf(x, "%ld,%ld,%ld", &m, &n, &k);
+    shapes.push_back({x, 1, m, n, k});
+  }
+  if (o.vit) {
+    shapes.push_back({"vit qkv 197x384 * 384x1152", 1, 197, 1152, 384});
+    shapes.push_back({"vit mlp2 197x1152 * 1152x384", 1, 197, 384, 1152});
+    shapes.push_back({"vit proj 197x384 * 384x384", 1, 197, 384, 384});
+    shapes.push_back({"vit attn 6x[197x64 * 64x197]", 6, 197, 197, 64});
+    shapes.push_back({"vit attn 6x[197x197 * 197x64]", 6, 197, 64, 197});
+  }
+  fmt::print("{:<32} {:>10} {:>10} {:>10}\n", "shape (M x K * K x N)", "median ms", "GFLOP/s", "max err");
+  double gemm_1024_ms = 0;
+  for (const GemmShape& s : shapes) {
+    GemmResult r = time_gemm(dev, s, o.repeats);
+    double cpu = g_cpu_ms;
+    fmt::print("{:<32} {:>10.3f} {:>10.2f} {:>10.1e}  cpu {:.2f} ms -> {:.1f} GFLOP/s at 2 cores\n", s.label, r.ms, s.flops() / (r.ms * 1e6), r.max_error, cpu, 2 * s.flops() / (cpu * 1e6));
+    if (s.batch == 1 && s.m == 1024 && s.n == 1024 && s.k == 1024) gemm_1024_ms = r.ms;
+  }
+  fmt::print("dispatch overhead: {:.1f} us per dispatch (median step of 100 tiny GEMMs / 100)\n",
+             dispatch_overhead_us(dev, o.repeats));
+#ifdef VKPOSE_HAVE_OPENBLAS
+  double blas = openblas_ms(1024, o.repeats);
+  double blas_gflops = 2.0 * 1024.0 * 1024.0 * 1024.0 / (blas * 1e6);
+  fmt::print("openblas sgemm 1024^3, 2 threads: {:.3f} ms, {:.2f} GFLOP/s", blas, blas_gflops);
+  if (gemm_1024_ms > 0) fmt::print("; vkpose reaches {:.1f}% of it", 100.0 * blas / gemm_1024_ms);
+  fmt::print("\n");
+#endif
+}
+
+}  // namespace
+
+void register_bench(CLI::App& app) {
+  auto* bench = app.add_subcommand("bench", "Micro-benchmarks of the kernels");
+  bench->require_subcommand(1);
+  auto* gemm = bench->add_subcommand("gemm", "GEMM GFLOP/s for square sizes and ViT-384 block shapes");
+  static Options options;
+  gemm->add_option("--sizes", options.sizes, "Square sizes (M = N = K)")->delimiter(',');
+  gemm->add_option("--repeats", options.repeats, "Timed runs per shape (after one warm-up); the median is shown");
+  gemm->add_option("--kernel", options.kernel, "Kernel variant: auto (from the device), cpu or gpu")
+      ->check(CLI::IsMember({"auto", "cpu", "gpu"}));
+  gemm->add_flag("!--no-vit", options.vit, "Skip the ViT-384 block shapes");
+  gemm->callback([] { run_bench_gemm(options); });
+}
+
+}  // namespace vkp::cli
