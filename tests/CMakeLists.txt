@@ -6,18 +6,18 @@ target_link_libraries(vkpose_tests PRIVATE vkpose GTest::gtest Eigen3::Eigen)
 
 # Every test runs with the Khronos validation layer; a validation error fails the test (see test_main.cpp).
 gtest_discover_tests(vkpose_tests PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1" DISCOVERY_TIMEOUT 60)
-# The op harness again with the GPU kernel variants (shared-memory tiles, subgroup reductions) forced,
-# so they are checked on lavapipe too ...
-gtest_discover_tests(vkpose_tests TEST_PREFIX "gpu_kernels:" TEST_FILTER "Ops/*"
-                     PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;VKPOSE_KERNEL_PROFILE=gpu" DISCOVERY_TIMEOUT 60)
-# ... and both variants with 128-bit vectors, where lavapipe reports subgroup size 4 instead of 8.
-gtest_discover_tests(vkpose_tests TEST_PREFIX "subgroup4:" TEST_FILTER "Ops/*"
-                     PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;LP_NATIVE_VECTOR_WIDTH=128" DISCOVERY_TIMEOUT 60)
-gtest_discover_tests(vkpose_tests TEST_PREFIX "gpu_kernels_subgroup4:" TEST_FILTER "Ops/*"
-                     PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;LP_NATIVE_VECTOR_WIDTH=128;VKPOSE_KERNEL_PROFILE=gpu"
-                     DISCOVERY_TIMEOUT 60)
-# The paths lavapipe would not take by itself: staging copies instead of mapped memory, and pre-allocated
-# descriptor sets instead of push descriptors.
-gtest_discover_tests(vkpose_tests TEST_PREFIX "staging_and_sets:" TEST_FILTER "CompiledStep*:Graph*:Mlp*"
-                     PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;VKPOSE_FORCE_STAGING=1;VKPOSE_NO_PUSH_DESCRIPTORS=1"
-                     DISCOVERY_TIMEOUT 60)
+# The op harness again, each variant as one process (one device, pipelines reused across cases):
+# - with the GPU kernel variants (shared-memory tiles, subgroup reductions) forced, so they are checked on
+#   lavapipe too;
+# - with 128-bit vectors, where lavapipe reports subgroup size 4 instead of 8, for both variants;
+# - the paths lavapipe would not take by itself: staging copies instead of mapped memory, and pre-allocated
+#   descriptor sets instead of push descriptors.
+function(vkpose_variant_test name filter environment)
+  add_test(NAME ${name} COMMAND vkpose_tests --gtest_filter=${filter} --gtest_brief=1)
+  set_tests_properties(${name} PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;${environment}")
+endfunction()
+vkpose_variant_test(variant.gpu_kernels "Ops/*" "VKPOSE_KERNEL_PROFILE=gpu")
+vkpose_variant_test(variant.subgroup4 "Ops/*" "LP_NATIVE_VECTOR_WIDTH=128")
+vkpose_variant_test(variant.gpu_kernels_subgroup4 "Ops/*" "LP_NATIVE_VECTOR_WIDTH=128;VKPOSE_KERNEL_PROFILE=gpu")
+vkpose_variant_test(variant.staging_and_descriptor_sets "CompiledStep*:Graph*:Mlp*:Optim*:Checkpoint*"
+                    "VKPOSE_FORCE_STAGING=1;VKPOSE_NO_PUSH_DESCRIPTORS=1")

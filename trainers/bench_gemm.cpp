@@ -8,7 +8,6 @@
 #include <cstdlib>
 #include <string>
 #include <vector>
-#include <sys/resource.h>
 
 #include "layers/ops/matmul.h"
 #include "runtime/device.h"
@@ -44,23 +43,13 @@ double median(std::vector<double> v) {
   return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
 }
 
-double cpu_now_ms() {  // EXPERIMENT
-  rusage u;
-  getrusage(RUSAGE_SELF, &u);
-  return (u.ru_utime.tv_sec + u.ru_stime.tv_sec) * 1e3 + (u.ru_utime.tv_usec + u.ru_stime.tv_usec) * 1e-3;
-}
-double g_cpu_ms = 0;
-
 template <typename Fn>
 double median_ms(int repeats, Fn&& fn) {
   fn();  // warm-up: pipeline creation, first-touch of memory
   std::vector<double> ms;
-  g_cpu_ms = 1e30;
   for (int i = 0; i < repeats; ++i) {
-    double c0 = cpu_now_ms();
     auto t0 = std::chrono::steady_clock::now();
     fn();
-    g_cpu_ms = std::min(g_cpu_ms, cpu_now_ms() - c0);
     ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   }
   return median(ms);
@@ -76,10 +65,7 @@ GemmResult time_gemm(const std::shared_ptr<Device>& dev, const GemmShape& s, int
   Shape sa = s.batch > 1 ? Shape{s.batch, s.m, s.k} : Shape{s.m, s.k};
   Shape sb = s.batch > 1 ? Shape{s.batch, s.k, s.n} : Shape{s.k, s.n};
   Tensor a = g.input("a", sa), b = g.input("b", sb);
-  bool xta = std::getenv("XTA") != nullptr, xtb = std::getenv("XTB") != nullptr;  // EXPERIMENT
-  if (xta) a = g.input("at", sa.size() == 3 ? Shape{s.batch, s.k, s.m} : Shape{s.k, s.m});
-  if (xtb) b = g.input("bt", sb.size() == 3 ? Shape{s.batch, s.n, s.k} : Shape{s.n, s.k});
-  Tensor c = matmul(a, b, xta, xtb);
+  Tensor c = matmul(a, b);
   g.retain(c);
   CompiledStep step = g.compile();
   std::vector<float> ha = random_data(numel(sa), 1), hb = random_data(numel(sb), 2);
@@ -139,11 +125,6 @@ void run_bench_gemm(const Options& o) {
 
   std::vector<GemmShape> shapes;
   for (int64_t s : o.sizes) shapes.push_back({fmt::format("{0}x{0}x{0}", s), 1, s, s, s});
-  if (const char* x = std::getenv("XSHAPE")) {  // EXPERIMENT
-    long m, n, k;
-    sscanf(x, "%ld,%ld,%ld", &m, &n, &k);
-    shapes.push_back({x, 1, m, n, k});
-  }
   if (o.vit) {
     shapes.push_back({"vit qkv 197x384 * 384x1152", 1, 197, 1152, 384});
     shapes.push_back({"vit mlp2 197x1152 * 1152x384", 1, 197, 384, 1152});
@@ -155,8 +136,7 @@ void run_bench_gemm(const Options& o) {
   double gemm_1024_ms = 0;
   for (const GemmShape& s : shapes) {
     GemmResult r = time_gemm(dev, s, o.repeats);
-    double cpu = g_cpu_ms;
-    fmt::print("{:<32} {:>10.3f} {:>10.2f} {:>10.1e}  cpu {:.2f} ms -> {:.1f} GFLOP/s at 2 cores\n", s.label, r.ms, s.flops() / (r.ms * 1e6), r.max_error, cpu, 2 * s.flops() / (cpu * 1e6));
+    fmt::print("{:<32} {:>10.3f} {:>10.2f} {:>10.1e}\n", s.label, r.ms, s.flops() / (r.ms * 1e6), r.max_error);
     if (s.batch == 1 && s.m == 1024 && s.n == 1024 && s.k == 1024) gemm_1024_ms = r.ms;
   }
   fmt::print("dispatch overhead: {:.1f} us per dispatch (median step of 100 tiny GEMMs / 100)\n",

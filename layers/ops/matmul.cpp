@@ -1,7 +1,8 @@
 #include "layers/ops/matmul.h"
 
-#include <algorithm>
-#include <cstdlib>
+#include <cstdint>
+#include <string>
+#include <vector>
 
 #include "layers/ops/op_support.h"
 #include "layers/ops/reduce.h"
@@ -66,11 +67,12 @@ PaddedOperand pad_rows(const char* op, Tensor x) {
     Shape s = x.shape();
     s.back() = ld;
     Tensor y = g.temporary(std::string(op) + ".pad", s);
-    Node n = make_node(op, "gemm/pad", {in(x), out(y)}, grid_1d(y.numel(), 256));
+    int64_t blocks = y.numel() / 8;
+    Node n = make_node(op, "gemm/pad", {in(x), out(y)}, grid_1d(blocks, 64));
     struct PadPush {
-      uint32_t count, cols, ld;
+      uint32_t blocks, cols, ld;
     };
-    n.set_push(PadPush{uint32_t(y.numel()), uint32_t(cols), uint32_t(ld)});
+    n.set_push(PadPush{uint32_t(blocks), uint32_t(cols), uint32_t(ld)});
     g.dispatch(std::move(n));
     x = y;
   }
@@ -93,20 +95,20 @@ Tensor gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool tb, A
   PaddedOperand pa{a, uint32_t(a.dim(-1)), a.rank() > 2 ? uint32_t(d.m * d.k) : 0u};
   PaddedOperand pb{b, uint32_t(b.dim(-1)), b.rank() > 2 ? uint32_t(d.k * d.n) : 0u};
   std::string kernel;
-  int64_t rows_per_group, cols_per_group = 64;
-  if (gpu_profile(g)) {
+  int64_t rows_per_group, cols_per_group;
+  // The CPU kernel moves data as 64-bit words, so a device without shaderInt64 gets the GPU kernel too.
+  if (gpu_profile(g) || !g.device().profile().int64) {
     // 16 x 16 invocations, 4 x 4 outputs each, K staged 16 deep: a 64 x 64 tile per workgroup.
     kernel = "gemm/tiled";
     spec.insert(spec.end(), {16, 16, 4, 4, 16});
-    rows_per_group = 64;
+    rows_per_group = cols_per_group = 64;
   } else {
+    // 24 rows x 128 columns (64 when N is narrow): larger tiles run faster still (32 x 256 by about 20%) but
+    // LLVM's compile time grows with the square of the unrolled body (3 s here, 17 s for 32 x 256).
     kernel = "gemm/regtile";
-    rows_per_group = 16;
-    if (const char* r = std::getenv("VKPOSE_GEMM_ROWS")) rows_per_group = std::atoi(r);  // EXPERIMENT
-    cols_per_group = 128;
-    if (const char* r = std::getenv("VKPOSE_GEMM_G")) cols_per_group = 64 * std::atoi(r);  // EXPERIMENT
-    spec.push_back(uint32_t(rows_per_group));
-    spec.push_back(uint32_t(cols_per_group / 64));
+    rows_per_group = 24;
+    cols_per_group = d.n > 64 ? 128 : 64;
+    spec.insert(spec.end(), {uint32_t(rows_per_group), uint32_t(cols_per_group / 64)});
     pa = pad_rows(op, a);
     pb = pad_rows(op, b);
   }

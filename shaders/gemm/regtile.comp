@@ -5,21 +5,23 @@
 // C = act(op(A) op(B) + bias), the CPU variant (lavapipe). No shared memory, no barrier().
 //
 // On lavapipe (Mesa 22) every buffer load inside a loop becomes a loop over the 8 SIMD lanes with a bounds
-// check per lane and per component, whether or not its address is uniform; a u64vec4 component carries two
-// floats, so one u64vec4 load (8 floats per lane) is the cheapest way in. The kernel therefore keeps loads few
-// and reuses each one as much as the registers allow: a workgroup of 8 invocations owns R rows x 64 columns,
-// invocation j the columns n0 + 8j .. n0 + 8j + 7. Per block of 8 k-steps it loads
+// check per lane and per component, whether or not its address is uniform (the scalar fast path exists only
+// outside control flow); a u64vec4 component carries two floats, so one u64vec4 load (8 floats per lane) is
+// the cheapest way in, and each loaded value must serve as many multiply-adds as possible. A workgroup of 8
+// invocations owns R rows x 64G columns; invocation j owns columns n0 + 8j + c of each 64-column group.
+// Per block of 8 k-steps it loads
 //   A: R u64vec4 at addresses equal across the lanes (8 k-steps of one row, or 8 rows at one k when A is
-//      stored transposed), which serve as broadcasts;
-//   B: 8 u64vec4 per lane (8 columns at one k, or 8 k-steps of one column when B is stored transposed);
-// and does R x 8 x 8 multiply-adds. Every operand's contiguous dimension must be a multiple of 8 (the host pads
+//      stored transposed), which serve as broadcasts, each reused for 8G columns;
+//   B: 8G u64vec4 per lane (8 columns at one k, or 8 k-steps of one column when B is stored transposed),
+//      each reused for R rows;
+// and does R x 8 x 8G multiply-adds. Every operand's contiguous dimension must be a multiple of 8 (the host pads
 // it otherwise), with zeros past K wherever a load runs along K.
 #include "activation.glsl"
 layout(constant_id = 0) const bool TRANS_A = false;  // A stored [K, M]
 layout(constant_id = 1) const bool TRANS_B = false;  // B stored [N, K]
 layout(constant_id = 2) const bool HAS_BIAS = false;
 layout(constant_id = 3) const int ACT = 0;
-layout(constant_id = 4) const uint R = 16;  // rows per workgroup, a multiple of 8
+layout(constant_id = 4) const uint R = 24;  // rows per workgroup, a multiple of 8
 layout(constant_id = 5) const uint G = 2;   // groups of 64 columns per workgroup
 const uint CN = 8 * G;                      // columns per invocation
 layout(local_size_x = 8) in;
@@ -38,11 +40,12 @@ layout(push_constant) uniform Push {
   float alpha;
 } pc;
 
-// Float i (0..7) of a block of eight.
+// Float i (0..7) of a block of eight, and two floats packed for a block store.
 float part(u64vec4 v, uint i) {
   uvec2 w = unpack32(v[i / 2]);
   return uintBitsToFloat(i % 2 == 0 ? w.x : w.y);
 }
+uint64_t pack2(float lo, float hi) { return packUint2x32(floatBitsToUint(vec2(lo, hi))); }
 
 void main() {
   // Row tiles of all batch entries are folded into x and z, so consecutive workgroups share a panel of B (it
@@ -80,8 +83,8 @@ void main() {
     // TRANS_B: bv[j] holds column j's 8 k-steps; otherwise bv[8 g + kk] holds group g's 8 columns at k0 + kk.
     [[unroll]] for (uint j = 0; j < CN; ++j)
       bv[j] = TRANS_B ? b[bcol[j] + kb] : b[bn[j / 8] + min(k0 + j % 8, pc.K - 1) * ldb8];
-    // B's 64 values of this block are reused by every row; a row's 8 accumulators stay in registers for its
-    // 64 multiply-adds (this order lets LLVM keep them there and read B from the stack).
+    // B's 64G values of this block serve every row; row by row, the row's 8G accumulators stay in registers for
+    // its 64G x 8 multiply-adds (in this order LLVM keeps them there and reads B from the stack).
     float bf[8][CN];
     [[unroll]] for (uint kk = 0; kk < 8; ++kk)
       [[unroll]] for (uint j = 0; j < CN; ++j) bf[kk][j] = TRANS_B ? part(bv[j], kk) : part(bv[j / 8 * 8 + kk], j % 8);
@@ -107,8 +110,7 @@ void main() {
       if (live && m < pc.M) {
         uint o = c0 + m * pc.N + n;
         if (pc.N % 8 == 0 && n < pc.N) {
-          c[o / 8] = u64vec4(packUint2x32(floatBitsToUint(vec2(v[0], v[1]))), packUint2x32(floatBitsToUint(vec2(v[2], v[3]))),
-                             packUint2x32(floatBitsToUint(vec2(v[4], v[5]))), packUint2x32(floatBitsToUint(vec2(v[6], v[7]))));
+          c[o / 8] = u64vec4(pack2(v[0], v[1]), pack2(v[2], v[3]), pack2(v[4], v[5]), pack2(v[6], v[7]));
         } else {
           [[unroll]] for (uint j = 0; j < 8; ++j)
             if (n + j < pc.N) c1[o + j] = v[j];
