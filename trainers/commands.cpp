@@ -10,10 +10,12 @@ namespace vkp::cli {
 void register_devices(CLI::App& app);
 void register_bench(CLI::App& app);
 void register_train_mlp(CLI::App& train);
+void register_run(CLI::App& app);
 
 void register_commands(CLI::App& app) {
   register_devices(app);
   register_bench(app);
+  register_run(app);
   auto* train = app.add_subcommand("train", "Train a model");
   train->require_subcommand(1);
   register_train_mlp(*train);

@@ -1,0 +1,43 @@
+#pragma once
+// torchvision's resnet50 (He et al. 2016, "Deep Residual Learning", Table 1, 50-layer column) with the v1.5
+// Bottleneck (stride on the 3x3 conv2) and torchvision's parameter names, so its state dicts load unchanged:
+// conv1, bn1, layer1..layer4 of [3, 4, 6, 3] Bottlenecks (conv1/bn1/conv2/bn2/conv3/bn3, downsample.0 / .1), fc.
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "runtime/graph.h"
+
+namespace vkp {
+
+// The stages in order; the builder stops after `stop_after`.
+enum class ResNet50Stage { Stem, Layer1, Layer2, Layer3, Layer4, Pooled, Logits };
+const char* resnet50_stage_name(ResNet50Stage stage);
+// "stem", "layer1", ..., "logits"; std::nullopt for any other name.
+std::optional<ResNet50Stage> parse_resnet50_stage(const std::string& name);
+
+struct ResNet50Config {
+  int64_t num_classes = 1000;
+  ResNet50Stage stop_after = ResNet50Stage::Logits;  // Layer3 for PoseLecTr, Pooled for paper 000
+  std::string prefix;  // prepended to every parameter name ("backbone."), empty for torchvision's own names
+};
+
+// Stage outputs; those after stop_after stay invalid (and their parameters are never declared).
+struct ResNet50Outputs {
+  Tensor stem;    // conv1 -> bn1 -> ReLU -> 3x3/2 max-pool: [N, 64, H/4, W/4]
+  Tensor layer1;  // [N, 256, H/4, W/4]
+  Tensor layer2;  // [N, 512, H/8, W/8]
+  Tensor layer3;  // [N, 1024, H/16, W/16]
+  Tensor layer4;  // [N, 2048, H/32, W/32]
+  Tensor pooled;  // global average pool of layer4: [N, 2048]
+  Tensor logits;  // fc: [N, num_classes]
+
+  // The valid outputs with their stage names, in stage order.
+  std::vector<std::pair<std::string, Tensor>> named() const;
+};
+
+// `image` is [N, 3, H, W]. BatchNorm runs in train mode when g.training, in eval mode (running statistics) otherwise.
+ResNet50Outputs build_resnet50(Graph& g, Tensor image, const ResNet50Config& c = {});
+
+}  // namespace vkp

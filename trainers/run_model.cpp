@@ -1,0 +1,114 @@
+#include "trainers/run_model.h"
+
+#include <algorithm>
+
+#include "runtime/error.h"
+#include "runtime/step.h"
+#include "trainers/checkpoint.h"
+#include "trainers/safetensors.h"
+
+namespace vkp {
+namespace {
+
+using NamedTensors = std::vector<std::pair<std::string, Tensor>>;
+
+SafeTensor read_input(const std::string& path) {
+  SafeTensorsFile file = SafeTensorsFile::read(path);
+  auto it = file.tensors.find("input");
+  if (it == file.tensors.end()) {
+    if (file.tensors.size() != 1) fail("run: {} has {} tensors and none named 'input'", path, file.tensors.size());
+    it = file.tensors.begin();
+  }
+  const SafeTensor& t = it->second;
+  if (t.shape.size() != 4 || t.shape[1] != 3)
+    fail("run: tensor '{}' of {} has shape {}, expected [N, 3, H, W]", it->first, path, shape_str(t.shape));
+  return t;
+}
+
+NamedTensors build_model(Graph& g, Tensor image, const RunModelOptions& o) {
+  const bool last = o.stage.empty();
+  if (o.model == "resnet50") {
+    ResNet50Config c = o.resnet50;
+    c.stop_after = ResNet50Stage::Logits;
+    if (!last) {
+      auto stage = parse_resnet50_stage(o.stage);
+      if (!stage) fail("run: resnet50 has no stage '{}' (stem, layer1..layer4, pooled, logits)", o.stage);
+      c.stop_after = *stage;
+    }
+    return build_resnet50(g, image, c).named();
+  }
+  if (o.model == "vgg19") {
+    Vgg19Config c = o.vgg19;
+    c.stop_after = Vgg19Stage::Logits;
+    if (!last) {
+      auto stage = parse_vgg19_stage(o.stage);
+      if (!stage) fail("run: vgg19 has no stage '{}' (features, fc6, fc7, logits)", o.stage);
+      c.stop_after = *stage;
+    }
+    return build_vgg19(g, image, c).named();
+  }
+  fail("run: unknown model '{}' (resnet50, vgg19)", o.model);
+}
+
+// Strict about what was built: every parameter present with its shape. Tensors of stages after --stage are not
+// in the store and are ignored; torchvision's num_batches_tracked is never kept (see BatchNorm2d).
+size_t load_weights(ParameterStore& store, const std::string& path, bool whole_model) {
+  SafeTensorsFile file = SafeTensorsFile::read(path);
+  std::erase_if(file.tensors, [](const auto& kv) { return kv.first.ends_with(".num_batches_tracked"); });
+  LoadReport report = load_parameters(store, file, {.strict = false});
+  if (!report.missing.empty() || !report.mismatched.empty() || (whole_model && !report.unexpected.empty()))
+    fail("run: weights {} do not match the model: {}", path, report.problems());
+  return report.unexpected.size();
+}
+
+}  // namespace
+
+RunModelReport run_model(const std::shared_ptr<Device>& device, const RunModelOptions& o) {
+  SafeTensor input = read_input(o.input_path);
+  auto store = std::make_shared<ParameterStore>(0);
+  Graph g(device, Graph::Mode::Capture, store);
+  g.training = false;
+  const bool want_grads = !o.grad_of.empty();
+  Tensor image = g.constant("input", input.shape, input.to_f32(), want_grads);
+  NamedTensors outputs = build_model(g, image, o);
+  for (const auto& [name, t] : outputs) g.retain(t);
+
+  if (want_grads) {
+    auto it = std::find_if(outputs.begin(), outputs.end(), [&](const auto& kv) { return kv.first == o.grad_of; });
+    if (it == outputs.end())
+      fail("run: --grad-of '{}' is not an output of {} up to stage '{}'", o.grad_of, o.model, outputs.back().first);
+    Tensor out = it->second;
+    // d sum(out) / d x: the seed gradient is all ones.
+    g.backward_from(out,
+                    g.constant("grad_seed." + o.grad_of, out.shape(), std::vector<float>(size_t(out.numel()), 1.0f)));
+    g.retain(g.grad(image));
+  }
+  CompiledStep step = g.compile();
+
+  RunModelReport report;
+  report.random_init = o.weights_path.empty();
+  if (!report.random_init) report.weights_ignored = load_weights(*store, o.weights_path, o.stage.empty());
+  step.run();
+
+  SafeTensorsFile result;
+  result.metadata = {{"model", o.model},
+                     {"stage", outputs.back().first},
+                     {"weights", report.random_init ? "random init (seed 0)" : o.weights_path}};
+  auto put = [&](const std::string& name, const Shape& shape, const std::vector<float>& values) {
+    result.tensors[name] = SafeTensor::from_f32(shape, values);
+    report.written.push_back(name);
+  };
+  for (const auto& [name, t] : outputs) put(name, t.shape(), step.read(t));
+  if (want_grads) {
+    put("grad/input", input.shape, step.read(g.grad(image)));
+    for (Tensor p : g.parameter_tensors()) {
+      if (!g.grad(p).valid()) continue;  // running statistics, and parameters after the --grad-of stage
+      int index = g.info(p).parameter;
+      put("grad/" + p.name(), p.shape(), store->read_grads(index));
+    }
+  }
+  result.write(o.output_path);
+  return report;
+}
+
+}  // namespace vkp
