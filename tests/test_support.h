@@ -1,6 +1,12 @@
 #pragma once
 // Shared by the tests: one validated device per process, and float64 helpers.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "runtime/device.h"
@@ -22,5 +28,19 @@ inline std::vector<float> random_floats(size_t n, uint64_t seed, double lo = -1.
 }
 
 inline std::vector<double> to_double(const std::vector<float>& v) { return {v.begin(), v.end()}; }
+
+// A fresh directory per test (named after the test and the process), removed afterwards.
+class TempDirTest : public testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::temp_directory_path() /
+           fmt::format("vkpose_{}_{}", testing::UnitTest::GetInstance()->current_test_info()->name(), ::getpid());
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  std::string path(const std::string& name) const { return (dir_ / name).string(); }
+  std::filesystem::path dir_;
+};
 
 }  // namespace vkp::test

@@ -5,7 +5,7 @@
 // dgamma = sum of dy * xhat, dbeta = sum of dy, with xhat = (x - mean) * inv. inv is the batch's rstd, or with
 // RUNNING_STATS 1/sqrt(running_var + eps).
 #include "index.glsl"
-#include "channel_sum.glsl"
+#include "workgroup_sum.glsl"
 layout(local_size_x_id = 1) in;  // at most 256 (see row_workgroup_size in op_support.h)
 layout(constant_id = 0) const bool RUNNING_STATS = false;
 layout(std430, binding = 0) readonly buffer GradY { float dy[]; };

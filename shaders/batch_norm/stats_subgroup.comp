@@ -7,7 +7,7 @@
 // variance. Sums are taken relative to the channel's first element (shifted data) against the cancellation of
 // sum(x^2) - n mean^2 in a single pass.
 #include "index.glsl"
-#include "channel_sum.glsl"
+#include "workgroup_sum.glsl"
 layout(local_size_x_id = 0) in;  // at most 256 (see row_workgroup_size in op_support.h)
 layout(std430, binding = 0) readonly buffer X { float x[]; };
 layout(std430, binding = 1) buffer RunningMean { float running_mean[]; };

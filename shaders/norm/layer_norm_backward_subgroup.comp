@@ -5,7 +5,7 @@
 // and xhat = (x - mean) * rstd:  dx = rstd * (g - mean(g) - xhat * mean(g * xhat)).
 // Without HAS_GAMMA the gamma binding holds a placeholder that is never read.
 #include "index.glsl"
-#include "row_sum.glsl"
+#include "workgroup_sum.glsl"
 layout(local_size_x_id = 1) in;  // at most 256 (see row_workgroup_size in norm.cpp)
 layout(constant_id = 0) const bool HAS_GAMMA = false;
 layout(std430, binding = 0) readonly buffer GradY { float dy[]; };

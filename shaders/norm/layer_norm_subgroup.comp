@@ -6,7 +6,7 @@
 // data) to avoid the cancellation of sum(x^2) - n mean^2 in a single pass.
 // Without HAS_GAMMA / HAS_BETA the gamma / beta bindings hold a placeholder that is never read.
 #include "index.glsl"
-#include "row_sum.glsl"
+#include "workgroup_sum.glsl"
 layout(local_size_x_id = 2) in;  // at most 256 (see row_workgroup_size in norm.cpp)
 layout(constant_id = 0) const bool HAS_GAMMA = false;
 layout(constant_id = 1) const bool HAS_BETA = false;

@@ -24,20 +24,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-class TempDirTest : public testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           fmt::format("vkpose_{}_{}", testing::UnitTest::GetInstance()->current_test_info()->name(), ::getpid());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string path(const std::string& name) const { return (dir_ / name).string(); }
-  fs::path dir_;
-};
-using CheckpointTest = TempDirTest;
-using MlpCheckpointTest = TempDirTest;
+using CheckpointTest = test::TempDirTest;
+using MlpCheckpointTest = test::TempDirTest;
 
 // The message of the Error `f` throws ("" and a test failure when it throws none).
 template <typename F>
