@@ -38,6 +38,15 @@ std::vector<std::vector<float>> make_inputs(const OpCase& c, uint64_t seed) {
 double relative_error(double got, double want) { return std::abs(got - want) / (1.0 + std::abs(want)); }
 
 class OpHarness : public testing::TestWithParam<size_t> {};
+class OpGradient : public testing::TestWithParam<size_t> {};
+
+// Cases with a gradient rule; forward-only cases (e.g. sparsemax at ties) are not instantiated for it.
+std::vector<size_t> gradient_cases() {
+  std::vector<size_t> out;
+  for (size_t i = 0; i < op_cases().size(); ++i)
+    if (op_cases()[i].check_grad) out.push_back(i);
+  return out;
+}
 
 TEST_P(OpHarness, ForwardMatchesFloat64Reference) {
   const OpCase& c = op_cases()[GetParam()];
@@ -65,9 +74,8 @@ TEST_P(OpHarness, ForwardMatchesFloat64Reference) {
 
 // d/dx of sum(y * w) for a fixed random w: the device's backward against central differences of the
 // float64 reference.
-TEST_P(OpHarness, GradientMatchesFiniteDifferences) {
+TEST_P(OpGradient, GradientMatchesFiniteDifferences) {
   const OpCase& c = op_cases()[GetParam()];
-  if (!c.check_grad) GTEST_SKIP() << "op has no gradient";
   auto inputs = make_inputs(c, 2);
   Graph g(device(), Graph::Mode::Eager);
   std::vector<Tensor> tensors;
@@ -116,6 +124,7 @@ std::string case_name(const testing::TestParamInfo<size_t>& info) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Ops, OpHarness, testing::Range<size_t>(0, op_cases().size()), case_name);
+INSTANTIATE_TEST_SUITE_P(Ops, OpGradient, testing::ValuesIn(gradient_cases()), case_name);
 
 }  // namespace
 }  // namespace vkp::test

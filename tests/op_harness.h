@@ -25,7 +25,7 @@ struct OpCase {
   double forward_tolerance = 1e-4;  // max |device - reference| / (1 + |reference|)
   double grad_tolerance = 2e-3;     // same measure for gradients
   double fd_step = 1e-6;
-  bool check_grad = true;
+  bool check_grad = true;         // false: forward-only (no gradient test is instantiated for the case)
 };
 
 // Called from static initializers of the family test files.
