@@ -172,14 +172,19 @@ Tensor avg_pool2d(Tensor x, Pair2d kernel, Pair2d stride, Pair2d padding, bool c
   return y;
 }
 
-Tensor adaptive_avg_pool2d(Tensor x, int64_t out_h, int64_t out_w) {
-  const char* op = "adaptive_avg_pool2d";
-  Graph& g = graph_of(op, {x});
-  require_nchw(op, x);
+// Output sizes given by the caller (adaptive pooling, resize) must be positive and indexable in 32 bits.
+static void require_output_size(const char* op, const Tensor& x, int64_t out_h, int64_t out_w) {
   if (out_h < 1 || out_w < 1)
     fail("{}: output size {}x{} for input '{}' of shape {} must be positive", op, out_h, out_w, x.name(),
          shape_str(x.shape()));
   require_u32_count(op, x);
+}
+
+Tensor adaptive_avg_pool2d(Tensor x, int64_t out_h, int64_t out_w) {
+  const char* op = "adaptive_avg_pool2d";
+  Graph& g = graph_of(op, {x});
+  require_nchw(op, x);
+  require_output_size(op, x, out_h, out_w);
   const Shape s = x.shape();
   PlanePush p{uint32_t(s[0] * s[1]), uint32_t(s[2]), uint32_t(s[3]), uint32_t(out_h), uint32_t(out_w)};
   Tensor y = g.temporary(op, {s[0], s[1], out_h, out_w});
@@ -210,10 +215,7 @@ Tensor resize_bilinear(Tensor x, int64_t out_h, int64_t out_w, bool align_corner
   const char* op = "resize_bilinear";
   Graph& g = graph_of(op, {x});
   require_nchw(op, x);
-  if (out_h < 1 || out_w < 1)
-    fail("{}: output size {}x{} for input '{}' of shape {} must be positive", op, out_h, out_w, x.name(),
-         shape_str(x.shape()));
-  require_u32_count(op, x);
+  require_output_size(op, x, out_h, out_w);
   const Shape s = x.shape();
   // Taps of both axes in one i32 table and their weights in one f32 table (layouts in resize_bilinear.comp).
   ResizeAxis rows = resize_axis(s[2], out_h, align_corners), cols = resize_axis(s[3], out_w, align_corners);
