@@ -5,11 +5,13 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
 
 #include "runtime/device.h"
+#include "runtime/error.h"
 #include "runtime/random.h"
 
 namespace vkp::test {
@@ -28,6 +30,16 @@ inline std::vector<float> random_floats(size_t n, uint64_t seed, double lo = -1.
 }
 
 inline std::vector<double> to_double(const std::vector<float>& v) { return {v.begin(), v.end()}; }
+
+// Expects `call` to throw a vkp::Error whose message contains every one of `parts`.
+inline void expect_error(const std::function<void()>& call, const std::vector<std::string>& parts) {
+  try {
+    call();
+    ADD_FAILURE() << "no error; expected one mentioning " << (parts.empty() ? std::string() : parts[0]);
+  } catch (const Error& e) {
+    for (const std::string& p : parts) EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
+  }
+}
 
 // A fresh directory per test (named after the test and the process), removed afterwards.
 class TempDirTest : public testing::Test {

@@ -215,15 +215,6 @@ TEST(attention, RowMaskedByAdditiveMaskGivesZeros) {
   }
 }
 
-void expect_error(const std::function<void()>& f, const std::vector<std::string>& parts) {
-  try {
-    f();
-    ADD_FAILURE() << "no error";
-  } catch (const Error& e) {
-    for (const auto& p : parts) EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
-  }
-}
-
 TEST(attention, ShapeMismatchNamesTheOpAndBothShapes) {
   Graph g(device(), Graph::Mode::Eager);
   auto t = [&](const Shape& s) { return g.constant("t", s, std::vector<float>(size_t(numel(s)), 0.0f)); };

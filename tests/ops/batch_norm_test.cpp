@@ -245,15 +245,6 @@ TEST(BatchNorm, FoldIntoConvolutionMatchesConvThenBatchNorm) {
   }
 }
 
-void expect_error(const std::function<void()>& call, const std::vector<std::string>& parts) {
-  try {
-    call();
-    ADD_FAILURE() << "no error; expected one mentioning " << parts[0];
-  } catch (const Error& e) {
-    for (const std::string& p : parts) EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
-  }
-}
-
 TEST(BatchNorm, ErrorsNameTheOpTheTensorsAndTheShapes) {
   Graph g(device(), Graph::Mode::Eager);
   BatchNorm2d bn1(g, "bn1", 32);

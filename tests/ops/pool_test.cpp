@@ -161,15 +161,6 @@ TEST(pool, MaxPoolSharedMaximumGathersEveryWindow) {
   EXPECT_EQ(g.read(g.grad(x)), (std::vector<float>{0, 0, 7, 0, 0}));
 }
 
-void expect_error(const std::function<void()>& call, const std::vector<std::string>& parts) {
-  try {
-    call();
-    ADD_FAILURE() << "no error; expected one mentioning " << parts[0];
-  } catch (const Error& e) {
-    for (const std::string& p : parts) EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
-  }
-}
-
 TEST(pool, ErrorsNameTheOpTheInputAndTheShapes) {
   Graph g(device(), Graph::Mode::Eager);
   Tensor x = g.constant("feature", {1, 2, 4, 4}, std::vector<float>(32, 0.0f));

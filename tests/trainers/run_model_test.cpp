@@ -34,15 +34,6 @@ void write_input(const std::string& path, const std::string& tensor, const Shape
   f.write(path);
 }
 
-void expect_error_mentions(const std::function<void()>& f, const std::vector<std::string>& parts) {
-  try {
-    f();
-    ADD_FAILURE() << "no error";
-  } catch (const Error& e) {
-    for (const auto& p : parts) EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
-  }
-}
-
 TEST(RunCommand, Vgg19WeightsInOutputsAndGradientsOut) {
   TempDir dir;
   const Shape shape = {1, 3, 32, 32};
@@ -112,11 +103,11 @@ TEST(RunCommand, ErrorsNameTheFileAndTensor) {
                     .input_path = dir.file("two.safetensors"),
                     .output_path = dir.file("y.safetensors"),
                     .vgg19 = kNarrowVgg};
-  expect_error_mentions([&] { run_model(test::device(), o); }, {dir.file("two.safetensors"), "'input'"});
+  test::expect_error([&] { run_model(test::device(), o); }, {dir.file("two.safetensors"), "'input'"});
 
   write_input(dir.file("gray.safetensors"), "input", {1, 1, 32, 32}, 1);
   o.input_path = dir.file("gray.safetensors");
-  expect_error_mentions([&] { run_model(test::device(), o); },
+  test::expect_error([&] { run_model(test::device(), o); },
                         {"'input'", dir.file("gray.safetensors"), "[1, 1, 32, 32]"});
 
   // Weights of another width: every mismatch is named, with the file.
@@ -127,11 +118,11 @@ TEST(RunCommand, ErrorsNameTheFileAndTensor) {
   o.input_path = dir.file("x.safetensors");
   o.weights_path = dir.file("w.safetensors");
   o.stage = "features";
-  expect_error_mentions([&] { run_model(test::device(), o); },
+  test::expect_error([&] { run_model(test::device(), o); },
                         {dir.file("w.safetensors"), "features.0.weight", "missing"});
   o.weights_path.clear();
   o.grad_of = "logits";
-  expect_error_mentions([&] { run_model(test::device(), o); }, {"--grad-of 'logits'"});
+  test::expect_error([&] { run_model(test::device(), o); }, {"--grad-of 'logits'"});
 }
 
 }  // namespace
