@@ -152,10 +152,8 @@ void run_bench_gemm(const Options& o) {
 
 }  // namespace
 
-void register_bench(CLI::App& app) {
-  auto* bench = app.add_subcommand("bench", "Micro-benchmarks of the kernels");
-  bench->require_subcommand(1);
-  auto* gemm = bench->add_subcommand("gemm", "GEMM GFLOP/s for square sizes and ViT-384 block shapes");
+void register_bench_gemm(CLI::App& bench) {
+  auto* gemm = bench.add_subcommand("gemm", "GEMM GFLOP/s for square sizes and ViT-384 block shapes");
   static Options options;
   gemm->add_option("--sizes", options.sizes, "Square sizes (M = N = K)")->delimiter(',');
   gemm->add_option("--repeats", options.repeats, "Timed runs per shape (after one warm-up); the median is shown");

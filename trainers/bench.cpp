@@ -1,0 +1,15 @@
+// `vkpose bench ...`: one subcommand per benchmark, each in its own bench_<name>.cpp. Every benchmark warms up,
+// repeats, and prints medians; comparisons with other libraries are measured in the same run.
+#include <CLI/CLI.hpp>
+
+namespace vkp::cli {
+
+void register_bench_gemm(CLI::App& bench);
+
+void register_bench(CLI::App& app) {
+  auto* bench = app.add_subcommand("bench", "Benchmarks (warm-up, repeats, medians)");
+  bench->require_subcommand(1);
+  register_bench_gemm(*bench);
+}
+
+}  // namespace vkp::cli
