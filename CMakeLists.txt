@@ -22,6 +22,8 @@ find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(GTest REQUIRED)
+# Image I/O (OpenCV) for the dataset readers; OpenCV stays inside .cpp files.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_program(GLSLANG glslangValidator REQUIRED)
 
 # Every shaders/<family>/<name>.comp becomes the kernel "<family>/<name>", embedded in the library.
@@ -29,18 +31,18 @@ include(cmake/shaders.cmake)
 vkpose_embed_shaders(vkpose_shaders ${CMAKE_SOURCE_DIR}/shaders)
 
 file(GLOB VKPOSE_RUNTIME_SOURCES CONFIGURE_DEPENDS runtime/*.cpp)
-file(GLOB VKPOSE_LAYER_SOURCES CONFIGURE_DEPENDS layers/*.cpp layers/ops/*.cpp)
+file(GLOB VKPOSE_LAYER_SOURCES CONFIGURE_DEPENDS layers/*.cpp layers/ops/*.cpp data/*.cpp)
 file(GLOB VKPOSE_MODEL_SOURCES CONFIGURE_DEPENDS models/*.cpp)
 file(GLOB VKPOSE_TRAINER_SOURCES CONFIGURE_DEPENDS trainers/*.cpp)
 # The command line (main, commands, *_command.cpp, bench*.cpp) builds into the executable, not the library.
 set(VKPOSE_CLI_SOURCES ${VKPOSE_TRAINER_SOURCES})
-list(FILTER VKPOSE_CLI_SOURCES INCLUDE REGEX ".*/(main|commands|[a-z_]*_command|bench[a-z_]*)\\.cpp$")
+list(FILTER VKPOSE_CLI_SOURCES INCLUDE REGEX ".*/(main|commands|[a-z_]*_command|bench[a-z0-9_]*)\\.cpp$")
 list(REMOVE_ITEM VKPOSE_TRAINER_SOURCES ${VKPOSE_CLI_SOURCES})
 
 add_library(vkpose STATIC ${VKPOSE_RUNTIME_SOURCES} ${VKPOSE_LAYER_SOURCES} ${VKPOSE_MODEL_SOURCES}
                           ${VKPOSE_TRAINER_SOURCES})
 target_include_directories(vkpose PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(vkpose PUBLIC Vulkan::Vulkan fmt::fmt PRIVATE vkpose_shaders Eigen3::Eigen
+target_link_libraries(vkpose PUBLIC Vulkan::Vulkan fmt::fmt PRIVATE vkpose_shaders Eigen3::Eigen ${OpenCV_LIBS}
                                                      nlohmann_json::nlohmann_json)
 
 # OpenBLAS only serves `vkpose bench gemm` as the CPU yardstick.

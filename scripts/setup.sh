@@ -7,7 +7,7 @@ packages=(
   mesa-vulkan-drivers libvulkan-dev vulkan-validationlayers vulkan-tools  # lavapipe, loader, validation layer
   glslang-tools spirv-tools                                              # GLSL -> SPIR-V at build time
   libeigen3-dev libfmt-dev libcli11-dev nlohmann-json3-dev
-  libopencv-dev libassimp-dev
+  libopencv-dev libassimp-dev libnanoflann-dev
   libgtest-dev libgmock-dev
   libopenblas-dev libopenblas0-pthread                                   # the CPU yardstick of bench gemm
 )
