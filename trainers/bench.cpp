@@ -5,11 +5,13 @@
 namespace vkp::cli {
 
 void register_bench_gemm(CLI::App& bench);
+void register_bench_deform(CLI::App& bench);
 
 void register_bench(CLI::App& app) {
   auto* bench = app.add_subcommand("bench", "Benchmarks (warm-up, repeats, medians)");
   bench->require_subcommand(1);
   register_bench_gemm(*bench);
+  register_bench_deform(*bench);
 }
 
 }  // namespace vkp::cli
