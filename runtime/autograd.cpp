@@ -36,9 +36,10 @@ Tensor Graph::grad(Tensor t) const {
 }
 
 void Graph::accumulate_grad(int id, Tensor g) {
-  int& slot = grads_[size_t(id)];
+  // By value: temporary() grows grads_, which would leave a reference into it dangling.
+  int slot = grads_[size_t(id)];
   if (slot < 0) {
-    slot = g.id();
+    grads_[size_t(id)] = g.id();
     return;
   }
   Tensor sum = temporary("grad." + info(id).name, info(id).shape);
@@ -49,7 +50,7 @@ void Graph::accumulate_grad(int id, Tensor g) {
   n.bindings = {{slot, Access::Read}, {g.id(), Access::Read}, {sum.id(), Access::Write}};
   n.groups = grid_1d(sum.numel(), 256);
   dispatch(std::move(n));
-  slot = sum.id();
+  grads_[size_t(id)] = sum.id();
 }
 
 Tensor Graph::materialize_parameter_grad(Tensor param, Tensor g) {

@@ -196,6 +196,29 @@ TEST(Graph, ParametersSharedByNameAcrossGraphs) {
   EXPECT_THROW(eval.parameter("w", {6}, Init::zeros()), Error);
 }
 
+// A tensor used by many ops gets one gradient contribution per use, summed as they arrive; each sum is a new
+// temporary, which grows the graph's tables while the sum is being recorded (this once lost contributions).
+TEST(Graph, GradientOfAWidelyUsedTensorSumsEveryUse) {
+  auto store = std::make_shared<ParameterStore>(3);
+  Graph g(test::device(), Graph::Mode::Capture, store);
+  const int64_t n = 7;
+  Tensor w = g.parameter("w", {n}, Init::uniform(-1, 1));
+  Tensor loss;
+  double coefficient_sum = 0;  // d loss / d w_i = sum of the scale factors, for every i
+  for (int use = 0; use < 150; ++use) {
+    float c = 0.25f + 0.01f * float(use);
+    coefficient_sum += double(c);
+    Tensor term = sum(scale(w, c));
+    loss = loss.valid() ? add(loss, term) : term;
+  }
+  g.backward(loss);
+  CompiledStep step = g.compile();
+  step.run();
+  std::vector<float> grads = store->read_grads(0);
+  ASSERT_EQ(grads.size(), size_t(n));
+  for (float v : grads) EXPECT_NEAR(v, coefficient_sum, 1e-4 * coefficient_sum);
+}
+
 TEST(Kernels, PipelineCacheIsWrittenToDisk) {
   auto dir = std::filesystem::temp_directory_path() / ("vkpose-cache-" + std::to_string(::getpid()));
   setenv("XDG_CACHE_HOME", dir.c_str(), 1);
