@@ -22,7 +22,8 @@ find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(GTest REQUIRED)
-# Image I/O (OpenCV) for the dataset readers; OpenCV stays inside .cpp files.
+# Meshes (assimp) and PNG I/O (OpenCV) for the renderer; OpenCV stays inside .cpp files.
+find_package(assimp REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_program(GLSLANG glslangValidator REQUIRED)
 
@@ -31,7 +32,7 @@ include(cmake/shaders.cmake)
 vkpose_embed_shaders(vkpose_shaders ${CMAKE_SOURCE_DIR}/shaders)
 
 file(GLOB VKPOSE_RUNTIME_SOURCES CONFIGURE_DEPENDS runtime/*.cpp)
-file(GLOB VKPOSE_LAYER_SOURCES CONFIGURE_DEPENDS layers/*.cpp layers/ops/*.cpp data/*.cpp)
+file(GLOB VKPOSE_LAYER_SOURCES CONFIGURE_DEPENDS layers/*.cpp layers/ops/*.cpp render/*.cpp data/*.cpp)
 file(GLOB VKPOSE_MODEL_SOURCES CONFIGURE_DEPENDS models/*.cpp)
 file(GLOB VKPOSE_TRAINER_SOURCES CONFIGURE_DEPENDS trainers/*.cpp)
 # The command line (main, commands, *_command.cpp, bench*.cpp) builds into the executable, not the library.
@@ -42,8 +43,13 @@ list(REMOVE_ITEM VKPOSE_TRAINER_SOURCES ${VKPOSE_CLI_SOURCES})
 add_library(vkpose STATIC ${VKPOSE_RUNTIME_SOURCES} ${VKPOSE_LAYER_SOURCES} ${VKPOSE_MODEL_SOURCES}
                           ${VKPOSE_TRAINER_SOURCES})
 target_include_directories(vkpose PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(vkpose PUBLIC Vulkan::Vulkan fmt::fmt PRIVATE vkpose_shaders Eigen3::Eigen ${OpenCV_LIBS}
+target_link_libraries(vkpose PUBLIC Vulkan::Vulkan fmt::fmt PRIVATE vkpose_shaders Eigen3::Eigen assimp::assimp ${OpenCV_LIBS}
                                                      nlohmann_json::nlohmann_json)
+# Vulkan's graphics pipeline, the renderer's second reference and yardstick, has its own .vert/.frag shaders.
+include(cmake/graphics_shaders.cmake)
+vkpose_graphics_shaders(vkpose_graphics_shaders ${CMAKE_SOURCE_DIR}/shaders/render/graphics)
+add_dependencies(vkpose vkpose_graphics_shaders)
+target_include_directories(vkpose PRIVATE ${vkpose_graphics_shaders_DIR})
 
 # OpenBLAS only serves `vkpose bench gemm` as the CPU yardstick.
 find_library(OPENBLAS_LIB openblas PATHS /usr/lib/x86_64-linux-gnu/openblas-pthread NO_DEFAULT_PATH)
