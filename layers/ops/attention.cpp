@@ -43,7 +43,14 @@ struct Attention {
   Shape mask_shape4;  // the additive mask seen as rank 4 against [B, H, Lq, Lk]
   uint32_t mask_strides[4] = {};
   bool tiled = false;  // GPU profile and both head dimensions fit the shared-memory tiles
+  // CPU profile, softmax, head dimensions multiples of 8 up to kChunk: the *_multirow kernels, where a lane owns
+  // several rows so that each row of the other side it loads serves all of them.
+  bool multirow = false;
 };
+
+// Rows per lane of the multirow kernels: on lavapipe at ViT's shapes (B 2, H 6, L 197, D 64) 4 beat 1 and 2 and
+// matched 8 (whose rows spill), for all three kernels; each then runs 3-4x faster than the per-row kernel.
+constexpr uint32_t kMultirowRows = 4;
 
 // KIND, HAS_KEY_MASK, HAS_ADD_MASK, D, DV (attention_common.glsl), then WG, TILE for the tiled kernels. The
 // head dimensions are specialization constants: a model has few, and the kernels' row loops then unroll.
@@ -70,10 +77,19 @@ Node attention_node(const Attention& a, const std::string& op, const std::string
     fail("{}: {} rows x {} column chunks exceed the 32-bit invocation index", op, rows, chunks);
   std::vector<uint32_t> spec = spec_constants(a);
   spec.insert(spec.end(), extra_spec.begin(), extra_spec.end());
-  Node n = a.tiled
-               ? make_node(op, "attention/" + kernel + "_tiled", std::move(bindings),
-                           grid_1d(bh * ((length + kTiledGroup - 1) / kTiledGroup), 1), std::move(spec))
-               : make_node(op, "attention/" + kernel, std::move(bindings), grid_1d(rows * chunks, 64), std::move(spec));
+  Node n;
+  if (a.tiled) {
+    n = make_node(op, "attention/" + kernel + "_tiled", std::move(bindings),
+                  grid_1d(bh * ((length + kTiledGroup - 1) / kTiledGroup), 1), std::move(spec));
+  } else if (a.multirow) {
+    // A lane per kMultirowRows rows of one (b, h); constant 5 is WRITE_DS where the kernel has one, 6 is RQ.
+    spec.resize(6, 0);
+    spec.push_back(kMultirowRows);
+    int64_t lanes = bh * ((length + kMultirowRows - 1) / kMultirowRows);
+    n = make_node(op, "attention/" + kernel + "_multirow", std::move(bindings), grid_1d(lanes, 64), std::move(spec));
+  } else {
+    n = make_node(op, "attention/" + kernel, std::move(bindings), grid_1d(rows * chunks, 64), std::move(spec));
+  }
   AttentionPush p{};
   p.heads = uint32_t(a.heads), p.lq = uint32_t(a.lq), p.lk = uint32_t(a.lk);
   p.rows = uint32_t(rows), p.chunks = uint32_t(chunks), p.scale = a.scale;
@@ -170,6 +186,8 @@ Tensor scaled_dot_product_attention(Tensor q, Tensor k, Tensor v, AttentionOptio
   a.add_mask = opts.additive_mask;
   if (a.add_mask.valid()) bind_additive_mask(a, q, k);
   a.tiled = gpu_profile(g) && a.d <= kChunk && a.dv <= kChunk;
+  a.multirow = !a.tiled && a.kind == AttentionKind::Softmax && a.d % 8 == 0 && a.dv % 8 == 0 && a.d <= kChunk &&
+               a.dv <= kChunk;
   // The per-row kernels load rows as 64-bit-packed blocks (lavapipe has shaderInt64).
   if (!a.tiled && !g.device().profile().int64)
     fail(
@@ -249,12 +267,11 @@ Tensor MultiheadAttention::operator()(Tensor query, Tensor key, Tensor value, Te
   auto part = [&](Tensor t, int64_t index) { return t.valid() ? slice(t, 0, index * e, (index + 1) * e) : Tensor(); };
   Tensor q, k, v;
   if (query == key && key == value) {
-    // Self attention: one GEMM against the whole [3E, E] projection, then one permute to [3, B, H, L, Dh].
+    // Self attention: one GEMM against the whole [3E, E] projection, then one permute to [3, B, H, L, Dh];
+    // unbind's backward writes the three gradients into one tensor (slices would zero-fill and accumulate).
     Tensor qkv = linear(query, in_proj_weight, in_proj_bias);
-    Tensor heads_first = permute(reshape(qkv, {batch, lq, 3, h, dh}), {2, 0, 3, 1, 4});
-    q = reshape(slice(heads_first, 0, 0, 1), {batch, h, lq, dh});
-    k = reshape(slice(heads_first, 0, 1, 2), {batch, h, lk, dh});
-    v = reshape(slice(heads_first, 0, 2, 3), {batch, h, lk, dh});
+    std::vector<Tensor> parts = unbind(permute(reshape(qkv, {batch, lq, 3, h, dh}), {2, 0, 3, 1, 4}), 0);
+    q = parts[0], k = parts[1], v = parts[2];
   } else {
     q = split_heads(linear(query, part(in_proj_weight, 0), part(in_proj_bias, 0)), lq);
     k = split_heads(linear(key, part(in_proj_weight, 1), part(in_proj_bias, 1)), lk);

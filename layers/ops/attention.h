@@ -34,7 +34,9 @@ struct AttentionOptions {
 // the scores, their normalization (online softmax; sparsemax's threshold tau) and the weighted sum of V; only
 // the per-row log-sum-exp (softmax) or tau (sparsemax) is kept for the backward, which recomputes the scores
 // in a kernel per query row (dQ) and one per key row (dK, dV): deterministic, no atomics, no Lq x Lk matrix.
-// Kernels: CPU profile, an invocation per query (or key) row with the row in registers; GPU profile, a workgroup
+// Kernels: CPU profile, an invocation per query (or key) row with the row in registers (softmax with head
+// dimensions that are multiples of 8 up to 128: an invocation per 2-4 rows, so that each row of the other side
+// it loads serves all of them, the *_multirow kernels); GPU profile, a workgroup
 // per block of 32 rows with K / V (or Q / dO) tiles in shared memory. D and Dv are specialization constants;
 // up to 128 each the rows stay in registers, wider heads take a slower per-row path (on either profile).
 Tensor scaled_dot_product_attention(Tensor q, Tensor k, Tensor v, AttentionOptions opts = {});

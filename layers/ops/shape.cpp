@@ -88,11 +88,30 @@ bool is_plain_copy(const CopyLayout& c) {
          c.dst_offset == 0;
 }
 
+// Whether `c` moves whole blocks of 8 words: the innermost dimension contiguous on both sides, every other
+// stride and both offsets multiples of 8.
+bool copies_blocks(const CopyLayout& c) {
+  size_t last = c.dims.size() - 1;
+  if (c.dims[last] % 8 != 0 || c.src_strides[last] != 1 || c.dst_strides[last] != 1) return false;
+  if (c.src_offset % 8 != 0 || c.dst_offset % 8 != 0) return false;
+  for (size_t d = 0; d < last; ++d)
+    if (c.src_strides[d] % 8 != 0 || c.dst_strides[d] % 8 != 0) return false;
+  return true;
+}
+
 void dispatch_copy(const std::string& op, Tensor src, Tensor dst, const CopyLayout& layout) {
   CopyLayout c = collapse(layout);
   if (c.dims.size() > size_t(kMaxCopyRank))
     fail("{}: copying '{}' of shape {} needs a rank-{} strided copy, more than the {} supported", op, src.name(),
          shape_str(src.shape()), c.dims.size(), kMaxCopyRank);
+  // CPU profile: 8-word blocks where the layout allows (lavapipe pays the index arithmetic per invocation).
+  Graph& g = dst.graph();
+  const bool blocks = !gpu_profile(g) && g.device().profile().int64 && copies_blocks(c);
+  if (blocks) {
+    c.dims.back() /= 8;
+    for (size_t d = 0; d + 1 < c.dims.size(); ++d) c.src_strides[d] /= 8, c.dst_strides[d] /= 8;
+    c.src_offset /= 8, c.dst_offset /= 8;
+  }
   CopyPush p;
   p.count = uint32_t(numel(c.dims));
   p.src_offset = uint32_t(c.src_offset);
@@ -102,9 +121,10 @@ void dispatch_copy(const std::string& op, Tensor src, Tensor dst, const CopyLayo
     p.src_strides[d] = uint32_t(c.src_strides[d]);
     p.dst_strides[d] = uint32_t(c.dst_strides[d]);
   }
-  Node n = make_node(op, "shape/strided_copy", {in(src), out(dst)}, grid_1d(p.count, 256), {uint32_t(c.dims.size())});
+  Node n = make_node(op, blocks ? "shape/strided_copy_blocks" : "shape/strided_copy", {in(src), out(dst)},
+                     grid_1d(p.count, blocks ? 64 : 256), {uint32_t(c.dims.size())});
   n.set_push(p);
-  dst.graph().dispatch(std::move(n));
+  g.dispatch(std::move(n));
 }
 
 Tensor zeros_like(const std::string& op, Tensor like) {
@@ -347,6 +367,38 @@ Tensor index_select(Tensor x, int axis, Tensor index) {
     return {index_select_backward(gy[0], index, xs, ax), Tensor()};
   });
   return y;
+}
+
+std::vector<Tensor> unbind(Tensor x, int axis) {
+  Graph& g = graph_of("unbind", {x});
+  require_u32_count("unbind", x);
+  const int ax = normalize_axis("unbind", x, axis);
+  const Shape xs = x.shape();
+  const std::vector<int64_t> x_strides = contiguous_strides(xs);
+  Shape shape = xs;
+  shape.erase(shape.begin() + ax);
+  std::vector<int64_t> strides = x_strides;
+  strides.erase(strides.begin() + ax);
+  // Slab k of x seen as a tensor of `shape`: x's strides without the axis, offset by k of its stride.
+  auto slab = [shape, strides, stride = x_strides[size_t(ax)]](int64_t k, bool to_x) {
+    CopyLayout c{shape, strides, contiguous_strides(shape), k * stride, 0};
+    if (to_x) std::swap(c.src_strides, c.dst_strides), std::swap(c.src_offset, c.dst_offset);
+    return c;
+  };
+  std::vector<Tensor> ys;
+  for (int64_t k = 0; k < xs[size_t(ax)]; ++k) {
+    ys.push_back(g.temporary("unbind", shape, x.dtype()));
+    dispatch_copy("unbind", x, ys.back(), slab(k, false));
+  }
+  g.record("unbind", {x}, ys, [x, slab](const GradList& gy) -> GradList {
+    Graph& graph = x.graph();
+    bool complete = std::all_of(gy.begin(), gy.end(), [](const Tensor& t) { return t.valid(); });
+    Tensor gx = complete ? graph.temporary("unbind_backward", x.shape(), x.dtype()) : zeros_like("unbind_backward", x);
+    for (size_t k = 0; k < gy.size(); ++k)
+      if (gy[k].valid()) dispatch_copy("unbind_backward", gy[k], gx, slab(int64_t(k), true));
+    return {gx};
+  });
+  return ys;
 }
 
 }  // namespace vkp

@@ -26,5 +26,8 @@ Tensor slice(Tensor x, int axis, int64_t start, int64_t end, int64_t step = 1);
 // outside [0, x.dim(axis)) (it never clamps); indices known on the host (constants, eager tensors) are checked
 // and rejected there instead. The backward sums repeated indices deterministically.
 Tensor index_select(Tensor x, int axis, Tensor index);
+// The slabs x[..., k, ...] of `axis` as separate tensors (copies without that axis), as torch.unbind. The backward
+// writes the gradients into their slabs of one tensor (zeros for a slab without one): no fill, no accumulation.
+std::vector<Tensor> unbind(Tensor x, int axis = 0);
 
 }  // namespace vkp

@@ -141,6 +141,15 @@ VKPOSE_OP_CASES(attention) {
   cases.push_back(sdpa_case({"mask_b11k_b2_h3_q5_k7_d5", {2, 3, 5, 7, 5, 5}, K::Softmax, 0, false, {2, 1, 1, 7}}));
   cases.push_back(
       sdpa_case({"mask_inf_key_mask_b2_h1_q5_k7_d5", {2, 1, 5, 7, 5, 5}, K::Softmax, 0, true, {2, 1, 5, 7}, true}));
+  // Head dimensions that are multiples of 8 up to 128 take the CPU profile's multirow kernels (softmax): rows not a
+  // multiple of the 4 per lane (Lq = 37, Lk = 197, 13, 10), ViT's 64, 128, different D and Dv, both masks.
+  cases.push_back(sdpa_case({"b1_h1_q3_k197_d8", {1, 1, 3, 197, 8, 8}}));
+  cases.push_back(sdpa_case({"b1_h2_q37_k3_d8_dv16", {1, 2, 37, 3, 8, 16}}));
+  cases.push_back(sdpa_case({"b1_h2_q11_k13_d64", {1, 2, 11, 13, 64, 64}, K::Softmax, 0.05f}));
+  cases.push_back(sdpa_case({"b1_h1_q3_k5_d128_dv24", {1, 1, 3, 5, 128, 24}, K::Softmax, 0.05f}));
+  cases.push_back(sdpa_case({"mask_bhqk_b2_h3_q5_k7_d8", {2, 3, 5, 7, 8, 8}, K::Softmax, 0, false, {6, 5, 7}}));
+  cases.push_back(
+      sdpa_case({"mask_inf_key_mask_b2_h1_q9_k10_d8", {2, 1, 9, 10, 8, 8}, K::Softmax, 0, true, {2, 1, 9, 10}, true}));
   // Sparsemax attention: inputs in [-2, 2] spread the scores enough for sparse supports.
   cases.push_back(sdpa_case({"b1_h1_q1_k1_d5", {1, 1, 1, 1, 5, 5}, K::Sparsemax}));
   cases.push_back(sdpa_case({"b2_h3_q5_k7_d16", {2, 3, 5, 7, 16, 16}, K::Sparsemax, 0, false, {}, false, -2, 2}));
@@ -182,10 +191,12 @@ void expect_all_finite(const std::vector<float>& v, const char* what) {
 }
 
 // Batch entry 1 has every key masked: its rows are zeros, not NaN, and pass no gradient; entry 0 is unaffected.
+// Head dimension 8 checks the CPU profile's multirow kernels too.
 TEST(attention, FullyMaskedRowsGiveZeros) {
+  for (int64_t d : {4, 8})
   for (AttentionKind kind : {AttentionKind::Softmax, AttentionKind::Sparsemax}) {
-    SCOPED_TRACE(kind == AttentionKind::Softmax ? "softmax" : "sparsemax");
-    Shape qs = {2, 2, 3, 4}, ks = {2, 2, 5, 4};
+    SCOPED_TRACE(fmt::format("{} d {}", kind == AttentionKind::Softmax ? "softmax" : "sparsemax", d));
+    Shape qs = {2, 2, 3, d}, ks = {2, 2, 5, d};
     std::vector<float> keep = {1, 1, 0, 1, 1, 0, 0, 0, 0, 0};
     Result r = run_attention(qs, ks, ks, kind, keep, {}, {});
     for (auto* v : {&r.out, &r.dq, &r.dk, &r.dv}) expect_all_finite(*v, "value");

@@ -1,4 +1,4 @@
-// Shape ops (flatten, permute/transpose, concat, slice, index_select) through the op harness, plus their errors
+// Shape ops (flatten, permute/transpose, concat, slice, index_select, unbind) through the op harness, plus their errors
 // and their behaviour inside a compiled step.
 #include <gtest/gtest.h>
 
@@ -146,6 +146,28 @@ OpCase flatten_case(Shape s, int start_axis) {
   return c;
 }
 
+// unbind, with the slabs listed in `use` flattened and joined in that order; a slab left out gets no gradient.
+OpCase unbind_case(Shape s, int axis, std::vector<int64_t> use) {
+  OpCase c;
+  c.name = "unbind/" + shape_str(s) + "_axis" + std::to_string(axis) + "_use" + std::to_string(use.size());
+  c.input_shapes = {s};
+  c.build = [axis, use](Graph&, const std::vector<Tensor>& x) {
+    std::vector<Tensor> slabs = unbind(x[0], axis), picked;
+    for (int64_t k : use) picked.push_back(reshape(slabs[size_t(k)], {-1}));
+    return concat(picked, 0);
+  };
+  int ax = axis < 0 ? axis + int(s.size()) : axis;
+  c.reference = [s, ax, use](const std::vector<Values>& x) {
+    Values out;
+    for (int64_t k : use) {
+      Values slab = slice_ref(x[0], s, ax, k, k + 1, 1);
+      out.insert(out.end(), slab.begin(), slab.end());
+    }
+    return out;
+  };
+  return c;
+}
+
 VKPOSE_OP_CASES(shape) {
   std::vector<OpCase> cases;
   std::vector<int> order = {0, 1, 2};
@@ -164,6 +186,16 @@ VKPOSE_OP_CASES(shape) {
   cases.push_back(concat_case({{2, 3, 5}, {2, 1, 5}, {2, 7, 5}}, 1));
   cases.push_back(concat_case({{2, 3, 5}, {2, 3, 3}}, 2));
   cases.push_back(concat_case({{3, 1, 5}, {3, 1, 1}, {3, 1, 3}}, -1));
+
+  // Innermost runs of multiples of 8 words: the CPU profile's block copies (head permutes, q / k / v slabs).
+  cases.push_back(permute_case({2, 3, 4, 8}, {0, 2, 1, 3}));
+  cases.push_back(permute_case({2, 5, 3, 2, 16}, {2, 0, 3, 1, 4}));
+  cases.push_back(unbind_case({3, 2, 16}, 0, {1, 2, 0}));
+  cases.push_back(unbind_case({3, 2, 16}, 1, {1}));
+  cases.push_back(concat_case({{3, 8}, {2, 8}}, 0));
+  cases.push_back(unbind_case({3, 4, 5}, 0, {2, 0, 1}));
+  cases.push_back(unbind_case({3, 4, 5}, 1, {3, 1}));
+  cases.push_back(unbind_case({2, 3, 4}, -1, {0, 1, 2, 3}));
 
   cases.push_back(slice_case({7, 5}, 0, 0, 4, 1));
   cases.push_back(slice_case({7, 5}, 0, 3, 7, 1));
