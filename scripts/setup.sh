@@ -10,6 +10,7 @@ packages=(
   libopencv-dev libassimp-dev libnanoflann-dev
   libgtest-dev libgmock-dev
   libopenblas-dev libopenblas0-pthread                                   # the CPU yardstick of bench gemm
+  python3-numpy python3-torch python3-torchvision                        # PyTorch agreement test, bench resnet50
 )
 
 missing=()

@@ -21,3 +21,12 @@ vkpose_variant_test(variant.subgroup4 "Ops/*" "LP_NATIVE_VECTOR_WIDTH=128")
 vkpose_variant_test(variant.gpu_kernels_subgroup4 "Ops/*" "LP_NATIVE_VECTOR_WIDTH=128;VKPOSE_KERNEL_PROFILE=gpu")
 vkpose_variant_test(variant.staging_and_descriptor_sets "CompiledStep*:Graph*:Mlp*:Optim*:Checkpoint*"
                     "VKPOSE_FORCE_STAGING=1;VKPOSE_NO_PUSH_DESCRIPTORS=1")
+# vkpose against PyTorch/torchvision on resnet50 and vgg19 (forward, one training step's gradients), through `vkpose
+# run` and scripts/export_torchvision_weights.py. Fails, never skips, without python3-torch (scripts/setup.sh).
+# Debian's interpreter first: that is where python3-torch installs (a pyenv python3 may shadow it on PATH).
+find_program(VKPOSE_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
+find_program(VKPOSE_PYTHON python3)
+add_test(NAME models.torch_agreement
+         COMMAND ${VKPOSE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/models/torch_agreement.py --vkpose $<TARGET_FILE:vkpose_cli>
+                 --export ${CMAKE_SOURCE_DIR}/scripts/export_torchvision_weights.py)
+set_tests_properties(models.torch_agreement PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1" TIMEOUT 600)

@@ -5,13 +5,21 @@
 namespace vkp::cli {
 
 void register_bench_gemm(CLI::App& bench);
+void register_bench_render(CLI::App& bench);
+void register_bench_resnet50(CLI::App& bench);
+void register_bench_vit(CLI::App& bench);
 void register_bench_deform(CLI::App& bench);
+void register_bench_graph(CLI::App& bench);
 
 void register_bench(CLI::App& app) {
   auto* bench = app.add_subcommand("bench", "Benchmarks (warm-up, repeats, medians)");
   bench->require_subcommand(1);
   register_bench_gemm(*bench);
+  register_bench_render(*bench);
+  register_bench_resnet50(*bench);
+  register_bench_vit(*bench);
   register_bench_deform(*bench);
+  register_bench_graph(*bench);
 }
 
 }  // namespace vkp::cli

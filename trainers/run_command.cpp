@@ -18,6 +18,11 @@ void register_run(CLI::App& app) {
   cmd->add_option("--output", options.output_path, "Safetensors file to write the outputs to")->required();
   cmd->add_option("--stage", options.stage, "Last stage to build and write (default: logits)");
   cmd->add_option("--grad-of", options.grad_of, "Also write gradients of sum(this output): grad/input, grad/<param>");
+  cmd->add_flag("--train", options.train,
+                "Training mode as PyTorch's model.train(): BN uses batch statistics (the updated running statistics "
+                "are written as updated/<bn>.running_*), dropout is active");
+  cmd->add_flag("!--no-fold", options.fold_batch_norm,
+                "resnet50: keep BN separate in eval mode (default: folded into the convs when no gradient is asked)");
   cmd->add_option("--device", device_selector, "Device index or name substring");
   cmd->callback([] {
     auto device = Device::open({.selector = device_selector});
@@ -26,10 +31,14 @@ void register_run(CLI::App& app) {
     RunModelReport report = run_model(device, options);
     if (report.weights_ignored)
       fmt::print("weights: {} tensors of stages after '{}' ignored\n", report.weights_ignored, options.stage);
+    fmt::print("mode: {}\n", options.train   ? "train (batch statistics)"
+                             : report.folded ? "eval, BN folded into the convs"
+                                             : "eval");
     fmt::print("wrote {} tensors to {}:", report.written.size(), options.output_path);
     for (const auto& name : report.written)
-      if (!name.starts_with("grad/")) fmt::print(" {}", name);
-    fmt::print("{}\n", options.grad_of.empty() ? "" : " and their gradients (grad/...)");
+      if (!name.starts_with("grad/") && !name.starts_with("updated/")) fmt::print(" {}", name);
+    fmt::print("{}{}\n", options.grad_of.empty() ? "" : " and their gradients (grad/...)",
+               options.train ? ", updated running statistics (updated/...)" : "");
   });
 }
 
