@@ -195,7 +195,7 @@ void Optimizer::build(Graph& g, bool fresh) {
   const auto& entries = store.entries();
   std::vector<bool> has_grad(entries.size(), false);
   for (Tensor p : g.parameter_tensors())
-    if (g.grad(p).valid()) has_grad[size_t(g.info(p).parameter)] = true;
+    if (g.has_parameter_grad(p)) has_grad[size_t(g.info(p).parameter)] = true;
 
   if (fresh) {
     if (c.groups.empty()) {

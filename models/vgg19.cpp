@@ -3,6 +3,7 @@
 #include <array>
 
 #include "layers/conv2d_module.h"
+#include "layers/linear.h"
 #include "layers/ops/dropout.h"
 #include "layers/ops/eltwise.h"
 #include "layers/ops/matmul.h"
@@ -24,7 +25,7 @@ constexpr int64_t kPooledSize = 7;  // nn.AdaptiveAvgPool2d((7, 7))
 Tensor classifier_linear(Graph& g, const std::string& name, Tensor x, int64_t out_features, Activation act) {
   Tensor weight = g.parameter(name + ".weight", {out_features, x.dim(1)}, Init::normal(0.0, 0.01));
   Tensor bias = g.parameter(name + ".bias", {out_features}, Init::zeros());
-  return linear(x, weight, bias, act);
+  return linear_in_row_blocks(x, weight, bias, act);  // fc6 (392 MiB) exceeds lavapipe's 128 MiB binding
 }
 
 }  // namespace

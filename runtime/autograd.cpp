@@ -58,7 +58,7 @@ Tensor Graph::materialize_parameter_grad(Tensor param, Tensor g) {
   Slice slot;
   if (!eager()) {
     const auto& entry = parameters_->entry(p.parameter);
-    slot = {&parameters_->grads(), entry.offset * 4, uint64_t(entry.numel) * 4};
+    slot = {&parameters_->grads(), (entry.offset + uint64_t(p.block_offset)) * 4, p.bytes()};
   }
   // The node that produced the gradient (or the base of the view it is) writes straight into the
   // parameter's gradient slot: no copy. A tensor already bound to another parameter's slot is copied.

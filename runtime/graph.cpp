@@ -153,6 +153,26 @@ Tensor Graph::parameter(const std::string& name, const Shape& shape, const Init&
   return out;
 }
 
+Tensor Graph::parameter_rows(Tensor param, int64_t first_row, int64_t rows) {
+  const TensorInfo p = info(param);  // a copy: add_tensor grows tensors_
+  if (p.role != TensorRole::Parameter || p.view_of >= 0 || p.block_of >= 0)
+    fail("parameter_rows: '{}' is not a whole parameter", p.name);
+  if (first_row < 0 || rows < 1 || first_row + rows > p.shape[0])
+    fail("parameter_rows: rows [{}, {}) are outside parameter '{}' {}", first_row, first_row + rows, p.name,
+         shape_str(p.shape));
+  TensorInfo t;
+  t.name = fmt::format("{}[{}:{}]", p.name, first_row, first_row + rows);
+  t.shape = p.shape;
+  t.shape[0] = rows;
+  t.role = TensorRole::Parameter;
+  t.requires_grad = true;
+  t.parameter = p.parameter;
+  t.block_of = param.id();
+  t.block_offset = first_row * (numel(p.shape) / p.shape[0]);
+  if (eager()) t.slice = {p.slice.buffer, p.slice.offset + uint64_t(t.block_offset) * 4, uint64_t(numel(t.shape)) * 4};
+  return add_tensor(std::move(t));
+}
+
 Tensor Graph::temporary(const std::string& name, const Shape& shape, DType dtype) {
   TensorInfo t;
   t.name = name;
@@ -253,9 +273,16 @@ void Graph::retain(Tensor t) { info(t).retained = true; }
 std::vector<Tensor> Graph::parameter_tensors() const {
   std::vector<Tensor> out;
   for (size_t i = 0; i < tensors_.size(); ++i)
-    if (tensors_[i].role == TensorRole::Parameter && tensors_[i].view_of < 0)
+    if (tensors_[i].role == TensorRole::Parameter && tensors_[i].view_of < 0 && tensors_[i].block_of < 0)
       out.push_back(Tensor(const_cast<Graph*>(this), int(i)));
   return out;
+}
+
+bool Graph::has_parameter_grad(Tensor param) const {
+  if (grads_.at(size_t(param.id())) >= 0) return true;
+  for (size_t i = 0; i < tensors_.size(); ++i)
+    if (tensors_[i].block_of == param.id() && grads_[i] >= 0) return true;
+  return false;
 }
 
 CompiledStep Graph::compile(bool profile) {

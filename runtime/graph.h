@@ -60,6 +60,10 @@ struct TensorInfo {
   bool requires_grad = false;
   int view_of = -1;          // a reshape view shares its base's bytes
   int parameter = -1;        // index in the ParameterStore for Parameter and Gradient roles
+  // A row block of a parameter (Graph::parameter_rows): the block tensor of parameter `block_of` whose elements
+  // start `block_offset` elements into the parameter's (values, gradient); -1 for whole tensors.
+  int block_of = -1;
+  int64_t block_offset = 0;
   bool retained = false;     // readable after a compiled step runs
   std::vector<float> constant_data;     // Constant role: uploaded at compile (bit patterns for ints)
   std::function<void(void*)> host_fill; // Input role, optional: refilled by the host before every run
@@ -103,6 +107,11 @@ class Graph {
   Tensor constant(const std::string& name, const Shape& shape, std::vector<float> data, bool requires_grad = false);
   Tensor constant_int(const std::string& name, const Shape& shape, const std::vector<int32_t>& data);
   Tensor parameter(const std::string& name, const Shape& shape, const Init& init);
+  // Rows [first_row, first_row + rows) of a parameter as a parameter tensor of its own binding, over the same
+  // values and gradient bytes: for a parameter larger than one storage binding (maxStorageBufferRange; lavapipe
+  // binds 128 MiB, VGG19's fc6 weight is 392 MiB), which the ops then see only block by block. Checkpoints and
+  // the optimizer see the whole parameter, so the blocks a graph uses must together cover it.
+  Tensor parameter_rows(Tensor param, int64_t first_row, int64_t rows);
   Tensor temporary(const std::string& name, const Shape& shape, DType dtype = DType::F32);
   Tensor view(Tensor base, const Shape& shape);  // same bytes, new shape (reshape)
   // A tensor over bytes that already exist (parameter gradients, optimizer state): the planner leaves it
@@ -134,8 +143,10 @@ class Graph {
 
   const std::vector<Node>& nodes() const { return nodes_; }
   const std::vector<TapeEntry>& tape() const { return tape_; }
-  // Parameter tensors used by this graph, in declaration order.
+  // Parameter tensors used by this graph, in declaration order (whole parameters: not their row blocks).
   std::vector<Tensor> parameter_tensors() const;
+  // Whether the graph computes a gradient for `param` (itself or, for a parameter used by row blocks, its blocks).
+  bool has_parameter_grad(Tensor param) const;
 
   // --- execution ---
   CompiledStep compile(bool profile = false);

@@ -53,7 +53,7 @@ void CompiledStep::plan_memory() {
     switch (t.role) {
       case TensorRole::Parameter: {
         const auto& e = store.entry(t.parameter);
-        t.slice = {&store.values(), e.offset * 4, uint64_t(e.numel) * 4};
+        t.slice = {&store.values(), (e.offset + uint64_t(t.block_offset)) * 4, t.bytes()};
         break;
       }
       case TensorRole::Input:

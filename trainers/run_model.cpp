@@ -161,7 +161,7 @@ RunModelReport run_model(const std::shared_ptr<Device>& device, const RunModelOp
   if (want_grads) {
     put("grad/input", input.shape, step.read(g.grad(image)));
     for (Tensor p : g.parameter_tensors()) {
-      if (!g.grad(p).valid()) continue;  // running statistics, and parameters after the --grad-of stage
+      if (!g.has_parameter_grad(p)) continue;  // running statistics, and parameters after the --grad-of stage
       int index = g.info(p).parameter;
       put("grad/" + p.name(), p.shape(), store->read_grads(index));
     }

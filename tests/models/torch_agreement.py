@@ -13,8 +13,9 @@ tensor: rel(vkpose, torch) = max|vkpose - torch| / max|torch|.
       stem and layer1 outputs, their BNs' updated running statistics                                rel < 1e-4
       layer2 .. logits and the other running statistics                                             rel < 1e-3
       d sum(layer1) / d every parameter up to layer1 and the input (--grad-of layer1)               rel < 1e-3
-  vgg19 (exported through the script's command line; fc6/fc7 256 wide, since lavapipe binds at most 128 MiB and
-         fc6's 25088 x 4096 weight is 411 MB; the adaptive pool runs 2x2 -> 7x7, replicating as PyTorch does)
+  vgg19 (exported through the script's command line; torchvision's full classifier: fc6's 4096 x 25088 weight,
+         392 MiB, exceeds lavapipe's 128 MiB storage binding, so vkpose runs it in row blocks; the adaptive pool
+         runs 2x2 -> 7x7, replicating as PyTorch does)
     eval: features, fc6, fc7, logits                                                                rel < 1e-4
       d sum(logits) / d every parameter and the input                                               rel < 1e-3
     (VGG19 has no BN; its one train-mode difference, dropout, draws random masks no two frameworks share, so
@@ -44,7 +45,7 @@ GRADIENT_TOLERANCE = 1e-3
 TRAIN_DEEP_FORWARD_TOLERANCE = 1e-3
 MARGIN = 2e-5  # of max|ReLU input| (see certify_relu_margins); vkpose's forward error is about 2.5e-6 of it
 BATCH_SHAPE = (2, 3, 64, 64)
-VGG_CLASSIFIER_WIDTH = 256
+VGG_CLASSIFIER_WIDTH = 4096
 
 
 def load_export_module(path):
