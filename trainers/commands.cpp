@@ -12,12 +12,16 @@ void register_bench(CLI::App& app);
 void register_train_mlp(CLI::App& train);
 void register_run(CLI::App& app);
 void register_render(CLI::App& app);
+void register_synth(CLI::App& app);
+void register_eval(CLI::App& app);
 
 void register_commands(CLI::App& app) {
   register_devices(app);
   register_bench(app);
   register_run(app);
   register_render(app);
+  register_synth(app);
+  register_eval(app);
   auto* train = app.add_subcommand("train", "Train a model");
   train->require_subcommand(1);
   register_train_mlp(*train);

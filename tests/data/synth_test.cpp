@@ -1,0 +1,360 @@
+// The synthetic dataset generators on tiny configurations: what they write reads back through the data/ readers
+// with consistent shapes, counts and annotations, depth agrees with an independent render of the read-back model
+// at the read-back pose, and the output is a function of the seed.
+#include "data/synth.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "data/bop.h"
+#include "data/cambridge.h"
+#include "data/event_camera.h"
+#include "render/renderer.h"
+#include "test_support.h"
+
+namespace vkp {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// Every file under `root` (relative path -> bytes).
+std::map<std::string, std::string> tree(const fs::path& root) {
+  std::map<std::string, std::string> files;
+  for (const auto& e : fs::recursive_directory_iterator(root))
+    if (e.is_regular_file()) files[fs::relative(e.path(), root).string()] = slurp(e.path());
+  return files;
+}
+
+synth::BopSynthConfig tiny_bop(uint64_t seed) {
+  synth::BopSynthConfig c;
+  c.seed = seed;
+  c.width = 96, c.height = 72;
+  c.obj_ids = {1, 2, 3, 6};
+  c.images_per_scene = 3;
+  c.objects_per_image = 3;
+  c.occlusion_probability = 1.0;
+  c.z_min_mm = 300, c.z_max_mm = 500;
+  return c;
+}
+
+std::array<int, 4> box_of(const data::ImageU8& m) {
+  int x0 = m.width, y0 = m.height, x1 = -1, y1 = -1;
+  for (int y = 0; y < m.height; ++y)
+    for (int x = 0; x < m.width; ++x)
+      if (m.at(x, y)) x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
+  if (x1 < 0) return {-1, -1, -1, -1};
+  return {x0, y0, x1 - x0 + 1, y1 - y0 + 1};
+}
+
+class SynthTest : public test::TempDirTest {};
+
+TEST_F(SynthTest, BopRoundTripsThroughTheReaders) {
+  const synth::BopSynthConfig c = tiny_bop(11);
+  const std::string root = path("bop");
+  synth::generate_bop(root, c, test::device());
+
+  const bop::ModelsInfo info = bop::read_models_info(bop::models_info_path(root));
+  ASSERT_EQ(info.size(), 4u);
+  // An independent render of each read-back model at each read-back pose, for the depth check.
+  Renderer renderer(test::device());
+  std::map<int, int> mesh_of;
+  for (const auto& [id, m] : info) mesh_of[id] = renderer.add_mesh(load_mesh(bop::model_path(root, id)));
+  EXPECT_TRUE(fs::exists(fs::path(root) / "camera.json"));
+
+  size_t occluded = 0, instances = 0;
+  for (const std::string split : {"train", "test"}) {
+    const std::string dir = bop::scene_dir(root, split, 0);
+    const bop::Scene scene = bop::read_scene(dir);
+    ASSERT_EQ(scene.gt.size(), 3u);
+    for (const auto& [im_id, gts] : scene.gt) {
+      SCOPED_TRACE(fmt::format("{} image {}", split, im_id));
+      ASSERT_EQ(gts.size(), 3u);
+      std::set<int> ids;
+      for (const auto& g : gts) ids.insert(g.obj_id);
+      EXPECT_EQ(ids.size(), 3u) << "distinct objects per image";
+      const bop::CameraInfo& cam = scene.camera.at(im_id);
+      EXPECT_NEAR(cam.K(0, 0), 572.4114 * 96 / 640, 1e-6);
+      EXPECT_EQ(cam.depth_scale, c.depth_scale);
+      const data::ImageU8 rgb = bop::read_rgb(bop::rgb_path(dir, im_id));
+      EXPECT_EQ(rgb.width, 96);
+      EXPECT_EQ(rgb.height, 72);
+      const data::ImageF32 depth = bop::read_depth(bop::depth_path(dir, im_id), cam.depth_scale);
+      const auto& infos = scene.gt_info.at(im_id);
+      ASSERT_EQ(infos.size(), 3u);
+      std::vector<data::ImageU8> masks, visible;
+      for (size_t k = 0; k < 3; ++k) {
+        masks.push_back(bop::read_mask(bop::mask_path(dir, im_id, int(k))));
+        visible.push_back(bop::read_mask(bop::mask_visib_path(dir, im_id, int(k))));
+      }
+      for (size_t k = 0; k < 3; ++k) {
+        const bop::GtInfo& gi = infos[k];
+        int all = 0, vis = 0, hidden_by_other = 0, hidden = 0;
+        for (size_t i = 0; i < masks[k].pixels.size(); ++i) {
+          all += masks[k].pixels[i] != 0;
+          vis += visible[k].pixels[i] != 0;
+          EXPECT_TRUE(!visible[k].pixels[i] || masks[k].pixels[i]) << "mask_visib inside mask";
+          if (masks[k].pixels[i] && !visible[k].pixels[i]) {
+            ++hidden;
+            for (size_t o = 0; o < 3; ++o) hidden_by_other += o != k && visible[o].pixels[i];
+          }
+        }
+        EXPECT_EQ(gi.px_count_all, all);
+        EXPECT_EQ(gi.px_count_visib, vis);
+        EXPECT_EQ(hidden_by_other, hidden) << "every hidden pixel is another object's visible pixel";
+        EXPECT_GE(gi.visib_fract, 0.0);
+        EXPECT_LE(gi.visib_fract, 1.0);
+        if (all > 0) {
+          EXPECT_NEAR(gi.visib_fract, double(vis) / all, 1e-12);
+        }
+        EXPECT_EQ(gi.visib_fract<1.0, hidden> 0 || all == 0);
+        EXPECT_EQ(gi.bbox_visib, box_of(visible[k]));
+        occluded += hidden > 0;
+        ++instances;
+
+        // Depth at the visible pixels = this object's own depth, rendered again from the files.
+        RenderItem item;
+        item.mesh = mesh_of.at(gts[k].obj_id);
+        std::array<double, 9> R;
+        for (int r = 0; r < 3; ++r)
+          for (int col = 0; col < 3; ++col) R[size_t(3 * r + col)] = gts[k].R_m2c(r, col);
+        const Eigen::Vector3d t = gts[k].t_m2c_m * 1e3;
+        item.pose = make_pose(R, {t[0], t[1], t[2]});
+        item.intrinsics = {cam.K(0, 0), cam.K(1, 1), cam.K(0, 2), cam.K(1, 2)};
+        const RenderedImage ref = renderer.render({item}, 96, 72)[0];
+        size_t compared = 0, mask_disagree = 0;
+        for (size_t i = 0; i < ref.mask.size(); ++i) {
+          mask_disagree += (ref.mask[i] > 0.5f) != (masks[k].pixels[i] != 0);
+          if (!visible[k].pixels[i] || !(ref.mask[i] > 0.5f)) continue;
+          ++compared;
+          EXPECT_NEAR(depth.pixels[i] * 1e3, ref.depth[i], c.depth_scale / 2 + 1e-3) << "pixel " << i;
+        }
+        EXPECT_LE(double(mask_disagree), 0.02 * all + 2);
+        EXPECT_GE(compared + 3, size_t(vis) * 9 / 10);
+      }
+    }
+  }
+  EXPECT_EQ(instances, 18u);
+  EXPECT_GT(occluded, 0u) << "with occlusion_probability 1 some instance is occluded";
+}
+
+TEST_F(SynthTest, BopIsDeterministicBySeed) {
+  synth::BopSynthConfig c = tiny_bop(5);
+  c.width = 48, c.height = 36;
+  c.splits = {"test"};
+  c.images_per_scene = 2;
+  synth::generate_bop(path("a"), c, test::device());
+  synth::generate_bop(path("b"), c, test::device());
+  c.seed = 6;
+  synth::generate_bop(path("c"), c, test::device());
+  const auto a = tree(path("a")), b = tree(path("b")), other = tree(path("c"));
+  EXPECT_EQ(a.size(), b.size());
+  EXPECT_TRUE(a == b) << "same seed, same bytes";
+  EXPECT_NE(a.at("test/000000/rgb/000000.png"), other.at("test/000000/rgb/000000.png"));
+  EXPECT_NE(a.at("test/000000/scene_gt.json"), other.at("test/000000/scene_gt.json"));
+}
+
+TEST_F(SynthTest, SequenceEventsAndLandmarksAreDeterministicBySeed) {
+  auto run = [&](const std::string& name, uint64_t seed) {
+    synth::SequenceSynthConfig s;
+    s.seed = seed, s.width = 32, s.height = 24, s.obj_ids = {3}, s.frames = 3;
+    synth::generate_sequence(path(name + "/seq"), s, test::device());
+    synth::EventsSynthConfig e;
+    e.seed = seed, e.width = 32, e.height = 24, e.fx = e.fy = 30, e.cx = 15.5, e.cy = 11.5, e.duration_s = 0.02;
+    synth::generate_events(path(name + "/events"), e, test::device());
+    synth::LandmarksSynthConfig l;
+    l.seed = seed, l.width = 32, l.height = 18, l.fx = l.fy = 28, l.frames_per_sequence = 2, l.buildings = 3;
+    l.train_sequences = l.test_sequences = 1;
+    synth::generate_landmarks(path(name + "/landmarks"), l, test::device());
+    return tree(path(name));
+  };
+  const auto a = run("a", 9), b = run("b", 9), c = run("c", 10);
+  EXPECT_TRUE(a == b) << "same seed, same bytes";
+  for (const char* f : {"seq/test/000000/scene_gt.json", "seq/test/000000/rgb/000000.png", "events/events.txt",
+                        "events/groundtruth.txt", "landmarks/dataset_train.txt", "landmarks/seq1/frame00001.png"})
+    EXPECT_NE(a.at(f), c.at(f)) << f;
+}
+
+TEST_F(SynthTest, SequenceIsSmoothAndComplete) {
+  synth::SequenceSynthConfig c;
+  c.seed = 2;
+  c.width = 64, c.height = 48;
+  c.obj_ids = {6};
+  c.frames = 12;
+  const std::string root = path("seq");
+  synth::generate_sequence(root, c, test::device());
+  const bop::Scene scene = bop::read_scene(bop::scene_dir(root, "test", 0));
+  ASSERT_EQ(scene.gt.size(), 12u);
+  for (int im = 0; im < 12; ++im) {
+    ASSERT_EQ(scene.gt.at(im).size(), 1u);
+    EXPECT_EQ(scene.gt.at(im)[0].obj_id, 6);
+    EXPECT_TRUE(fs::exists(bop::rgb_path(scene.dir, im)));
+    EXPECT_TRUE(fs::exists(bop::depth_path(scene.dir, im)));
+    EXPECT_TRUE(fs::exists(bop::mask_visib_path(scene.dir, im, 0)));
+    EXPECT_GT(scene.gt_info.at(im)[0].px_count_visib, 0) << "object in view at frame " << im;
+    if (im == 0) continue;
+    // At 30 fps the pose moves a little per frame: under 5 degrees and 30 mm.
+    const auto& a = scene.gt.at(im - 1)[0];
+    const auto& b = scene.gt.at(im)[0];
+    const double angle = Eigen::AngleAxisd(b.R_m2c * a.R_m2c.transpose()).angle() * 180 / M_PI;
+    EXPECT_LT(angle, 5.0);
+    EXPECT_GT(angle, 0.0);
+    EXPECT_LT((b.t_m2c_m - a.t_m2c_m).norm(), 0.03);
+  }
+}
+
+TEST(SynthEventSimulator, StaticSceneGivesNoEventsExceptNoise) {
+  synth::EventSimConfig cfg;
+  synth::EventSimulator sim(16, 12, cfg);
+  const std::vector<float> frame(16 * 12, 0.4f);
+  EXPECT_TRUE(sim.add_frame(0.0, frame).empty());
+  for (int k = 1; k <= 10; ++k) EXPECT_TRUE(sim.add_frame(k * 0.001, frame).empty());
+
+  cfg.noise_rate_hz = 50;  // 192 pixels x 50 Hz x 1 s: Poisson with mean 9600
+  synth::EventSimulator noisy(16, 12, cfg);
+  noisy.add_frame(0.0, frame);
+  size_t count = 0, on = 0;
+  for (int k = 1; k <= 100; ++k)
+    for (const auto& e : noisy.add_frame(k * 0.01, frame)) {
+      ++count, on += e.polarity;
+      EXPECT_GT(e.t_s, (k - 1) * 0.01 - 1e-12);
+      EXPECT_LE(e.t_s, k * 0.01 + 1e-12);
+    }
+  EXPECT_NEAR(double(count), 9600.0, 5 * std::sqrt(9600.0));
+  EXPECT_NEAR(double(on) / double(count), 0.5, 0.05);
+}
+
+TEST(SynthEventSimulator, BrightnessStepFiresInterpolatedEventsOfTheRightPolarity) {
+  synth::EventSimConfig cfg;
+  cfg.contrast_sigma = 0;  // C = 0.2 exactly
+  const int w = 16, h = 12;
+  synth::EventSimulator sim(w, h, cfg);
+  auto inside = [](int x, int y) { return x >= 4 && x < 9 && y >= 3 && y < 7; };
+  std::vector<float> dark(w * h, 0.2f), bright = dark, darker = dark;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      if (inside(x, y)) bright[size_t(y * w + x)] = 0.6f, darker[size_t(y * w + x)] = 0.1f;
+  sim.add_frame(1.0, dark);
+
+  // Up: log(0.6 + eps) - log(0.2 + eps) = 1.0969 crosses 5 levels of 0.2, the k-th at fraction 0.2 k / 1.0969.
+  const double eps = 1e-3, l_dark = std::log(0.2f + eps), l_bright = std::log(0.6f + eps),
+               l_darker = std::log(0.1f + eps);
+  const int ups = int(std::floor((l_bright - l_dark) / 0.2));
+  ASSERT_EQ(ups, 5);
+  const auto up = sim.add_frame(1.01, bright);
+  ASSERT_EQ(up.size(), size_t(ups * 20));
+  std::map<std::pair<int, int>, std::vector<double>> times;
+  for (const auto& e : up) {
+    EXPECT_TRUE(inside(e.x, e.y)) << e.x << "," << e.y;
+    EXPECT_EQ(e.polarity, 1);
+    times[{e.x, e.y}].push_back(e.t_s);
+  }
+  EXPECT_EQ(times.size(), 20u);
+  for (const auto& [px, ts] : times) {
+    ASSERT_EQ(ts.size(), size_t(ups));
+    for (int k = 1; k <= ups; ++k) EXPECT_NEAR(ts[size_t(k - 1)], 1.0 + 0.01 * (0.2 * k) / (l_bright - l_dark), 1e-9);
+  }
+  for (size_t i = 1; i < up.size(); ++i) EXPECT_LE(up[i - 1].t_s, up[i].t_s) << "sorted by time";
+
+  // Down to 0.1: from the last event's level l_dark + 5 * 0.2, the crossings of l_dark + 4 * 0.2, ... above l_darker.
+  const double ref = l_dark + ups * 0.2;
+  const int downs = int(std::floor((ref - l_darker) / 0.2));
+  ASSERT_EQ(downs, 8);
+  const auto down = sim.add_frame(1.02, darker);
+  ASSERT_EQ(down.size(), size_t(downs * 20));
+  for (const auto& e : down) {
+    EXPECT_TRUE(inside(e.x, e.y));
+    EXPECT_EQ(e.polarity, 0);
+    EXPECT_GT(e.t_s, 1.01);
+    EXPECT_LE(e.t_s, 1.02);
+  }
+  // The first OFF event of a pixel: level ref - 0.2 on the line from l_bright to l_darker.
+  EXPECT_NEAR(down[0].t_s, 1.01 + 0.01 * (l_bright - (ref - 0.2)) / (l_bright - l_darker), 1e-9);
+}
+
+TEST_F(SynthTest, EventsWritesAllFiveFiles) {
+  synth::EventsSynthConfig c;
+  c.seed = 4;
+  c.width = 64, c.height = 48;
+  c.fx = c.fy = 60, c.cx = 31.5, c.cy = 23.5;
+  c.duration_s = 0.08;
+  c.sim.noise_rate_hz = 0;
+  const std::string dir = path("events");
+  synth::generate_events(dir, c, test::device());
+  size_t events = 0;
+  double last = -1;
+  event_camera::for_each_event(dir + "/events.txt", [&](const event_camera::Event& e) {
+    ++events;
+    EXPECT_LT(e.x, 64);
+    EXPECT_LT(e.y, 48);
+    EXPECT_GE(e.t_s, last);
+    EXPECT_GT(e.t_s, 0.0);
+    EXPECT_LE(e.t_s, 0.08 + 1e-9);
+    last = e.t_s;
+  });
+  EXPECT_GT(events, 100u) << "the camera moves over a textured scene";
+  const auto gt = event_camera::read_groundtruth(dir + "/groundtruth.txt");
+  EXPECT_EQ(gt.size(), 17u);  // 0 .. 0.08 s at 200 Hz
+  const auto images = event_camera::read_images(dir + "/images.txt");
+  ASSERT_EQ(images.size(), 3u);  // 0, 0.04 and 0.08 s at 25 Hz
+  for (const auto& im : images) {
+    const data::ImageU8 frame = bop::read_rgb(dir + "/" + im.path);
+    EXPECT_EQ(frame.width, 64);
+    EXPECT_EQ(frame.height, 48);
+  }
+  const auto imu = event_camera::read_imu(dir + "/imu.txt");
+  EXPECT_EQ(imu.size(), 81u);
+  const auto calib = event_camera::read_calib(dir + "/calib.txt");
+  EXPECT_EQ(calib.fx, 60);
+  // The gyro agrees with the ground-truth rotation rate: angle of q_i^-1 q_{i+1} over 5 ms, against |gyro| between.
+  for (size_t i = 0; i + 1 < gt.size(); ++i) {
+    const double angle = gt[i].q.normalized().angularDistance(gt[i + 1].q.normalized());
+    const double rate = angle / (gt[i + 1].t_s - gt[i].t_s);
+    const size_t j = size_t(std::llround((gt[i].t_s + 0.0025) * 1000));
+    EXPECT_NEAR(imu[j].gyro.norm(), rate, 0.02 * rate + 1e-3);
+  }
+  // At rest the accelerometer would read -g; here it reads -g plus the path's acceleration, so |a| stays near 9.81.
+  for (const auto& s : imu) EXPECT_NEAR(s.accel.norm(), 9.81, 3.5);
+}
+
+TEST_F(SynthTest, LandmarksRoundTripsWithUprightWorldToCameraQuaternions) {
+  synth::LandmarksSynthConfig c;
+  c.seed = 1;
+  c.width = 64, c.height = 36;
+  c.fx = c.fy = 56;
+  c.train_sequences = 1, c.test_sequences = 1, c.frames_per_sequence = 3;
+  c.buildings = 4;
+  const std::string dir = path("landmarks");
+  synth::generate_landmarks(dir, c, test::device());
+  const auto train = cambridge::read_frames(dir + "/dataset_train.txt");
+  const auto test_frames = cambridge::read_frames(dir + "/dataset_test.txt");
+  ASSERT_EQ(train.size(), 3u);
+  ASSERT_EQ(test_frames.size(), 3u);
+  EXPECT_EQ(train[0].image, "seq1/frame00001.png");
+  EXPECT_EQ(test_frames[2].image, "seq2/frame00003.png");
+  for (const auto* frames : {&train, &test_frames})
+    for (const auto& f : *frames) {
+      const data::ImageU8 im = bop::read_rgb(dir + "/" + f.image);
+      EXPECT_EQ(im.width, 64);
+      EXPECT_EQ(im.height, 36);
+      EXPECT_NEAR(f.q.norm(), 1.0, 1e-9);
+      EXPECT_NEAR(f.position_m.z(), 1.7, 0.2) << "eye height";
+      // World z is up and the cameras are nearly upright: world -> camera maps up to about -y (OpenCV, y down).
+      const Eigen::Vector3d up_in_camera = f.q.toRotationMatrix() * Eigen::Vector3d::UnitZ();
+      EXPECT_LT(up_in_camera.y(), -0.95);
+    }
+}
+
+}  // namespace
+}  // namespace vkp

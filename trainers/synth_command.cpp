@@ -1,0 +1,171 @@
+// `vkpose synth objects|bop|sequence|events|landmarks --out DIR [--seed S]`: synthetic datasets in the real formats
+// (data/synth.h), deterministic by seed, with progress on stdout.
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+
+#include "data/synth.h"
+#include "data/synth_objects.h"
+#include "runtime/device.h"
+#include "runtime/error.h"
+
+namespace vkp::cli {
+
+namespace {
+
+struct SynthOptions {
+  std::string out, device, size;
+  uint64_t seed = 0;
+};
+
+void parse_size(const std::string& text, int& width, int& height) {
+  if (text.empty()) return;
+  if (std::sscanf(text.c_str(), "%dx%d", &width, &height) != 2 || width <= 0 || height <= 0)
+    fail("--size '{}' is not WIDTHxHEIGHT", text);
+}
+
+synth::Progress print_progress() {
+  return [](const std::string& line) {
+    fmt::print("{}\n", line);
+    std::fflush(stdout);
+  };
+}
+
+// Runs `body` and reports where and how long.
+template <typename Body>
+void timed(const std::string& what, const std::string& out, Body body) {
+  const auto start = std::chrono::steady_clock::now();
+  body();
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  fmt::print("synth {}: wrote {} in {:.1f} s\n", what, out, s);
+}
+
+CLI::App* add_common(CLI::App& synth, const char* name, const char* help, SynthOptions& o) {
+  auto* cmd = synth.add_subcommand(name, help);
+  cmd->add_option("--out", o.out, "Output directory")->required();
+  cmd->add_option("--seed", o.seed, "Random seed (same seed, same files)")->capture_default_str();
+  return cmd;
+}
+
+void add_device(CLI::App* cmd, SynthOptions& o) {
+  cmd->add_option("--device", o.device, "Device index or name substring");
+}
+
+}  // namespace
+
+void register_synth(CLI::App& app) {
+  auto* synth = app.add_subcommand("synth", "Generate synthetic datasets (BOP, Event Camera Dataset, Cambridge)");
+  synth->require_subcommand(1);
+
+  {
+    static SynthOptions o;
+    static std::vector<int> ids;
+    auto* cmd = add_common(*synth, "objects",
+                           "The procedural objects: models/obj_XXXXXX.ply (mm) and models/models_info.json", o);
+    cmd->add_option("--objects", ids, "Object ids (default: all, 1..7)")->delimiter(',');
+    cmd->callback([] {
+      timed("objects", o.out, [] {
+        std::vector<synth::SynthObject> objects;
+        if (ids.empty()) objects = synth::make_objects(o.seed);
+        for (int id : ids) objects.push_back(synth::make_object(id, o.seed));
+        synth::write_models(o.out, objects);
+        for (const auto& ob : objects)
+          fmt::print("obj {} {}: {} vertices, {} triangles, diameter {:.1f} mm{}\n", ob.obj_id, ob.name,
+                     ob.mesh.vertex_count(), ob.mesh.triangle_count(), ob.info.diameter_m * 1e3,
+                     ob.info.symmetric() ? ", symmetric" : "");
+      });
+    });
+  }
+  {
+    static SynthOptions o;
+    static synth::BopSynthConfig c;
+    auto* cmd = add_common(*synth, "bop",
+                           "BOP scenes: random poses, backgrounds, lighting, occluding objects; rgb, depth, mask, "
+                           "mask_visib and the scene JSON files per split",
+                           o);
+    add_device(cmd, o);
+    cmd->add_option("--objects", c.obj_ids, "Object ids (default: all)")->delimiter(',');
+    cmd->add_option("--splits", c.splits, "Split directories")->delimiter(',')->capture_default_str();
+    cmd->add_option("--scenes", c.scenes_per_split, "Scenes per split")->capture_default_str();
+    cmd->add_option("--images", c.images_per_scene, "Images per scene")->capture_default_str();
+    cmd->add_option("--objects-per-image", c.objects_per_image, "Annotated objects per image")->capture_default_str();
+    cmd->add_option("--occlusion", c.occlusion_probability, "Chance an object is put in front of an earlier one")
+        ->capture_default_str();
+    cmd->add_option("--depth-scale", c.depth_scale, "Depth PNG unit in mm")->capture_default_str();
+    cmd->add_option("--size", o.size, "Image size WIDTHxHEIGHT (default 640x480; LINEMOD's K is scaled)");
+    cmd->callback([] {
+      parse_size(o.size, c.width, c.height);
+      c.seed = o.seed;
+      c.progress = print_progress();
+      timed("bop", o.out, [] { synth::generate_bop(o.out, c, Device::open({.selector = o.device})); });
+    });
+  }
+  {
+    static SynthOptions o;
+    static synth::SequenceSynthConfig c;
+    auto* cmd =
+        add_common(*synth, "sequence", "BOP-layout tracking sequences: one object per scene on a smooth trajectory", o);
+    add_device(cmd, o);
+    cmd->add_option("--objects", c.obj_ids, "Object ids, one scene each")->delimiter(',')->capture_default_str();
+    cmd->add_option("--frames", c.frames, "Frames per scene")->capture_default_str();
+    cmd->add_option("--fps", c.fps, "Frame rate of the trajectory")->capture_default_str();
+    cmd->add_option("--split", c.split, "Split directory")->capture_default_str();
+    cmd->add_option("--size", o.size, "Image size WIDTHxHEIGHT (default 640x480)");
+    cmd->callback([] {
+      parse_size(o.size, c.width, c.height);
+      c.seed = o.seed;
+      c.progress = print_progress();
+      timed("sequence", o.out, [] { synth::generate_sequence(o.out, c, Device::open({.selector = o.device})); });
+    });
+  }
+  {
+    static SynthOptions o;
+    static synth::EventsSynthConfig c;
+    static bool no_objects = false;
+    auto* cmd = add_common(*synth, "events",
+                           "Event Camera Dataset sequence (ESIM): events.txt, groundtruth.txt, images.txt + images/, "
+                           "imu.txt, calib.txt",
+                           o);
+    add_device(cmd, o);
+    cmd->add_option("--duration", c.duration_s, "Length (s)")->capture_default_str();
+    cmd->add_option("--rate", c.render_rate_hz, "Internal render rate (Hz)")->capture_default_str();
+    cmd->add_option("--contrast", c.sim.contrast_pos, "Contrast threshold C (log intensity), both polarities")
+        ->capture_default_str();
+    cmd->add_option("--contrast-sigma", c.sim.contrast_sigma, "Standard deviation of C per pixel")
+        ->capture_default_str();
+    cmd->add_option("--noise-rate", c.sim.noise_rate_hz, "Noise events per pixel and second")->capture_default_str();
+    cmd->add_flag("--no-objects", no_objects, "The textured poster alone (no objects in front)");
+    cmd->add_option("--size", o.size, "Sensor size WIDTHxHEIGHT (default 240x180, DAVIS240C)");
+    cmd->callback([] {
+      int w = c.width, h = c.height;
+      parse_size(o.size, c.width, c.height);
+      c.fx *= double(c.width) / w, c.fy *= double(c.height) / h;
+      c.cx = (c.width - 1) / 2.0, c.cy = (c.height - 1) / 2.0;
+      c.sim.contrast_neg = c.sim.contrast_pos;
+      c.objects = !no_objects;
+      c.seed = o.seed;
+      c.progress = print_progress();
+      timed("events", o.out, [] { synth::generate_events(o.out, c, Device::open({.selector = o.device})); });
+    });
+  }
+  {
+    static SynthOptions o;
+    static synth::LandmarksSynthConfig c;
+    auto* cmd = add_common(*synth, "landmarks",
+                           "Cambridge Landmarks scene: dataset_train.txt, dataset_test.txt and seqN/ images", o);
+    add_device(cmd, o);
+    cmd->add_option("--frames", c.frames_per_sequence, "Frames per sequence")->capture_default_str();
+    cmd->add_option("--train-sequences", c.train_sequences, "Sequences in dataset_train.txt")->capture_default_str();
+    cmd->add_option("--test-sequences", c.test_sequences, "Sequences in dataset_test.txt")->capture_default_str();
+    cmd->add_option("--buildings", c.buildings, "Buildings around the square")->capture_default_str();
+    cmd->add_option("--size", o.size, "Image size WIDTHxHEIGHT (default 455x256)");
+    cmd->callback([] {
+      parse_size(o.size, c.width, c.height);
+      c.seed = o.seed;
+      c.progress = print_progress();
+      timed("landmarks", o.out, [] { synth::generate_landmarks(o.out, c, Device::open({.selector = o.device})); });
+    });
+  }
+}
+
+}  // namespace vkp::cli
