@@ -1,0 +1,94 @@
+#include "models/rmtrack.h"
+
+#include <nlohmann/json.hpp>
+
+#include "layers/ops/shape.h"
+#include "runtime/error.h"
+
+namespace vkp {
+
+namespace {
+
+const RmtrackConfig& checked(const RmtrackConfig& c) {
+  if (c.input_size < 8 || c.input_size % 8 != 0)
+    fail("Rmtrack: input_size {} must be a positive multiple of 8 (three stride-2 convolutions)", c.input_size);
+  if (c.in_channels < 1 || c.stem_channels[0] < 1 || c.stem_channels[1] < 1)
+    fail("Rmtrack: in_channels {} and stem channels {}, {} must be positive", c.in_channels, c.stem_channels[0],
+         c.stem_channels[1]);
+  if (!(c.translation_output_scale > 0))
+    fail("Rmtrack: translation_output_scale {} must be positive", c.translation_output_scale);
+  return c;
+}
+
+const Conv2dOptions kStride2 = Conv2dOptions::square(2, 1);
+
+}  // namespace
+
+RmtrackConfig RmtrackConfig::demo() {
+  RmtrackConfig c;
+  c.input_size = 64;
+  c.stem_channels = {32, 64};
+  c.vit.depth = 4;
+  c.vit.width = 128;
+  c.vit.mlp_dim = 384;
+  c.vit.heads = 4;
+  return c;
+}
+
+std::string rmtrack_config_json(const RmtrackConfig& c) {
+  return nlohmann::json{{"input_size", c.input_size},
+                        {"in_channels", c.in_channels},
+                        {"stem_channels", c.stem_channels},
+                        {"vit_depth", c.vit.depth},
+                        {"vit_width", c.vit.width},
+                        {"vit_mlp_dim", c.vit.mlp_dim},
+                        {"vit_heads", c.vit.heads},
+                        {"vit_dropout", c.vit.dropout},
+                        {"translation_output_scale", c.translation_output_scale}}
+      .dump();
+}
+
+RmtrackConfig rmtrack_config_from_json(const std::string& text) {
+  nlohmann::json j = nlohmann::json::parse(text, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) fail("rmtrack: model config is not a JSON object: {}", text);
+  RmtrackConfig c;
+  try {
+    c.input_size = j.at("input_size").get<int64_t>();
+    c.in_channels = j.at("in_channels").get<int64_t>();
+    c.stem_channels = j.at("stem_channels").get<std::array<int64_t, 2>>();
+    c.vit.depth = j.at("vit_depth").get<int64_t>();
+    c.vit.width = j.at("vit_width").get<int64_t>();
+    c.vit.mlp_dim = j.at("vit_mlp_dim").get<int64_t>();
+    c.vit.heads = j.at("vit_heads").get<int64_t>();
+    c.vit.dropout = j.at("vit_dropout").get<float>();
+    c.translation_output_scale = j.at("translation_output_scale").get<double>();
+  } catch (const nlohmann::json::exception& e) {
+    fail("rmtrack: model config {}: {}", text, e.what());
+  }
+  return c;
+}
+
+Rmtrack::Rmtrack(Graph& g, const RmtrackConfig& c)
+    : config(checked(c)),
+      conv1(g, "stem.conv1", c.in_channels, c.stem_channels[0], 3, kStride2, false),
+      conv2(g, "stem.conv2", c.stem_channels[0], c.stem_channels[1], 3, kStride2, false),
+      conv3(g, "stem.conv3", c.stem_channels[1], c.vit.width, 3, kStride2, true),
+      bn1(g, "stem.bn1", c.stem_channels[0]),
+      bn2(g, "stem.bn2", c.stem_channels[1]),
+      vit(g, "vit", c.vit),
+      head(g, "head", c.vit.width, 6) {}
+
+Tensor Rmtrack::stem(Tensor x) const {
+  if (!x.valid() || x.rank() != 4 || x.dim(1) != config.in_channels || x.dim(2) != config.input_size ||
+      x.dim(3) != config.input_size)
+    fail("Rmtrack: input '{}' has shape {}, expected [N, {}, {}, {}]", x.valid() ? x.name() : "",
+         x.valid() ? shape_str(x.shape()) : "(invalid)", config.in_channels, config.input_size, config.input_size);
+  Tensor h = relu(bn1(conv1(x)));
+  h = relu(bn2(conv2(h)));
+  h = conv3(h);                           // [N, C, S/8, S/8], no activation: the token embedding
+  return transpose(flatten(h, 2), 1, 2);  // [N, S^2/64, C]
+}
+
+Tensor Rmtrack::operator()(Tensor x) const { return head(vit(stem(x)).cls); }
+
+}  // namespace vkp

@@ -1,0 +1,59 @@
+#pragma once
+// RMTrack (paper 004, section 3.2, figure 2): the current frame's crop and the rendering at the previous pose,
+// stacked to [N, 6, S, S], go through three stride-2 convolutions without pooling to [N, C, S/8, S/8]
+// (112 -> 14x14x384), become S^2/64 tokens for the ViT encoder (models/vit.h: class token, sinusoidal position
+// embedding, pre-norm blocks, final LayerNorm), and one fully connected layer on the class token gives the
+// relative pose: a rotation vector (3) and the translation change divided by the previous tz (3), the latter
+// multiplied by `translation_output_scale` (models/rmtrack_geometry.h has the label convention).
+//
+// The stem, as the paper leaves kernel sizes open: conv 3x3/2 + BatchNorm + ReLU twice, then conv 3x3/2 with bias
+// and no activation, the token embedding (the paper notes ViT's patch mapping is such a convolution without an
+// activation). Parameter names: stem.conv{1,2,3}.weight, stem.conv3.bias, stem.bn{1,2}.{weight, bias,
+// running_mean, running_var}, vit.* (models/vit.h), head.{weight, bias}.
+#include <array>
+#include <cstdint>
+#include <string>
+
+#include "layers/conv2d_module.h"
+#include "layers/linear.h"
+#include "layers/ops/batch_norm.h"
+#include "models/vit.h"
+#include "runtime/graph.h"
+
+namespace vkp {
+
+struct RmtrackConfig {
+  int64_t input_size = 112;                          // S: the crop side; a multiple of 8
+  int64_t in_channels = 6;                           // frame crop RGB + rendering RGB
+  std::array<int64_t, 2> stem_channels = {96, 192};  // conv1, conv2; conv3 gives vit.width
+  VitConfig vit;                                     // depth 14, width 384, MLP 1152, 6 heads (section 3.2)
+  // The head predicts label_t * this for the translation part, so both halves of the label have similar spread
+  // under the training perturbation.
+  double translation_output_scale = 10.0;
+
+  static RmtrackConfig paper() { return {}; }
+  // The demo and quick-training shape: 64x64 crops (8x8 tokens), 4 blocks of width 128, MLP 384, 4 heads.
+  static RmtrackConfig demo();
+  int64_t tokens() const { return (input_size / 8) * (input_size / 8); }
+};
+
+// The fields of the config as JSON (checkpoints store it; the tracker rebuilds the model from it).
+std::string rmtrack_config_json(const RmtrackConfig& config);
+RmtrackConfig rmtrack_config_from_json(const std::string& json);
+
+class Rmtrack {
+ public:
+  Rmtrack(Graph& g, const RmtrackConfig& config = {});
+  // x [N, 6, S, S] -> [N, 6]: rotation vector, translation label * translation_output_scale.
+  Tensor operator()(Tensor x) const;
+  // [N, C, S/8, S/8] -> tokens [N, S^2/64, C].
+  Tensor stem(Tensor x) const;
+
+  RmtrackConfig config;
+  Conv2d conv1, conv2, conv3;
+  BatchNorm2d bn1, bn2;
+  VisionTransformer vit;
+  Linear head;
+};
+
+}  // namespace vkp

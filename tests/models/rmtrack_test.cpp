@@ -1,0 +1,158 @@
+// RMTrack's network (shapes, parameter names and count) and its host geometry: the relative-pose label and its
+// inverse, the view-field crop window of paper 004's eqs. 5-8, the DeepIM perturbation. Expected values are hand
+// derivations or float64 formulas written here, independent of models/rmtrack_geometry.cpp.
+#include "models/rmtrack.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+
+#include "models/rmtrack_geometry.h"
+#include "test_support.h"
+
+namespace vkp::test {
+namespace {
+
+RmtrackConfig tiny_config() {
+  RmtrackConfig c;
+  c.input_size = 16;
+  c.stem_channels = {4, 8};
+  c.vit.depth = 1;
+  c.vit.width = 16;
+  c.vit.mlp_dim = 24;
+  c.vit.heads = 2;
+  return c;
+}
+
+TEST(RmtrackModel, OutputShapesParameterNamesAndCount) {
+  Graph g(device(), Graph::Mode::Eager);
+  const RmtrackConfig c = tiny_config();
+  Rmtrack net(g, c);
+  Tensor x = g.input("x", {2, 6, 16, 16});
+  g.write(x, random_floats(2 * 6 * 16 * 16, 5, 0.0, 1.0));
+  EXPECT_EQ(net.stem(x).shape(), (Shape{2, 4, 16}));  // 16 / 8 = 2, so 2 x 2 tokens of width 16
+  Tensor y = net(x);
+  EXPECT_EQ(y.shape(), (Shape{2, 6}));
+  for (float v : g.read(y)) EXPECT_TRUE(std::isfinite(v));
+
+  std::map<std::string, int64_t> params;
+  for (Tensor p : g.parameter_tensors()) params[p.name()] = p.numel();
+  for (const char* name : {"stem.conv1.weight", "stem.bn1.weight", "stem.bn1.running_var", "stem.conv2.weight",
+                           "stem.bn2.bias", "stem.conv3.weight", "stem.conv3.bias", "vit.cls_token",
+                           "vit.blocks.0.self_attn.in_proj_weight", "vit.norm.weight", "head.weight", "head.bias"})
+    EXPECT_TRUE(params.count(name)) << name;
+  EXPECT_FALSE(params.count("stem.conv1.bias"));  // BatchNorm follows: no bias
+  int64_t total = 0;
+  for (const auto& [name, n] : params) total += n;
+  // conv1 6*4*9 + bn1 4*4 + conv2 4*8*9 + bn2 8*4 + conv3 8*16*9 + 16 + cls 16
+  // + block (3*16*16 + 48 + 16*16 + 16 + 24*16 + 24 + 16*24 + 16 + 4*16) + final norm 2*16 + head 16*6 + 6
+  const int64_t C = 16, M = 24;
+  const int64_t stem = 6 * 4 * 9 + 4 * 4 + 4 * 8 * 9 + 8 * 4 + 8 * C * 9 + C;
+  const int64_t block = 3 * C * C + 3 * C + C * C + C + M * C + M + C * M + C + 4 * C;
+  EXPECT_EQ(total, stem + C + block + 2 * C + C * 6 + 6);
+  EXPECT_EQ(total, 3830);
+}
+
+TEST(RmtrackModel, ConfigJsonRoundTripsAndDefaultsArePapers) {
+  const RmtrackConfig paper = RmtrackConfig::paper();
+  EXPECT_EQ(paper.input_size, 112);
+  EXPECT_EQ(paper.tokens(), 196);
+  EXPECT_EQ(paper.vit.depth, 14);
+  EXPECT_EQ(paper.vit.width, 384);
+  EXPECT_EQ(paper.vit.mlp_dim, 1152);
+  EXPECT_EQ(paper.vit.heads, 6);
+  const RmtrackConfig demo = RmtrackConfig::demo();
+  const RmtrackConfig back = rmtrack_config_from_json(rmtrack_config_json(demo));
+  EXPECT_EQ(rmtrack_config_json(back), rmtrack_config_json(demo));
+  EXPECT_EQ(back.vit.width, 128);
+  expect_error([] { rmtrack_config_from_json("{\"input_size\": 64}"); }, {"rmtrack", "model config"});
+  Graph g(device(), Graph::Mode::Eager);
+  RmtrackConfig bad = tiny_config();
+  bad.input_size = 20;
+  expect_error([&] { Rmtrack(g, bad); }, {"input_size 20", "multiple of 8"});
+}
+
+// Rodrigues' formula R = I + sin(a) [k]x + (1 - cos(a)) [k]x^2, written out.
+Eigen::Matrix3d rodrigues(const Eigen::Vector3d& axis, double angle) {
+  Eigen::Vector3d k = axis.normalized();
+  Eigen::Matrix3d K;
+  K << 0, -k.z(), k.y(), k.z(), 0, -k.x(), -k.y(), k.x(), 0;
+  return Eigen::Matrix3d::Identity() + std::sin(angle) * K + (1 - std::cos(angle)) * K * K;
+}
+
+TEST(RmtrackGeometry, LabelIsTheCameraFrameDeltaAndRoundTrips) {
+  Rng rng(11, "rmtrack_test");
+  for (int trial = 0; trial < 20; ++trial) {
+    rmtrack::Pose src;
+    src.R = rodrigues({rng.normal(), rng.normal(), rng.normal()}, rng.uniform(0, 3.0));
+    src.t_m = {rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), rng.uniform(0.3, 1.5)};
+    const Eigen::Vector3d axis = Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()).normalized();
+    const double angle = rng.uniform(0.01, 2.5);
+    const Eigen::Vector3d dt(rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1));
+    rmtrack::Pose tgt;
+    tgt.R = rodrigues(axis, angle) * src.R;  // R_tgt = R_delta R_src
+    tgt.t_m = src.t_m + src.t_m.z() * dt;    // label_t = (t_tgt - t_src) / tz_src
+    const rmtrack::Label label = rmtrack::relative_pose_label(src, tgt);
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_NEAR(label[size_t(k)], axis[k] * angle, 1e-9) << "trial " << trial;
+      EXPECT_NEAR(label[size_t(k + 3)], dt[k], 1e-12) << "trial " << trial;
+    }
+    const rmtrack::Pose back = rmtrack::apply_pose_label(src, label);
+    EXPECT_LT((back.R - tgt.R).cwiseAbs().maxCoeff(), 1e-9);
+    EXPECT_LT((back.t_m - tgt.t_m).cwiseAbs().maxCoeff(), 1e-12);
+  }
+  rmtrack::Pose same;
+  same.t_m = {0, 0, 1};
+  for (double v : rmtrack::relative_pose_label(same, same)) EXPECT_EQ(v, 0.0);
+}
+
+TEST(RmtrackGeometry, ViewFieldCropMatchesHandDerivation) {
+  Eigen::Matrix3d K;
+  K << 500, 0, 320, 0, 500, 240, 0, 0, 1;
+  // Object at t = (0.1, 0, 0.5) m, diameter 0.1 m, crop scale 1. Centre (eqs. 5-6): x = 500 * 0.2 + 320 = 420,
+  // y = 240. |t| = sqrt(0.26); side s = 500 * 0.1 / sqrt(0.26) = 98.0580676; eq. 7 stretches the width by
+  // (0.01 + 0.25) / 0.25 = 1.04 to 101.9803903, eq. 8 leaves the height (ty = 0). The window starts half a
+  // window left/up of the centre, plus half a pixel (pixel centres at integers): x0 = 420.5 - 50.9901951.
+  rmtrack::ViewFieldWindow w = rmtrack::view_field_crop({0.1, 0.0, 0.5}, K, 0.1, 1.0);
+  EXPECT_NEAR(w.width, 101.9803903, 1e-6);
+  EXPECT_NEAR(w.height, 98.0580676, 1e-6);
+  EXPECT_NEAR(w.x0, 369.5098049, 1e-6);
+  EXPECT_NEAR(w.y0, 191.4709662, 1e-6);
+  // On the optical axis nothing stretches: fx 600, fy 500, d 0.05 m, scale 2 at 0.5 m: 120 x 100 px at (cx, cy).
+  K(0, 0) = 600;
+  w = rmtrack::view_field_crop({0.0, 0.0, 0.5}, K, 0.05, 2.0);
+  EXPECT_NEAR(w.width, 120.0, 1e-9);
+  EXPECT_NEAR(w.height, 100.0, 1e-9);
+  EXPECT_NEAR(w.x0, 320.5 - 60.0, 1e-9);
+  EXPECT_NEAR(w.y0, 240.5 - 50.0, 1e-9);
+  // Both axes off-centre: tx = 0.2, ty = -0.3, tz = 0.6; |t| = 0.7; s_x = 600 * 0.1 / 0.7, s_y = 500 * 0.1 / 0.7.
+  w = rmtrack::view_field_crop({0.2, -0.3, 0.6}, K, 0.1, 1.0);
+  EXPECT_NEAR(w.width, 600 * 0.1 / 0.7 * (0.04 + 0.36) / 0.36, 1e-9);
+  EXPECT_NEAR(w.height, 500 * 0.1 / 0.7 * (0.09 + 0.36) / 0.36, 1e-9);
+  EXPECT_NEAR(w.x0 - 0.5 + 0.5 * w.width, 600 * 0.2 / 0.6 + 320, 1e-9);
+  EXPECT_NEAR(w.y0 - 0.5 + 0.5 * w.height, 500 * -0.3 / 0.6 + 240, 1e-9);
+  expect_error([&] { rmtrack::view_field_crop({0, 0, -1}, K, 0.1, 1.0); }, {"behind the camera"});
+}
+
+TEST(RmtrackGeometry, PerturbationHasTheConfiguredSpread) {
+  Rng rng(3, "perturb");
+  rmtrack::Pose gt;
+  gt.t_m = {0.05, -0.02, 0.8};
+  rmtrack::Perturbation p;  // DeepIM: 15 deg, 1 cm, 5 cm
+  double sx = 0, sz = 0, angle = 0;
+  const int n = 4000;
+  for (int i = 0; i < n; ++i) {
+    rmtrack::Pose q = rmtrack::perturb_pose(gt, p, rng);
+    sx += std::pow(q.t_m.x() - gt.t_m.x(), 2);
+    sz += std::pow(q.t_m.z() - gt.t_m.z(), 2);
+    angle += std::acos(std::clamp(((q.R * gt.R.transpose()).trace() - 1) / 2, -1.0, 1.0));
+  }
+  EXPECT_NEAR(std::sqrt(sx / n), 0.01, 0.001);
+  EXPECT_NEAR(std::sqrt(sz / n), 0.05, 0.004);
+  // Three independent N(0, s) angles: the mean rotation angle is about sqrt(8 / pi) s = 1.596 s = 23.9 deg.
+  EXPECT_NEAR(angle / n * 180 / 3.14159265358979, 1.596 * 15, 1.5);
+}
+
+}  // namespace
+}  // namespace vkp::test

@@ -1,0 +1,182 @@
+// RMTrack training end to end on a tiny BOP dataset written here (a bumpy sphere rendered into 96x96 frames at
+// random poses through the data/ writers): the loss falls, validation runs, and a resumed run repeats the
+// uninterrupted one bit for bit.
+#include "trainers/rmtrack_train.h"
+
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <filesystem>
+
+#include "data/bop.h"
+#include "models/rmtrack_geometry.h"
+#include "render/mesh.h"
+#include "render/renderer.h"
+#include "test_support.h"
+#include "trainers/rmtrack_data.h"
+#include "trainers/rmtrack_pipeline.h"
+
+namespace vkp::test {
+namespace {
+
+constexpr int kFrame = 96;
+
+// One object (a 40 mm bumpy sphere, id 1) in `frames` 96x96 images of scene 0 of split "train".
+void write_tiny_dataset(const std::string& root, int frames) {
+  Mesh sphere = make_bumpy_sphere(2, 40.0, 0.25, 7);
+  std::filesystem::create_directories(root + "/models");
+  save_ply(sphere, bop::model_path(root, 1));
+  bop::ModelInfo info;
+  info.diameter_m = 2 * sphere.bounding_radius() * 1e-3;
+  info.min_m = Eigen::Vector3d::Constant(-0.05);
+  info.size_m = Eigen::Vector3d::Constant(0.1);
+  bop::write_models_info(bop::models_info_path(root), {{1, info}});
+
+  RenderSettings settings;
+  settings.background = {0.25f, 0.35f, 0.3f};
+  Renderer renderer(device(), settings);
+  renderer.add_mesh(sphere);
+  Eigen::Matrix3d K;
+  K << 110, 0, 47.5, 0, 110, 48.5, 0, 0, 1;  // the crop windows (about 45 px) stay inside the frame
+  bop::Scene scene;
+  scene.dir = bop::scene_dir(root, "train", 0);
+  Rng rng(5, "tiny_bop");
+  for (int im = 0; im < frames; ++im) {
+    bop::GtInstance gt;
+    gt.obj_id = 1;
+    gt.R_m2c = rmtrack::rotation_from_vector({rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-3, 3)});
+    gt.t_m2c_m = {rng.uniform(-0.02, 0.02), rng.uniform(-0.02, 0.02), rng.uniform(0.3, 0.38)};
+    scene.gt[im] = {gt};
+    bop::CameraInfo cam;
+    cam.K = K;
+    scene.camera[im] = cam;
+    RenderItem item;
+    item.mesh = 0;
+    std::array<double, 9> R;
+    std::array<double, 3> t;
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) R[size_t(3 * r + c)] = gt.R_m2c(r, c);
+      t[size_t(r)] = gt.t_m2c_m(r) * 1e3;
+    }
+    item.pose = make_pose(R, t);
+    item.intrinsics = {K(0, 0), K(1, 1), K(0, 2), K(1, 2)};
+    RenderedImage image = renderer.render({item}, kFrame, kFrame)[0];
+    data::ImageU8 rgb(kFrame, kFrame, 3);
+    for (int i = 0; i < kFrame * kFrame; ++i)
+      for (int c = 0; c < 3; ++c)
+        rgb.pixels[size_t(3 * i + c)] = uint8_t(std::lround(255.0f * image.rgb[size_t(c * kFrame * kFrame + i)]));
+    bop::write_rgb(fmt::format("{}/rgb/{:06d}.png", scene.dir, im), rgb);
+  }
+  bop::write_scene(scene.dir, scene);
+}
+
+class RmtrackTrain : public TempDirTest {
+ protected:
+  RmtrackTrainConfig config() {
+    RmtrackTrainConfig c;
+    c.dataset = path("bop");
+    c.model.input_size = 32;
+    c.model.stem_channels = {8, 16};
+    c.model.vit.depth = 1;
+    c.model.vit.width = 32;
+    c.model.vit.mlp_dim = 64;
+    c.model.vit.heads = 2;
+    c.batch = 4;
+    c.lr = 2e-3;
+    c.val_every_nth_image = 5;  // images 4 and 9 held out
+    c.val_every = 0;
+    c.seed = 2;
+    return c;
+  }
+};
+
+// The whole geometry chain (BOP files, K, view-field window, render at the pose, crop of the frame): at the
+// ground-truth pose the object's pixels in the frame crop (those unlike the plain background) are where the
+// rendering draws it.
+TEST_F(RmtrackTrain, PipelineCropsTheFrameWhereItRendersTheObject) {
+  write_tiny_dataset(path("bop"), 4);
+  RmtrackDataset data({.root = path("bop")});
+  RmtrackConfig model = config().model;
+  RmtrackPipelineOptions o;
+  o.batch = 4;
+  o.frame_width = data.width();
+  o.frame_height = data.height();
+  RmtrackPipeline pipeline(device(), std::make_shared<ParameterStore>(1), data.meshes(), model, o);
+  std::vector<RmtrackItem> items;
+  for (const RmtrackSample& s : data.samples()) {
+    RmtrackItem it;
+    it.mesh = data.object(s.obj_id).mesh;
+    it.source = s.gt;
+    it.K = s.K;
+    it.diameter_m = data.object(s.obj_id).diameter_m;
+    it.frame = data.frame(s.rgb_path);
+    items.push_back(it);
+  }
+  ASSERT_EQ(items.size(), 4u);
+  pipeline.run(items);
+  const std::vector<float> rendered = pipeline.step().read(pipeline.rendered());
+  const std::vector<float> crop = pipeline.step().read(pipeline.frame_crop());
+  const size_t hw = 32 * 32;
+  const float background[3] = {0.25f, 0.35f, 0.3f};
+  for (size_t b = 0; b < 4; ++b) {
+    size_t both = 0, either = 0;
+    for (size_t i = 0; i < hw; ++i) {
+      bool drawn = false, seen = false;
+      for (size_t c = 0; c < 3; ++c) {
+        drawn = drawn || rendered[(b * 3 + c) * hw + i] > 0.0f;  // the renderer's background is black
+        seen = seen || std::abs(crop[(b * 3 + c) * hw + i] - background[c]) > 0.02f;
+      }
+      both += drawn && seen;
+      either += drawn || seen;
+    }
+    EXPECT_GT(both, 100u) << "item " << b;
+    EXPECT_GT(double(both) / double(either), 0.85) << "item " << b;
+  }
+}
+
+TEST_F(RmtrackTrain, LossFallsAndValidationRuns) {
+  write_tiny_dataset(path("bop"), 10);
+  RmtrackTrainConfig c = config();
+  c.steps = 300;
+  RmtrackTrainResult r = train_rmtrack(device(), c);
+  ASSERT_EQ(r.losses.size(), 300u);
+  EXPECT_EQ(r.train_samples, 8u);
+  EXPECT_EQ(r.val_samples, 2u);
+  // Batches of 4 with fresh perturbations are noisy: the first ten steps against the last fifty. Predicting zero
+  // scores about 0.4 here (mostly the z label, sd 10 x 0.05 m / 0.34 m); the start is above that.
+  double first = 0, last = 0;
+  for (size_t i = 0; i < 10; ++i) first += r.losses[i] / 10;
+  for (size_t i = 250; i < 300; ++i) last += r.losses[i] / 50;
+  EXPECT_LT(last, 0.5 * first) << "first ten " << first << ", last fifty " << last;
+  ASSERT_EQ(r.validations.size(), 1u);
+  EXPECT_EQ(r.validations[0].frames, 2u);
+  EXPECT_GT(r.validations[0].mean_add_initial_m, 0.0);
+  EXPECT_TRUE(std::isfinite(r.validations[0].mean_add_refined_m));
+}
+
+TEST_F(RmtrackTrain, ResumeRepeatsTheUninterruptedRunBitForBit) {
+  write_tiny_dataset(path("bop"), 10);
+  RmtrackTrainConfig c = config();
+  c.val_every_nth_image = 0;
+  c.steps = 12;
+  const RmtrackTrainResult whole = train_rmtrack(device(), c);
+  c.steps = 6;
+  c.checkpoint = path("ck.safetensors");
+  const RmtrackTrainResult half = train_rmtrack(device(), c);
+  c.steps = 12;
+  c.checkpoint.clear();
+  c.resume = path("ck.safetensors");
+  const RmtrackTrainResult resumed = train_rmtrack(device(), c);
+  ASSERT_EQ(resumed.first_step, 6);
+  ASSERT_EQ(resumed.losses.size(), 6u);
+  for (size_t i = 0; i < 6; ++i) {
+    ASSERT_EQ(std::memcmp(&half.losses[i], &whole.losses[i], sizeof(float)), 0) << "step " << i;
+    ASSERT_EQ(std::memcmp(&resumed.losses[i], &whole.losses[6 + i], sizeof(float)), 0) << "step " << 6 + i;
+  }
+  // A different perturbation spread is a different run: resuming with it is refused.
+  c.perturbation.rotation_deg = 10;
+  expect_error([&] { train_rmtrack(device(), c); }, {"rotation_deg"});
+}
+
+}  // namespace
+}  // namespace vkp::test

@@ -1,0 +1,116 @@
+#include "trainers/rmtrack_pipeline.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include "layers/ops/crop_resize.h"
+#include "layers/ops/loss.h"
+#include "layers/ops/shape.h"
+#include "runtime/error.h"
+#include "runtime/graph.h"
+
+namespace vkp {
+
+RmtrackPipeline::RmtrackPipeline(std::shared_ptr<Device> device, std::shared_ptr<ParameterStore> store,
+                                 const MeshLibrary& meshes, const RmtrackConfig& model, const RmtrackPipelineOptions& o)
+    : options_(o), model_config_(model) {
+  if (o.batch < 1 || o.frame_width < 1 || o.frame_height < 1)
+    fail("rmtrack: batch {} and frame size {}x{} must be positive", o.batch, o.frame_width, o.frame_height);
+  graph_ = std::make_unique<Graph>(std::move(device), Graph::Mode::Capture, std::move(store));
+  Graph& g = *graph_;
+  g.training = o.training;
+  const int64_t B = o.batch, S = model.input_size;
+  MeshTensors mesh_tensors = meshes.to_graph(g);
+  frames_ = g.input("rmtrack.frames", {B, 3, o.frame_height, o.frame_width});
+  mesh_ids_ = g.input("rmtrack.mesh_ids", {B}, DType::I32);
+  poses_ = g.input("rmtrack.source_poses_mm", {B, 3, 4});
+  intrinsics_ = g.input("rmtrack.intrinsics", {B, 4});
+  crops_ = g.input("rmtrack.crop_windows", {B, 4});
+  // The rendering at the source pose, drawn directly as the crop (K adjusted), and the frame at the same window.
+  rendered_ = render(mesh_tensors, mesh_ids_, poses_, intrinsics_, crops_, int(S), int(S)).rgb;
+  frame_crop_ = crop_resize(frames_, crops_, S, S);
+  model_ = std::make_unique<Rmtrack>(g, model);
+  prediction_ = (*model_)(concat({frame_crop_, rendered_}, 1));
+  g.retain(prediction_);
+  g.retain(rendered_);  // readable after a run: overlays, debugging, tests
+  g.retain(frame_crop_);
+  if (o.training) {
+    labels_ = g.input("rmtrack.labels", {B, 6});
+    loss_ = mse_loss(prediction_, labels_);
+    g.retain(loss_);
+    g.backward(loss_);
+    optimizer_ = std::make_unique<Optimizer>(g, o.optimizer);
+  }
+  step_ = std::make_unique<CompiledStep>(g.compile(o.profile));
+  frame_data_.assign(size_t(B) * 3 * size_t(o.frame_height) * size_t(o.frame_width), 0.0f);
+  step_->upload(frames_, frame_data_);
+}
+
+RmtrackPipeline::~RmtrackPipeline() = default;
+
+float RmtrackPipeline::run(const std::vector<RmtrackItem>& items) {
+  const size_t B = size_t(options_.batch);
+  if (items.size() != B) fail("rmtrack: a batch of {} items for a step built for {}", items.size(), B);
+  const size_t frame_floats = 3 * size_t(options_.frame_height) * size_t(options_.frame_width);
+  std::vector<int32_t> ids(B);
+  std::vector<float> poses(B * 12), intrinsics(B * 4), crops(B * 4), labels(B * 6);
+  bool frames_changed = false;
+  for (size_t b = 0; b < B; ++b) {
+    const RmtrackItem& it = items[b];
+    ids[b] = it.mesh;
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) poses[b * 12 + size_t(r) * 4 + size_t(c)] = float(it.source.R(r, c));
+      poses[b * 12 + size_t(r) * 4 + 3] = float(it.source.t_m(r) * 1e3);  // the renderer works in mm
+    }
+    intrinsics[b * 4 + 0] = float(it.K(0, 0));
+    intrinsics[b * 4 + 1] = float(it.K(1, 1));
+    intrinsics[b * 4 + 2] = float(it.K(0, 2));
+    intrinsics[b * 4 + 3] = float(it.K(1, 2));
+    const rmtrack::ViewFieldWindow w =
+        rmtrack::view_field_crop(it.source.t_m, it.K, it.diameter_m, options_.crop_scale);
+    crops[b * 4 + 0] = float(w.x0);
+    crops[b * 4 + 1] = float(w.y0);
+    crops[b * 4 + 2] = float(w.width);
+    crops[b * 4 + 3] = float(w.height);
+    if (it.frame) {
+      if (it.frame->size() != frame_floats)
+        fail("rmtrack: item {} has a frame of {} values, the step takes [3, {}, {}]", b, it.frame->size(),
+             options_.frame_height, options_.frame_width);
+      std::copy(it.frame->begin(), it.frame->end(), frame_data_.begin() + std::ptrdiff_t(b * frame_floats));
+      frames_changed = true;
+    }
+    if (options_.training) {
+      if (!it.target) fail("rmtrack: training item {} has no target pose", b);
+      const rmtrack::Label label = rmtrack::relative_pose_label(it.source, *it.target);
+      for (size_t k = 0; k < 6; ++k)
+        labels[b * 6 + k] = float(k < 3 ? label[k] : label[k] * model_config_.translation_output_scale);
+    }
+  }
+  if (frames_changed) step_->upload(frames_, frame_data_);
+  step_->upload_int(mesh_ids_, ids);
+  step_->upload(poses_, poses);
+  step_->upload(intrinsics_, intrinsics);
+  step_->upload(crops_, crops);
+  if (options_.training) step_->upload(labels_, labels);
+  step_->run();
+  return options_.training ? step_->read_scalar(loss_) : 0.0f;
+}
+
+std::vector<rmtrack::Label> RmtrackPipeline::predictions() const {
+  const std::vector<float> raw = step_->read(prediction_);
+  std::vector<rmtrack::Label> out(size_t(options_.batch));
+  for (size_t b = 0; b < out.size(); ++b)
+    for (size_t k = 0; k < 6; ++k)
+      out[b][k] = k < 3 ? double(raw[b * 6 + k]) : double(raw[b * 6 + k]) / model_config_.translation_output_scale;
+  return out;
+}
+
+std::vector<rmtrack::Pose> RmtrackPipeline::refined(const std::vector<RmtrackItem>& items) const {
+  const std::vector<rmtrack::Label> labels = predictions();
+  std::vector<rmtrack::Pose> out;
+  for (size_t b = 0; b < items.size() && b < labels.size(); ++b)
+    out.push_back(rmtrack::apply_pose_label(items[b].source, labels[b]));
+  return out;
+}
+
+}  // namespace vkp

@@ -1,0 +1,72 @@
+#pragma once
+// One RMTrack step as a compiled graph, shared by training, validation, tracking and the benchmark: the renderer
+// draws each item's object at its source (previous or perturbed) pose directly as the S x S crop of the
+// view-field window (models/rmtrack_geometry.h), crop_resize cuts the frame at the same window, the two are
+// stacked to [B, 6, S, S] and the network predicts the relative pose. Training steps add the loss (MSE against
+// the scaled label), backward and Adam, all in the same recorded command buffer; the host only uploads the
+// frames, poses, windows and labels of each run.
+#include <Eigen/Core>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "layers/optimizers.h"
+#include "models/rmtrack.h"
+#include "models/rmtrack_geometry.h"
+#include "render/renderer.h"
+#include "runtime/step.h"
+
+namespace vkp {
+
+struct RmtrackPipelineOptions {
+  int batch = 8;
+  int frame_width = 640, frame_height = 480;
+  bool training = false;      // loss, backward and the optimizer; BatchNorm in training mode
+  OptimizerConfig optimizer;  // training only (Adam by default)
+  double crop_scale = 1.4;    // window side = crop_scale * projected diameter (models/rmtrack_geometry.h)
+  bool profile = false;       // timestamps per node
+};
+
+struct RmtrackItem {
+  int mesh = 0;
+  rmtrack::Pose source;  // the pose rendered (previous estimate, or the perturbed ground truth)
+  Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
+  double diameter_m = 0;
+  std::shared_ptr<const std::vector<float>> frame;  // planar [3, H, W] in [0, 1]; null: keep the last upload
+  std::optional<rmtrack::Pose> target;              // training: the ground truth the label points to
+};
+
+class RmtrackPipeline {
+ public:
+  RmtrackPipeline(std::shared_ptr<Device> device, std::shared_ptr<ParameterStore> store, const MeshLibrary& meshes,
+                  const RmtrackConfig& model, const RmtrackPipelineOptions& options);
+  ~RmtrackPipeline();
+
+  // Uploads a batch (exactly `batch` items) and replays the step. Returns the loss (training) or 0.
+  float run(const std::vector<RmtrackItem>& items);
+  // The labels the network predicted in the last run, decoded (translation_output_scale undone).
+  std::vector<rmtrack::Label> predictions() const;
+  // The poses after applying them to the items' sources.
+  std::vector<rmtrack::Pose> refined(const std::vector<RmtrackItem>& items) const;
+
+  Graph& graph() { return *graph_; }
+  CompiledStep& step() { return *step_; }
+  Optimizer* optimizer() { return optimizer_.get(); }
+  const RmtrackPipelineOptions& options() const { return options_; }
+  const RmtrackConfig& model_config() const { return model_config_; }
+  // The last run's network inputs, [B, 3, S, S] each (retained: step().read() them).
+  Tensor rendered() const { return rendered_; }
+  Tensor frame_crop() const { return frame_crop_; }
+
+ private:
+  RmtrackPipelineOptions options_;
+  RmtrackConfig model_config_;
+  std::unique_ptr<Graph> graph_;
+  std::unique_ptr<Rmtrack> model_;
+  std::unique_ptr<Optimizer> optimizer_;
+  std::unique_ptr<CompiledStep> step_;
+  Tensor frames_, mesh_ids_, poses_, intrinsics_, crops_, labels_, prediction_, loss_, rendered_, frame_crop_;
+  std::vector<float> frame_data_;
+};
+
+}  // namespace vkp

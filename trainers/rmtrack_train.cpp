@@ -1,0 +1,232 @@
+#include "trainers/rmtrack_train.h"
+
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "runtime/device.h"
+#include "runtime/error.h"
+#include "runtime/parameters.h"
+#include "runtime/random.h"
+#include "trainers/checkpoint.h"
+#include "trainers/rmtrack_data.h"
+#include "trainers/rmtrack_pipeline.h"
+
+namespace vkp {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
+
+RmtrackItem make_item(RmtrackDataset& data, const RmtrackSample& s, const rmtrack::Pose& source) {
+  const RmtrackObject& obj = data.object(s.obj_id);
+  RmtrackItem it;
+  it.mesh = obj.mesh;
+  it.source = source;
+  it.K = s.K;
+  it.diameter_m = obj.diameter_m;
+  it.frame = data.frame(s.rgb_path);
+  it.target = s.gt;
+  return it;
+}
+
+uint64_t parse_u64(const std::map<std::string, std::string>& extra, const std::string& key, const std::string& path) {
+  auto it = extra.find(key);
+  if (it == extra.end()) fail("rmtrack: checkpoint '{}' has no '{}' (the sampling RNG state)", path, key);
+  uint64_t value = 0;
+  auto [end, ec] = std::from_chars(it->second.data(), it->second.data() + it->second.size(), value);
+  if (ec != std::errc() || end != it->second.data() + it->second.size())
+    fail("rmtrack: checkpoint '{}': '{}' is '{}', not a non-negative integer", path, key, it->second);
+  return value;
+}
+
+// One refinement iteration from perturbed ground truth over the validation samples (the same perturbations at
+// every validation: their RNG restarts from the seed).
+RmtrackValidation validate(RmtrackPipeline& pipeline, RmtrackDataset& data, const std::vector<size_t>& samples,
+                           const RmtrackTrainConfig& c, int step) {
+  RmtrackValidation v;
+  v.step = step;
+  Rng rng(c.seed, "rmtrack.validation");
+  const size_t B = size_t(pipeline.options().batch);
+  double add_initial = 0, add_refined = 0;
+  size_t correct_initial = 0, correct_refined = 0;
+  for (size_t first = 0; first < samples.size(); first += B) {
+    std::vector<RmtrackItem> items;
+    for (size_t b = 0; b < B; ++b) {
+      const RmtrackSample& s = data.samples()[samples[std::min(first + b, samples.size() - 1)]];
+      items.push_back(make_item(data, s, rmtrack::perturb_pose(s.gt, c.perturbation, rng)));
+    }
+    pipeline.run(items);
+    const std::vector<rmtrack::Pose> refined = pipeline.refined(items);
+    for (size_t b = 0; b < B && first + b < samples.size(); ++b) {
+      const RmtrackSample& s = data.samples()[samples[first + b]];
+      const RmtrackObject& obj = data.object(s.obj_id);
+      auto error = [&](const rmtrack::Pose& est) {
+        return obj.symmetric ? obj.points->adds_m(s.gt, est) : metrics::add_m(obj.points->points(), s.gt, est);
+      };
+      const double e0 = error(items[b].source), e1 = error(refined[b]);
+      add_initial += e0;
+      add_refined += e1;
+      correct_initial += e0 < 0.1 * obj.diameter_m;
+      correct_refined += e1 < 0.1 * obj.diameter_m;
+    }
+  }
+  v.frames = samples.size();
+  if (v.frames) {
+    v.accuracy_initial = double(correct_initial) / double(v.frames);
+    v.accuracy_refined = double(correct_refined) / double(v.frames);
+    v.mean_add_initial_m = add_initial / double(v.frames);
+    v.mean_add_refined_m = add_refined / double(v.frames);
+  }
+  return v;
+}
+
+}  // namespace
+
+std::string rmtrack_train_config_json(const RmtrackTrainConfig& c) {
+  const rmtrack::Perturbation& p = c.perturbation;
+  return nlohmann::json{
+      {"model", nlohmann::json::parse(rmtrack_config_json(c.model))},
+      {"split", c.split},
+      {"scenes", c.scenes},
+      {"val_split", c.val_split},
+      {"val_scenes", c.val_scenes},
+      {"val_every_nth_image", c.val_every_nth_image},
+      {"min_visib_fract", c.min_visib_fract},
+      {"batch", c.batch},
+      {"lr", c.lr},
+      {"optimizer", "adam"},
+      {"perturbation",
+       {{"rotation_deg", p.rotation_deg}, {"xy_m", p.xy_m}, {"z_m", p.z_m}, {"min_z_fraction", p.min_z_fraction}}},
+      {"crop_scale", c.crop_scale},
+      {"seed", c.seed}}
+      .dump();
+}
+
+RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTrainConfig& c,
+                                 const RmtrackTrainCallbacks& callbacks) {
+  if (c.batch < 1) fail("rmtrack: batch {} must be positive", c.batch);
+  if (c.steps < 1) fail("rmtrack: steps {} must be positive", c.steps);
+  if (c.checkpoint_every < 0 || c.val_every < 0 || c.val_every_nth_image < 0 || c.val_frames < 0)
+    fail("rmtrack: checkpoint_every, val_every, val_every_nth_image and val_frames must not be negative");
+  RmtrackDataset data({.root = c.dataset, .split = c.split, .scenes = c.scenes, .min_visib_fract = c.min_visib_fract});
+
+  // Training and held-out samples.
+  std::vector<size_t> train, held_out;
+  const bool separate_val = !c.val_scenes.empty();
+  for (size_t i = 0; i < data.samples().size(); ++i) {
+    const int n = c.val_every_nth_image;
+    const bool held = !separate_val && n > 0 && data.samples()[i].im_id % n == n - 1;
+    (held ? held_out : train).push_back(i);
+  }
+  if (train.empty()) fail("rmtrack: every sample of '{}' is held out for validation", c.dataset);
+  std::unique_ptr<RmtrackDataset> val_data;
+  if (separate_val) {
+    val_data =
+        std::make_unique<RmtrackDataset>(RmtrackDatasetOptions{.root = c.dataset,
+                                                               .split = c.val_split.empty() ? c.split : c.val_split,
+                                                               .scenes = c.val_scenes,
+                                                               .min_visib_fract = c.min_visib_fract});
+    for (size_t i = 0; i < val_data->samples().size(); ++i) held_out.push_back(i);
+  }
+  RmtrackDataset& vdata = val_data ? *val_data : data;
+  // At most val_frames of them, evenly spread.
+  std::vector<size_t> val;
+  if (c.val_frames > 0 && !held_out.empty()) {
+    const size_t count = std::min(held_out.size(), size_t(c.val_frames));
+    for (size_t k = 0; k < count; ++k) val.push_back(held_out[k * held_out.size() / count]);
+  }
+
+  auto store = std::make_shared<ParameterStore>(c.seed);
+  RmtrackPipelineOptions po;
+  po.batch = c.batch;
+  po.frame_width = data.width();
+  po.frame_height = data.height();
+  po.training = true;
+  po.optimizer.kind = OptimizerKind::Adam;
+  po.optimizer.lr = c.lr;
+  po.crop_scale = c.crop_scale;
+  po.profile = c.profile;
+  RmtrackPipeline pipeline(device, store, data.meshes(), c.model, po);
+  std::unique_ptr<RmtrackPipeline> val_pipeline;
+  if (!val.empty()) {
+    RmtrackPipelineOptions vo = po;
+    vo.training = false;
+    vo.profile = false;
+    vo.frame_width = vdata.width();
+    vo.frame_height = vdata.height();
+    val_pipeline = std::make_unique<RmtrackPipeline>(device, store, vdata.meshes(), c.model, vo);
+  }
+
+  RmtrackTrainResult result;
+  result.train_samples = train.size();
+  result.val_samples = val.size();
+  result.nodes = pipeline.step().stats().nodes;
+  result.barriers = pipeline.step().stats().barriers;
+
+  Rng rng(c.seed, "rmtrack.samples");  // sample choice and perturbation, in that order per item
+  const std::string config_json = rmtrack_train_config_json(c);
+  if (!c.resume.empty()) {
+    CheckpointInfo info = load_checkpoint(c.resume, *store, pipeline.optimizer(), config_json);
+    if (info.step >= uint64_t(c.steps))
+      fail("rmtrack: checkpoint '{}' is at step {}; --steps {} (the total) leaves nothing to train", c.resume,
+           info.step, c.steps);
+    rng.set_state(parse_u64(info.extra, "rmtrack.rng", c.resume));
+    result.first_step = int(info.step);
+    pipeline.step().set_runs(info.step);
+  }
+  double excluded_ms = 0;  // checkpoints and validation, kept out of the per-step time
+  auto save = [&](int steps_done) {
+    auto begin = Clock::now();
+    save_checkpoint(c.checkpoint, *store, pipeline.optimizer(),
+                    {.step = uint64_t(steps_done),
+                     .epoch = 0,
+                     .config_json = config_json,
+                     .extra = {{"rmtrack.rng", std::to_string(rng.state())}}});
+    excluded_ms += ms_since(begin);
+  };
+  auto run_validation = [&](int steps_done) {
+    if (!val_pipeline) return;
+    auto begin = Clock::now();
+    result.validations.push_back(validate(*val_pipeline, vdata, val, c, steps_done));
+    if (callbacks.validation) callbacks.validation(result.validations.back());
+    excluded_ms += ms_since(begin);
+  };
+
+  double device_ms = 0;
+  const auto start = Clock::now();
+  auto last_report = start;
+  std::vector<RmtrackItem> items(size_t(c.batch));
+  for (int s = result.first_step; s < c.steps; ++s) {
+    for (RmtrackItem& it : items) {
+      const RmtrackSample& sample = data.samples()[train[rng.below(train.size())]];
+      it = make_item(data, sample, rmtrack::perturb_pose(sample.gt, c.perturbation, rng));
+    }
+    const float loss = pipeline.run(items);
+    if (!std::isfinite(loss)) fail("rmtrack: loss became {} at step {}", loss, s);
+    result.losses.push_back(loss);
+    if (c.profile) device_ms += pipeline.step().device_ms();
+    const auto now = Clock::now();
+    if (callbacks.progress && (s + 1 == c.steps || std::chrono::duration<double>(now - last_report).count() > 1.0)) {
+      const double elapsed_s = (ms_since(start) - excluded_ms) / 1e3;
+      callbacks.progress(s + 1, loss, (s + 1 - result.first_step) / elapsed_s);
+      last_report = now;
+    }
+    if (c.val_every > 0 && (s + 1) % c.val_every == 0 && s + 1 != c.steps) run_validation(s + 1);
+    if (!c.checkpoint.empty() && (s + 1 == c.steps || (c.checkpoint_every > 0 && (s + 1) % c.checkpoint_every == 0)))
+      save(s + 1);
+  }
+  const int trained = c.steps - result.first_step;
+  result.wall_ms_per_step = (ms_since(start) - excluded_ms) / trained;
+  run_validation(c.steps);
+  if (c.profile) {
+    result.device_ms_per_step = device_ms / trained;
+    result.profile_table = CompiledStep::format_profile(pipeline.step().profile());
+  }
+  return result;
+}
+
+}  // namespace vkp

@@ -1,0 +1,79 @@
+#pragma once
+// RMTrack training (paper 004, section 4.3: "randomly generates a rendered image with small translation and
+// rotation for each frame of real image, so the rendered image will never be exhausted"): each step draws a batch
+// of (frame, object, ground truth) samples from a BOP-layout dataset and a fresh DeepIM perturbation per sample on
+// the host (one seeded RNG), and replays one recorded step that renders at the perturbed poses, crops the frames,
+// runs the network, the loss on the relative-pose label, backward and Adam (trainers/rmtrack_pipeline.h).
+// Validation: ADD(-S) accuracy (< 0.1 diameter) of one refinement iteration from perturbed ground truth on held-out
+// frames, next to the same score of the perturbed poses themselves.
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "models/rmtrack.h"
+#include "models/rmtrack_geometry.h"
+
+namespace vkp {
+
+class Device;
+
+struct RmtrackTrainConfig {
+  std::string dataset;  // BOP layout root
+  std::string split = "train";
+  std::vector<int> scenes;  // empty: all scenes of the split
+  // Held out for validation: these scenes of val_split when given, else every val_every_nth_image-th image (by
+  // position within its scene) of the training scenes, which training then never draws. 0 disables validation.
+  std::string val_split;  // empty: the training split
+  std::vector<int> val_scenes;
+  int val_every_nth_image = 10;
+  int val_frames = 64;  // at most this many held-out samples per validation, evenly spread
+  int val_every = 200;  // steps between validations (0: only after the last step)
+  double min_visib_fract = 0.1;
+
+  RmtrackConfig model = RmtrackConfig::demo();
+  int batch = 8;
+  int steps = 2000;
+  double lr = 1e-4;
+  rmtrack::Perturbation perturbation;
+  double crop_scale = 1.4;
+  uint64_t seed = 1;
+  bool profile = false;
+
+  std::string checkpoint;  // written every checkpoint_every steps (0: only after the last) and at the end
+  int checkpoint_every = 0;
+  std::string resume;  // continue from this checkpoint; `steps` stays the total
+};
+
+// The fields a resumed run must match (model, data selection, optimizer, perturbation) as JSON. Also what the
+// tracker reads back from a checkpoint: "model" (rmtrack_config_json) and "crop_scale".
+std::string rmtrack_train_config_json(const RmtrackTrainConfig& config);
+
+struct RmtrackValidation {
+  int step = 0;
+  size_t frames = 0;
+  double accuracy_initial = 0, accuracy_refined = 0;  // fraction with ADD(-S) < 0.1 diameter
+  double mean_add_initial_m = 0, mean_add_refined_m = 0;
+};
+
+struct RmtrackTrainResult {
+  int first_step = 0;
+  std::vector<float> losses;
+  std::vector<RmtrackValidation> validations;
+  size_t train_samples = 0, val_samples = 0;
+  double wall_ms_per_step = 0;    // host view, validation and checkpoints excluded
+  double device_ms_per_step = 0;  // with profile
+  size_t nodes = 0, barriers = 0;
+  std::string profile_table;
+};
+
+struct RmtrackTrainCallbacks {
+  std::function<void(int step, float loss, double steps_per_second)> progress;  // about once a second
+  std::function<void(const RmtrackValidation&)> validation;
+};
+
+RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTrainConfig& config,
+                                 const RmtrackTrainCallbacks& callbacks = {});
+
+}  // namespace vkp

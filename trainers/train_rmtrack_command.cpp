@@ -1,0 +1,98 @@
+// `vkpose train rmtrack`: RMTrack on a BOP-layout dataset with the renderer inside the recorded training step.
+#include <CLI/CLI.hpp>
+
+#include "runtime/device.h"
+#include "runtime/error.h"
+#include "trainers/rmtrack_train.h"
+
+namespace vkp::cli {
+
+void register_train_rmtrack(CLI::App& train) {
+  auto* cmd = train.add_subcommand(
+      "rmtrack", "Train RMTrack (render at a perturbed pose, crop, ViT, relative-pose loss, Adam: one recorded step)");
+  static RmtrackTrainConfig config;
+  static std::string device_selector, preset = "demo";
+  static int64_t depth = 0, width = 0, input_size = 0;
+  cmd->add_option("--dataset", config.dataset, "BOP-layout dataset root")->required();
+  cmd->add_option("--split", config.split, "Training split")->capture_default_str();
+  cmd->add_option("--scenes", config.scenes, "Training scene ids (default: all of the split)")->delimiter(',');
+  cmd->add_option("--val-split", config.val_split, "Split of --val-scenes (default: the training split)");
+  cmd->add_option("--val-scenes", config.val_scenes, "Held-out scene ids for validation")->delimiter(',');
+  cmd->add_option("--val-every-nth-image", config.val_every_nth_image,
+                  "Without --val-scenes: hold out images with im_id % N == N - 1 (0: no validation)")
+      ->capture_default_str();
+  cmd->add_option("--val-frames", config.val_frames, "Held-out samples per validation")->capture_default_str();
+  cmd->add_option("--val-every", config.val_every, "Steps between validations (0: only at the end)")
+      ->capture_default_str();
+  cmd->add_option("--model", preset, "Model size: demo (64x64, 4 x 128) or paper (112x112, 14 x 384)")
+      ->check(CLI::IsMember({"demo", "paper"}))
+      ->capture_default_str();
+  cmd->add_option("--depth", depth, "Override the ViT depth");
+  cmd->add_option("--width", width, "Override the ViT width (MLP = 3 x width, 64-wide heads)");
+  cmd->add_option("--input-size", input_size, "Override the crop side (multiple of 8)");
+  cmd->add_option("--batch", config.batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--steps", config.steps, "Training steps (total, when resuming)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--lr", config.lr, "Adam learning rate")->capture_default_str();
+  cmd->add_option("--rotation-deg", config.perturbation.rotation_deg, "Perturbation: Euler angle sigma (deg)")
+      ->capture_default_str();
+  cmd->add_option("--xy-m", config.perturbation.xy_m, "Perturbation: x, y sigma (m)")->capture_default_str();
+  cmd->add_option("--z-m", config.perturbation.z_m, "Perturbation: z sigma (m)")->capture_default_str();
+  cmd->add_option("--crop-scale", config.crop_scale, "Crop side / projected object diameter")->capture_default_str();
+  cmd->add_option("--min-visib", config.min_visib_fract, "Skip instances less visible than this")
+      ->capture_default_str();
+  cmd->add_option("--seed", config.seed, "Seed for initialization, sampling and perturbations")->capture_default_str();
+  cmd->add_flag("--profile", config.profile, "Timestamp every node and print a per-op time table");
+  cmd->add_option("--device", device_selector, "Device index or name substring");
+  cmd->add_option("--checkpoint", config.checkpoint,
+                  "Write a checkpoint here (every --checkpoint-every, and at the end)");
+  cmd->add_option("--checkpoint-every", config.checkpoint_every, "Checkpoint every N steps")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--resume", config.resume, "Continue from this checkpoint up to --steps in total");
+  cmd->callback([] {
+    config.model = preset == "paper" ? RmtrackConfig::paper() : RmtrackConfig::demo();
+    if (depth > 0) config.model.vit.depth = depth;
+    if (width > 0) {
+      config.model.vit.width = width;
+      config.model.vit.mlp_dim = 3 * width;
+      config.model.vit.heads = std::max<int64_t>(1, width / 64);
+    }
+    if (input_size > 0) config.model.input_size = input_size;
+    auto device = Device::open({.selector = device_selector});
+    fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
+    const RmtrackConfig& m = config.model;
+    fmt::print(
+        "rmtrack: {}x{} crops, stem {}-{}-{}, ViT depth {} width {} MLP {} heads {}; batch {}, {} steps, Adam lr {}\n",
+        m.input_size, m.input_size, m.stem_channels[0], m.stem_channels[1], m.vit.width, m.vit.depth, m.vit.width,
+        m.vit.mlp_dim, m.vit.heads, config.batch, config.steps, config.lr);
+    fmt::print("perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}\n", config.perturbation.rotation_deg,
+               config.perturbation.xy_m, config.perturbation.z_m, config.crop_scale);
+    if (!config.resume.empty()) fmt::print("resuming from {}\n", config.resume);
+    RmtrackTrainCallbacks callbacks;
+    callbacks.progress = [](int step, float loss, double rate) {
+      fmt::print("step {:>6}  loss {:.6f}  {:.2f} steps/s\n", step, loss, rate);
+      std::fflush(stdout);
+    };
+    callbacks.validation = [](const RmtrackValidation& v) {
+      fmt::print(
+          "validation at step {}: {} frames, ADD(-S) < 0.1d {:.1f}% after one iteration ({:.1f}% at the "
+          "perturbed start), mean ADD(-S) {:.2f} mm ({:.2f} mm)\n",
+          v.step, v.frames, 100 * v.accuracy_refined, 100 * v.accuracy_initial, 1e3 * v.mean_add_refined_m,
+          1e3 * v.mean_add_initial_m);
+      std::fflush(stdout);
+    };
+    RmtrackTrainResult r = train_rmtrack(device, config, callbacks);
+    fmt::print("samples: {} for training, {} held out for validation\n", r.train_samples, r.val_samples);
+    fmt::print("recorded step: {} dispatches, {} barriers\n", r.nodes, r.barriers);
+    std::string first_name = r.first_step ? fmt::format("step {}", r.first_step + 1) : "initial";
+    fmt::print("loss: {} {:.6f}, final {:.6f}\n", first_name, r.losses.front(), r.losses.back());
+    if (!config.checkpoint.empty()) fmt::print("checkpoint: {} (step {})\n", config.checkpoint, config.steps);
+    fmt::print("time per step: {:.1f} ms wall", r.wall_ms_per_step);
+    if (config.profile)
+      fmt::print(", {:.1f} ms on the device (timestamps)\n\n{}", r.device_ms_per_step, r.profile_table);
+    fmt::print("\n");
+  });
+}
+
+}  // namespace vkp::cli
