@@ -1,6 +1,23 @@
 #!/usr/bin/env bash
-# The main job: set-up, build, then a small training run on synthetic data the program generates itself.
+# The main job: set-up and build, then RMTrack end to end on synthetic data the program generates itself:
+#   1. `vkpose synth sequence`: continuous BOP-layout sequences of the 7 procedural objects (train split) and a
+#      held-out 100-frame sequence of object 6 on a new trajectory (test split);
+#   2. `vkpose train rmtrack` (demo config): every step renders each object at a freshly perturbed pose inside the
+#      recorded step, crops the frame at the same window, and trains the ViT on the relative pose;
+#   3. `vkpose track`: tracks the held-out sequence from a noisy first pose, writes BOP CSV + overlay PNGs, and
+#      prints ADD(-S) / Proj2D next to holding the initial pose fixed.
+# Extra arguments go to `vkpose train rmtrack` (e.g. --steps 300 for a quick look). VKPOSE_DEMO_DIR: output root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/build.sh
-./build/vkpose train mlp "$@"
+out="${VKPOSE_DEMO_DIR:-demo_output}"
+data="$out/dataset"
+mkdir -p "$out"
+# The test split first: each run writes models/ for the objects it renders, and the train run lists them all.
+./build/vkpose synth sequence --out "$data" --split test --objects 6 --frames 100 --size 320x240
+./build/vkpose synth sequence --out "$data" --split train --objects 1 2 3 4 5 6 7 --frames 60 --size 320x240
+./build/vkpose train rmtrack --dataset "$data" --split train --model demo --steps 1500 \
+  --checkpoint "$out/rmtrack_demo.ckpt" --checkpoint-every 500 "$@"
+./build/vkpose track --dataset "$data" --split test --scene 0 --weights "$out/rmtrack_demo.ckpt" \
+  --iterations 2 --out "$out/track"
+echo "overlay images: $out/track/overlays/"
