@@ -6,6 +6,7 @@
 #include "layers/ops/shape.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "runtime/memory.h"
 
 namespace vkp {
 
@@ -28,12 +29,18 @@ Tensor linear_in_row_blocks(Tensor x, Tensor weight, Tensor bias, Activation act
     fail("linear: weight '{}' needs {:.1f} MiB in one binding (limit {} MiB) and is not a parameter, which alone "
          "can be split into row blocks",
          weight.name(), weight.numel() * 4 / 1048576.0, limit >> 20);
-  // Blocks of equal size (multiples of 8 rows, the GEMM's column step, where the limit allows).
+  // Blocks of equal size; block offsets (of the weight and of the bias) must be multiples of the device's storage
+  // offset alignment, so the rows of a block are a multiple of alignment / 4, and of 8 (the GEMM's column step)
+  // where the limit allows.
   const int64_t out = weight.dim(0);
-  int64_t max_rows = int64_t(limit / row_bytes);
-  if (max_rows < 1) fail("linear: one row of weight '{}' ({} bytes) exceeds the {} byte block", weight.name(), row_bytes, limit);
-  int64_t blocks = (out + max_rows - 1) / max_rows;
+  const int64_t step = int64_t(storage_alignment(g.device()) / 4);
+  const int64_t max_rows = int64_t(limit / row_bytes) / step * step;
+  if (max_rows < 1)
+    fail("linear: {} rows of weight '{}' ({} bytes each; the device's offset alignment) exceed the {} byte block",
+         step, weight.name(), row_bytes, limit);
+  const int64_t blocks = (out + max_rows - 1) / max_rows;
   int64_t rows = (out + blocks - 1) / blocks;
+  rows = (rows + step - 1) / step * step;
   if (rows % 8 && (rows + 7) / 8 * 8 <= max_rows) rows = (rows + 7) / 8 * 8;
   std::vector<Tensor> parts;
   for (int64_t r = 0; r < out; r += rows) {

@@ -6,6 +6,7 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "runtime/kernels.h"
+#include "runtime/memory.h"
 #include "runtime/recorder.h"
 #include "runtime/step.h"
 
@@ -160,6 +161,12 @@ Tensor Graph::parameter_rows(Tensor param, int64_t first_row, int64_t rows) {
   if (first_row < 0 || rows < 1 || first_row + rows > p.shape[0])
     fail("parameter_rows: rows [{}, {}) are outside parameter '{}' {}", first_row, first_row + rows, p.name,
          shape_str(p.shape));
+  const int64_t row = numel(p.shape) / p.shape[0];
+  const uint64_t align = storage_alignment(*device_);
+  if (uint64_t(first_row * row) * 4 % align)
+    fail("parameter_rows: row {} of parameter '{}' starts {} bytes in, not a multiple of the device's storage offset "
+         "alignment ({} bytes)",
+         first_row, p.name, first_row * row * 4, align);
   TensorInfo t;
   t.name = fmt::format("{}[{}:{}]", p.name, first_row, first_row + rows);
   t.shape = p.shape;
@@ -168,7 +175,7 @@ Tensor Graph::parameter_rows(Tensor param, int64_t first_row, int64_t rows) {
   t.requires_grad = true;
   t.parameter = p.parameter;
   t.block_of = param.id();
-  t.block_offset = first_row * (numel(p.shape) / p.shape[0]);
+  t.block_offset = first_row * row;
   if (eager()) t.slice = {p.slice.buffer, p.slice.offset + uint64_t(t.block_offset) * 4, uint64_t(numel(t.shape)) * 4};
   return add_tensor(std::move(t));
 }

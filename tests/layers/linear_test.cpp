@@ -10,6 +10,7 @@
 #include "layers/optimizers.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
+#include "runtime/memory.h"
 #include "runtime/step.h"
 #include "test_support.h"
 
@@ -19,7 +20,8 @@ namespace {
 constexpr int64_t kBatch = 5, kIn = 13, kOut = 37;
 constexpr double kLr = 0.1;
 
-// loss = sum(c * tanh(x W^T + b)); W is used as blocks of at most 10 rows (10, 10, 10, 7).
+// loss = sum(c * tanh(x W^T + b)); W is used as blocks of at most 10 rows, as many as keep every block's offset
+// a multiple of the storage alignment (16 bytes on lavapipe: 8-row blocks 8, 8, 8, 8, 5).
 TEST(Linear, RowBlocksMatchTheFloat64ReferenceAndTrainTheWholeParameter) {
   auto store = std::make_shared<ParameterStore>(11);
   Graph g(test::device(), Graph::Mode::Capture, store);
@@ -42,7 +44,10 @@ TEST(Linear, RowBlocksMatchTheFloat64ReferenceAndTrainTheWholeParameter) {
   EXPECT_EQ(params[1].name(), "fc.bias");
   int blocks = 0;
   for (size_t id = 0; id < g.tensor_count(); ++id) blocks += g.info(int(id)).block_of == fc.weight.id();
-  EXPECT_EQ(blocks, 4);
+  const int64_t align_rows = int64_t(storage_alignment(*test::device()) / 4);  // rows, for aligned offsets
+  const int64_t rows = 10 / align_rows * align_rows;
+  EXPECT_EQ(blocks, (kOut + rows - 1) / rows);
+  EXPECT_GE(blocks, 4);
 
   CompiledStep step = g.compile();
   const int wi = g.info(fc.weight).parameter, bi = g.info(fc.bias).parameter;
@@ -84,9 +89,12 @@ TEST(Linear, ParameterRowsChecksTheRange) {
   Graph g(test::device());
   Tensor w = g.parameter("w", {6, 4}, Init::zeros());
   test::expect_error([&] { g.parameter_rows(w, 4, 3); }, {"'w'", "[4, 7)"});
+  // Rows of 4 floats: every row starts 16-byte aligned on lavapipe.
   Tensor block = g.parameter_rows(w, 2, 3);
   EXPECT_EQ(block.shape(), (Shape{3, 4}));
   test::expect_error([&] { g.parameter_rows(block, 0, 1); }, {"not a whole parameter"});
+  Tensor odd = g.parameter("odd", {6, 3}, Init::zeros());
+  test::expect_error([&] { g.parameter_rows(odd, 1, 2); }, {"'odd'", "alignment"});
 }
 
 }  // namespace
