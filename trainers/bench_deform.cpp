@@ -16,10 +16,14 @@
 #include "runtime/graph.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
+#include "trainers/bench_support.h"
 
 namespace vkp::cli {
 
 namespace {
+
+using bench::median;
+using bench::process_cpu_ms;
 
 struct Options {
   int image = 256;
@@ -29,21 +33,6 @@ struct Options {
   int points = 4;
   int repeats = 5;
 };
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  size_t h = v.size() / 2;
-  return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
-}
-
-// User + system time of the whole process (lavapipe's worker threads included): on a shared machine it moves
-// less than wall time when other jobs compete for the cores.
-double process_cpu_ms() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  auto ms = [](const timeval& t) { return double(t.tv_sec) * 1e3 + double(t.tv_usec) * 1e-3; };
-  return ms(u.ru_utime) + ms(u.ru_stime);
-}
 
 struct Timing {
   double wall_ms = 0, cpu_ms = 0;

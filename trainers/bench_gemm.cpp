@@ -1,7 +1,6 @@
 // `vkpose bench gemm`: GEMM throughput per shape through compiled graphs, the per-dispatch overhead, and
 // OpenBLAS on the same cores as the yardstick when the build found it.
 #include <CLI/CLI.hpp>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -15,6 +14,7 @@
 #include "runtime/graph.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
+#include "trainers/bench_support.h"
 
 #ifdef VKPOSE_HAVE_OPENBLAS
 #include <cblas.h>
@@ -24,36 +24,15 @@ namespace vkp::cli {
 
 namespace {
 
+using bench::median;
+using bench::median_ms;
+using bench::random_data;
+
 struct GemmShape {
   std::string label;
   int64_t batch, m, n, k;
   double flops() const { return 2.0 * double(batch) * double(m) * double(n) * double(k); }
 };
-
-std::vector<float> random_data(int64_t count, uint64_t seed) {
-  Rng rng(seed, "bench");
-  std::vector<float> v(static_cast<size_t>(count));
-  for (float& x : v) x = float(rng.uniform(-1.0, 1.0));
-  return v;
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  size_t h = v.size() / 2;
-  return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
-}
-
-template <typename Fn>
-double median_ms(int repeats, Fn&& fn) {
-  fn();  // warm-up: pipeline creation, first-touch of memory
-  std::vector<double> ms;
-  for (int i = 0; i < repeats; ++i) {
-    auto t0 = std::chrono::steady_clock::now();
-    fn();
-    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-  }
-  return median(ms);
-}
 
 struct GemmResult {
   double ms = 0;

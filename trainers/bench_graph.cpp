@@ -19,10 +19,13 @@
 #include "runtime/graph.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
+#include "trainers/bench_support.h"
 
 namespace vkp::cli {
 
 namespace {
+
+using bench::random_data;
 
 struct Options {
   std::vector<int64_t> nodes = {196, 784};
@@ -31,13 +34,6 @@ struct Options {
   int repeats = 5;
   bool detail = false;  // per-op tables of the fused-vs-composed comparisons too
 };
-
-std::vector<float> random_data(int64_t count, uint64_t seed, double lo = -1.0, double hi = 1.0) {
-  Rng rng(seed, "bench");
-  std::vector<float> v(static_cast<size_t>(count));
-  for (float& x : v) x = float(rng.uniform(lo, hi));
-  return v;
-}
 
 // The median wall time of `repeats` runs after a warm-up. With `fastest`, the fastest device time of each op over the
 // runs (a profiled step): on a shared machine the minimum is the closest to the op's own cost.

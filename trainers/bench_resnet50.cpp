@@ -25,10 +25,16 @@
 #include "runtime/graph.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
+#include "trainers/bench_support.h"
 
 namespace vkp::cli {
 
 namespace {
+
+using bench::load_average;
+using bench::median;
+using bench::median_ms;
+using bench::random_data;
 
 struct Options {
   int batch = 4;
@@ -41,38 +47,6 @@ struct Options {
   std::string torch_script;  // empty: scripts/bench_torch.py of this source tree
   std::string python;        // empty: VKPOSE_PYTHON, else /usr/bin/python3 if present, else python3
 };
-
-double load_average() {
-  std::ifstream f("/proc/loadavg");
-  double one = -1;
-  f >> one;
-  return one;
-}
-
-std::vector<float> random_data(int64_t count, uint64_t seed) {
-  Rng rng(seed, "bench");
-  std::vector<float> v(static_cast<size_t>(count));
-  for (float& x : v) x = float(rng.uniform(-1.0, 1.0));
-  return v;
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  size_t h = v.size() / 2;
-  return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
-}
-
-template <typename Fn>
-double median_ms(int repeats, Fn&& fn) {
-  fn();  // warm-up: pipeline creation, first touch of memory
-  std::vector<double> ms;
-  for (int i = 0; i < repeats; ++i) {
-    auto t0 = std::chrono::steady_clock::now();
-    fn();
-    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-  }
-  return median(ms);
-}
 
 struct Built {
   std::unique_ptr<Graph> graph;
@@ -219,39 +193,15 @@ ConvTimes time_conv(const std::shared_ptr<Device>& dev, const ConvShape& s, int6
   return {median(fwd), median(data), median(weight)};
 }
 
-std::string find_torch_script(const Options& o) {
-  if (!o.torch_script.empty()) return o.torch_script;
-  // This file is trainers/bench_resnet50.cpp of the source tree; the script lives in its scripts/.
-  std::filesystem::path source = std::filesystem::path(__FILE__).parent_path().parent_path();
-  return (source / "scripts" / "bench_torch.py").string();
-}
-
-std::string find_python(const Options& o) {
-  if (!o.python.empty()) return o.python;
-  if (const char* env = std::getenv("VKPOSE_PYTHON")) return env;
-  // Debian's python3-torch lives in the system interpreter, which a pyenv shim may hide.
-  if (std::filesystem::exists("/usr/bin/python3")) return "/usr/bin/python3";
-  return "python3";
-}
+std::string find_torch_script(const Options& o) { return bench::find_script(o.torch_script, "bench_torch.py"); }
 
 // Runs the PyTorch script (its progress goes to stderr, through); the last stdout line is a JSON object.
 nlohmann::json run_torch(const Options& o) {
-  std::string script = find_torch_script(o);
+  const std::string script = find_torch_script(o);
   if (!std::filesystem::exists(script)) return {{"error", "script " + script + " not found (--torch-script)"}};
-  std::string cmd = fmt::format("'{}' '{}' resnet50 --batch {} --size {} --repeats {}{}", find_python(o), script,
-                                o.batch, o.size, o.repeats, o.batch1 ? "" : " --no-batch1");
-  std::unique_ptr<FILE, int (*)(FILE*)> pipe(popen(cmd.c_str(), "r"), pclose);
-  if (!pipe) return {{"error", "could not start: " + cmd}};
-  std::string output, last;
-  std::array<char, 4096> buffer;
-  while (fgets(buffer.data(), int(buffer.size()), pipe.get())) {
-    output += buffer.data();
-    std::string line = buffer.data();
-    if (line.find_first_not_of(" \n") != std::string::npos) last = line;
-  }
-  nlohmann::json j = nlohmann::json::parse(last, nullptr, false);
-  if (j.is_discarded() || !j.is_object()) return {{"error", "unexpected output of " + cmd + ": " + output}};
-  return j;
+  return bench::run_json_command(fmt::format("'{}' '{}' resnet50 --batch {} --size {} --repeats {}{}",
+                                             bench::find_python(o.python), script, o.batch, o.size, o.repeats,
+                                             o.batch1 ? "" : " --no-batch1"));
 }
 
 void run_bench_resnet50(const Options& o) {

@@ -21,11 +21,16 @@
 #include "runtime/graph.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
+#include "trainers/bench_support.h"
 #include "trainers/rmtrack_pipeline.h"
 
 namespace vkp::cli {
 
 namespace {
+
+using bench::load_average;
+using bench::median;
+using bench::median_ms;
 
 struct Options {
   int repeats = 5;
@@ -34,31 +39,6 @@ struct Options {
   int frame_width = 640, frame_height = 480;
   bool profile_table = false;
 };
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  size_t h = v.size() / 2;
-  return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
-}
-
-template <typename Fn>
-double median_ms(int repeats, Fn&& fn) {
-  fn();  // warm-up: pipeline creation, first touch of memory
-  std::vector<double> ms;
-  for (int i = 0; i < repeats; ++i) {
-    auto t0 = std::chrono::steady_clock::now();
-    fn();
-    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-  }
-  return median(ms);
-}
-
-double load_average() {
-  std::ifstream f("/proc/loadavg");
-  double one = -1;
-  f >> one;
-  return one;
-}
 
 // LINEMOD's intrinsics; the sphere (radius 50 mm) 0.5-0.9 m away, anywhere the crop stays mostly in the frame.
 std::vector<RmtrackItem> make_items(int batch, const Options& o, std::shared_ptr<const std::vector<float>> frame,

@@ -25,10 +25,16 @@
 #include "runtime/graph.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
+#include "trainers/bench_support.h"
 
 namespace vkp::cli {
 
 namespace {
+
+using bench::load_average;
+using bench::median;
+using bench::median_ms;
+using bench::random_data;
 
 struct Options {
   int repeats = 5;
@@ -42,38 +48,6 @@ struct Options {
 };
 
 constexpr int64_t kOutputs = 6;  // a 6-value head on the class token, as RMTrack's pose head (eq. 4's fc)
-
-std::vector<float> random_data(int64_t count, uint64_t seed) {
-  Rng rng(seed, "bench_vit");
-  std::vector<float> v(static_cast<size_t>(count));
-  for (float& x : v) x = float(rng.uniform(-1.0, 1.0));
-  return v;
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  size_t h = v.size() / 2;
-  return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
-}
-
-template <typename Fn>
-double median_ms(int repeats, Fn&& fn) {
-  fn();  // warm-up: pipeline creation, first touch of memory
-  std::vector<double> ms;
-  for (int i = 0; i < repeats; ++i) {
-    auto t0 = std::chrono::steady_clock::now();
-    fn();
-    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-  }
-  return median(ms);
-}
-
-double load_average() {
-  std::ifstream f("/proc/loadavg");
-  double one = -1;
-  f >> one;
-  return one;
-}
 
 // The benchmark model: tokens -> ViT -> fc(cls) -> MSE against a target; with `train` the backward and Adam.
 struct Built {
@@ -123,40 +97,15 @@ Breakdown classify(const std::vector<OpTime>& times) {
   return b;
 }
 
-std::string find_torch_script(const Options& o) {
-  if (!o.torch_script.empty()) return o.torch_script;
-  // This file is trainers/bench_vit.cpp of the source tree; the script lives in its scripts/.
-  std::filesystem::path source = std::filesystem::path(__FILE__).parent_path().parent_path();
-  return (source / "scripts" / "bench_torch_vit.py").string();
-}
-
-std::string find_python(const Options& o) {
-  if (!o.python.empty()) return o.python;
-  if (const char* env = std::getenv("VKPOSE_PYTHON")) return env;
-  // Debian's python3-torch lives in the system interpreter, which a pyenv shim may hide.
-  if (std::filesystem::exists("/usr/bin/python3")) return "/usr/bin/python3";
-  return "python3";
-}
+std::string find_torch_script(const Options& o) { return bench::find_script(o.torch_script, "bench_torch_vit.py"); }
 
 // Runs the PyTorch script; its last output line is a JSON object. Returns it, or an object with "error".
 nlohmann::json run_torch(const Options& o) {
-  std::string script = find_torch_script(o);
+  const std::string script = find_torch_script(o);
   if (!std::filesystem::exists(script)) return {{"error", "script " + script + " not found (--torch-script)"}};
-  std::string cmd = fmt::format("'{}' '{}' --batch {} --tokens {} --depth {} --repeats {} --outputs {} 2>&1",
-                                find_python(o), script, o.batch, o.tokens, o.depth, o.repeats, kOutputs);
-  std::unique_ptr<FILE, int (*)(FILE*)> pipe(popen(cmd.c_str(), "r"), pclose);
-  if (!pipe) return {{"error", "could not start: " + cmd}};
-  std::string output, last;
-  std::array<char, 4096> buffer;
-  while (fgets(buffer.data(), int(buffer.size()), pipe.get())) output += buffer.data();
-  size_t end = output.find_last_not_of("\n");
-  if (end == std::string::npos) return {{"error", "no output from: " + cmd}};
-  size_t begin = output.rfind('\n', end);
-  last =
-      output.substr(begin == std::string::npos ? 0 : begin + 1, end + 1 - (begin == std::string::npos ? 0 : begin + 1));
-  nlohmann::json j = nlohmann::json::parse(last, nullptr, false);
-  if (j.is_discarded() || !j.is_object()) return {{"error", "unexpected output: " + output}};
-  return j;
+  return bench::run_json_command(
+      fmt::format("'{}' '{}' --batch {} --tokens {} --depth {} --repeats {} --outputs {} 2>&1",
+                  bench::find_python(o.python), script, o.batch, o.tokens, o.depth, o.repeats, kOutputs));
 }
 
 void run_bench_vit(const Options& o) {

@@ -1,10 +1,14 @@
 #include "trainers/rmtrack_train.h"
 
+#include <fmt/format.h>
+
 #include <charconv>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "render/image_io.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "runtime/parameters.h"
@@ -31,6 +35,27 @@ RmtrackItem make_item(RmtrackDataset& data, const RmtrackSample& s, const rmtrac
   it.frame = data.frame(s.rgb_path);
   it.target = s.gt;
   return it;
+}
+
+// Each item's frame crop and rendering side by side, as the network's input tensors hold them.
+void dump_inputs(RmtrackPipeline& pipeline, const std::string& dir) {
+  const int S = int(pipeline.model_config().input_size), B = pipeline.options().batch;
+  const std::vector<float> crops = pipeline.step().read(pipeline.frame_crop());
+  const std::vector<float> renders = pipeline.step().read(pipeline.rendered());
+  std::filesystem::create_directories(dir);
+  const size_t plane = size_t(S) * size_t(S);
+  for (int b = 0; b < B; ++b) {
+    std::vector<float> pair(3 * plane * 2);
+    for (size_t c = 0; c < 3; ++c)
+      for (size_t y = 0; y < size_t(S); ++y)
+        for (size_t x = 0; x < size_t(S); ++x) {
+          const size_t src = (size_t(b) * 3 + c) * plane + y * size_t(S) + x;
+          pair[c * plane * 2 + y * size_t(2 * S) + x] = crops[src];
+          pair[c * plane * 2 + y * size_t(2 * S) + size_t(S) + x] = renders[src];
+        }
+    write_png((std::filesystem::path(dir) / fmt::format("input_{:03d}.png", b)).string(),
+              planar_to_rgb8(pair, 2 * S, S));
+  }
 }
 
 uint64_t parse_u64(const std::map<std::string, std::string>& extra, const std::string& key, const std::string& path) {
@@ -98,6 +123,8 @@ std::string rmtrack_train_config_json(const RmtrackTrainConfig& c) {
       {"min_visib_fract", c.min_visib_fract},
       {"batch", c.batch},
       {"lr", c.lr},
+      {"lr_schedule", c.lr_schedule == RmtrackTrainConfig::LrSchedule::Cosine ? "cosine" : "constant"},
+      {"warmup_steps", c.warmup_steps},
       {"optimizer", "adam"},
       {"perturbation",
        {{"rotation_deg", p.rotation_deg}, {"xy_m", p.xy_m}, {"z_m", p.z_m}, {"min_z_fraction", p.min_z_fraction}}},
@@ -106,10 +133,19 @@ std::string rmtrack_train_config_json(const RmtrackTrainConfig& c) {
       .dump();
 }
 
+double rmtrack_learning_rate(const RmtrackTrainConfig& c, int step) {
+  const double warm = c.warmup_steps > 0 ? std::min(1.0, double(step + 1) / double(c.warmup_steps)) : 1.0;
+  if (c.lr_schedule == RmtrackTrainConfig::LrSchedule::Constant) return c.lr * warm;
+  const double progress = c.steps > 1 ? double(step) / double(c.steps - 1) : 0.0;
+  constexpr double kFinal = 0.01, kPi = 3.14159265358979323846;
+  return c.lr * warm * (kFinal + (1.0 - kFinal) * 0.5 * (1.0 + std::cos(kPi * progress)));
+}
+
 RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTrainConfig& c,
                                  const RmtrackTrainCallbacks& callbacks) {
   if (c.batch < 1) fail("rmtrack: batch {} must be positive", c.batch);
   if (c.steps < 1) fail("rmtrack: steps {} must be positive", c.steps);
+  if (c.warmup_steps < 0) fail("rmtrack: warmup steps {} must not be negative", c.warmup_steps);
   if (c.checkpoint_every < 0 || c.val_every < 0 || c.val_every_nth_image < 0 || c.val_frames < 0)
     fail("rmtrack: checkpoint_every, val_every, val_every_nth_image and val_frames must not be negative");
   RmtrackDataset data({.root = c.dataset, .split = c.split, .scenes = c.scenes, .min_visib_fract = c.min_visib_fract});
@@ -201,13 +237,22 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
   auto last_report = start;
   std::vector<RmtrackItem> items(size_t(c.batch));
   for (int s = result.first_step; s < c.steps; ++s) {
+    double zero_loss = 0;
     for (RmtrackItem& it : items) {
       const RmtrackSample& sample = data.samples()[train[rng.below(train.size())]];
       it = make_item(data, sample, rmtrack::perturb_pose(sample.gt, c.perturbation, rng));
+      const rmtrack::Label label = rmtrack::relative_pose_label(it.source, *it.target);
+      for (size_t k = 0; k < 6; ++k) {
+        const double v = k < 3 ? label[k] : label[k] * c.model.translation_output_scale;
+        zero_loss += v * v / double(6 * items.size());
+      }
     }
+    result.zero_prediction_loss += zero_loss / double(c.steps - result.first_step);
+    pipeline.optimizer()->set_lr(rmtrack_learning_rate(c, s));
     const float loss = pipeline.run(items);
     if (!std::isfinite(loss)) fail("rmtrack: loss became {} at step {}", loss, s);
     result.losses.push_back(loss);
+    if (s == result.first_step && !c.dump_inputs_dir.empty()) dump_inputs(pipeline, c.dump_inputs_dir);
     if (c.profile) device_ms += pipeline.step().device_ms();
     const auto now = Clock::now();
     if (callbacks.progress && (s + 1 == c.steps || std::chrono::duration<double>(now - last_report).count() > 1.0)) {

@@ -36,10 +36,17 @@ struct RmtrackTrainConfig {
   int batch = 8;
   int steps = 2000;
   double lr = 1e-4;
+  // Per step: linear warm-up from lr / warmup_steps over the first warmup_steps, then (cosine) half a cosine from
+  // lr down to 1% of it at the last step, or (constant) lr throughout.
+  enum class LrSchedule { Cosine, Constant } lr_schedule = LrSchedule::Cosine;
+  int warmup_steps = 100;
   rmtrack::Perturbation perturbation;
   double crop_scale = 1.4;
   uint64_t seed = 1;
   bool profile = false;
+  // Written after the first step: one PNG per batch item, the frame crop next to the rendering (what the network
+  // sees), for checking data and geometry by eye. Empty: none.
+  std::string dump_inputs_dir;
 
   std::string checkpoint;  // written every checkpoint_every steps (0: only after the last) and at the end
   int checkpoint_every = 0;
@@ -49,6 +56,9 @@ struct RmtrackTrainConfig {
 // The fields a resumed run must match (model, data selection, optimizer, perturbation) as JSON. Also what the
 // tracker reads back from a checkpoint: "model" (rmtrack_config_json) and "crop_scale".
 std::string rmtrack_train_config_json(const RmtrackTrainConfig& config);
+
+// The learning rate of 0-based step `step` under config's schedule.
+double rmtrack_learning_rate(const RmtrackTrainConfig& config, int step);
 
 struct RmtrackValidation {
   int step = 0;
@@ -60,6 +70,8 @@ struct RmtrackValidation {
 struct RmtrackTrainResult {
   int first_step = 0;
   std::vector<float> losses;
+  // The loss of predicting "no change" (a zero label) on the same batches: the level a model must get below.
+  double zero_prediction_loss = 0;
   std::vector<RmtrackValidation> validations;
   size_t train_samples = 0, val_samples = 0;
   double wall_ms_per_step = 0;    // host view, validation and checkpoints excluded

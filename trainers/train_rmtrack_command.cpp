@@ -35,6 +35,16 @@ void register_train_rmtrack(CLI::App& train) {
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   cmd->add_option("--lr", config.lr, "Adam learning rate")->capture_default_str();
+  cmd->add_option("--lr-schedule", config.lr_schedule,
+                  "cosine (warm-up, then half a cosine down to 1% of --lr) or constant (after the warm-up)")
+      ->transform(CLI::CheckedTransformer(
+          std::map<std::string, RmtrackTrainConfig::LrSchedule>{{"cosine", RmtrackTrainConfig::LrSchedule::Cosine},
+                                                                {"constant", RmtrackTrainConfig::LrSchedule::Constant}},
+          CLI::ignore_case))
+      ->capture_default_str();
+  cmd->add_option("--warmup-steps", config.warmup_steps, "Linear learning-rate warm-up steps")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--rotation-deg", config.perturbation.rotation_deg, "Perturbation: Euler angle sigma (deg)")
       ->capture_default_str();
   cmd->add_option("--xy-m", config.perturbation.xy_m, "Perturbation: x, y sigma (m)")->capture_default_str();
@@ -43,6 +53,8 @@ void register_train_rmtrack(CLI::App& train) {
   cmd->add_option("--min-visib", config.min_visib_fract, "Skip instances less visible than this")
       ->capture_default_str();
   cmd->add_option("--seed", config.seed, "Seed for initialization, sampling and perturbations")->capture_default_str();
+  cmd->add_option("--dump-inputs", config.dump_inputs_dir,
+                  "Write the first step's network inputs (frame crop | rendering) as PNGs to this directory");
   cmd->add_flag("--profile", config.profile, "Timestamp every node and print a per-op time table");
   cmd->add_option("--device", device_selector, "Device index or name substring");
   cmd->add_option("--checkpoint", config.checkpoint,
@@ -86,7 +98,11 @@ void register_train_rmtrack(CLI::App& train) {
     fmt::print("samples: {} for training, {} held out for validation\n", r.train_samples, r.val_samples);
     fmt::print("recorded step: {} dispatches, {} barriers\n", r.nodes, r.barriers);
     std::string first_name = r.first_step ? fmt::format("step {}", r.first_step + 1) : "initial";
-    fmt::print("loss: {} {:.6f}, final {:.6f}\n", first_name, r.losses.front(), r.losses.back());
+    const size_t tail = std::max<size_t>(1, r.losses.size() / 10);
+    double tail_mean = 0;
+    for (size_t i = r.losses.size() - tail; i < r.losses.size(); ++i) tail_mean += r.losses[i] / double(tail);
+    fmt::print("loss: {} {:.6f}, final {:.6f}, mean of the last {} steps {:.6f} (predicting no change: {:.6f})\n",
+               first_name, r.losses.front(), r.losses.back(), tail, tail_mean, r.zero_prediction_loss);
     if (!config.checkpoint.empty()) fmt::print("checkpoint: {} (step {})\n", config.checkpoint, config.steps);
     fmt::print("time per step: {:.1f} ms wall", r.wall_ms_per_step);
     if (config.profile)

@@ -154,10 +154,32 @@ TEST_F(RmtrackTrain, LossFallsAndValidationRuns) {
   EXPECT_TRUE(std::isfinite(r.validations[0].mean_add_refined_m));
 }
 
+TEST(RmtrackSchedule, WarmsUpLinearlyThenFollowsHalfACosineToOnePercent) {
+  RmtrackTrainConfig c;
+  c.lr = 1e-3;
+  c.steps = 1001;
+  c.warmup_steps = 10;
+  EXPECT_DOUBLE_EQ(rmtrack_learning_rate(c, 0), 1e-4);  // a tenth of the warm-up, the cosine at its start
+  EXPECT_NEAR(rmtrack_learning_rate(c, 4), 1e-3 * 0.5, 1e-6);
+  EXPECT_NEAR(rmtrack_learning_rate(c, 500), 1e-3 * (0.01 + 0.99 * 0.5), 1e-12);  // half way: cos = 0
+  EXPECT_NEAR(rmtrack_learning_rate(c, 1000), 1e-5, 1e-15);                       // the last step: 1%
+  for (int s = 11; s < 1000; ++s) EXPECT_LT(rmtrack_learning_rate(c, s + 1), rmtrack_learning_rate(c, s));
+  c.lr_schedule = RmtrackTrainConfig::LrSchedule::Constant;
+  EXPECT_DOUBLE_EQ(rmtrack_learning_rate(c, 2), 3e-4);
+  EXPECT_DOUBLE_EQ(rmtrack_learning_rate(c, 9), 1e-3);
+  EXPECT_DOUBLE_EQ(rmtrack_learning_rate(c, 1000), 1e-3);
+  c.warmup_steps = 0;
+  EXPECT_DOUBLE_EQ(rmtrack_learning_rate(c, 0), 1e-3);
+}
+
 TEST_F(RmtrackTrain, ResumeRepeatsTheUninterruptedRunBitForBit) {
   write_tiny_dataset(path("bop"), 10);
   RmtrackTrainConfig c = config();
   c.val_every_nth_image = 0;
+  // The cosine schedule spans --steps, so a 6-step run is not the first half of a 12-step one; with the constant
+  // schedule (warm-up included) it is, which is what an interruption and resume looks like.
+  c.lr_schedule = RmtrackTrainConfig::LrSchedule::Constant;
+  c.warmup_steps = 4;
   c.steps = 12;
   const RmtrackTrainResult whole = train_rmtrack(device(), c);
   c.steps = 6;
