@@ -57,9 +57,12 @@ void run_eval_relocalization(const EvalRelocOptions& o) {
 
 }  // namespace
 
+void register_eval_rmtrack(CLI::App& eval);  // eval_rmtrack_command.cpp
+
 void register_eval(CLI::App& app) {
   auto* eval_cmd = app.add_subcommand("eval", "Score pose estimates against a dataset's ground truth");
   eval_cmd->require_subcommand(1);
+  register_eval_rmtrack(*eval_cmd);
   {
     static EvalBopOptions o;
     auto* cmd = eval_cmd->add_subcommand(

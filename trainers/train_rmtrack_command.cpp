@@ -3,16 +3,70 @@
 
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "trainers/rmtrack_cli.h"
 #include "trainers/rmtrack_train.h"
 
 namespace vkp::cli {
 
+void RmtrackTrainOptions::resolve_model() {
+  config.model = preset == "paper" ? RmtrackConfig::paper() : RmtrackConfig::demo();
+  if (depth > 0) config.model.vit.depth = depth;
+  if (width > 0) {
+    config.model.vit.width = width;
+    config.model.vit.mlp_dim = 3 * width;
+    config.model.vit.heads = std::max<int64_t>(1, width / 64);
+  }
+  if (input_size > 0) config.model.input_size = input_size;
+}
+
+void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
+  RmtrackTrainConfig& config = o.config;
+  cmd.add_option("--model", o.preset, "Model size: demo (64x64, 4 x 128) or paper (112x112, 14 x 384)")
+      ->check(CLI::IsMember({"demo", "paper"}))
+      ->capture_default_str();
+  cmd.add_option("--depth", o.depth, "Override the ViT depth");
+  cmd.add_option("--width", o.width, "Override the ViT width (MLP = 3 x width, 64-wide heads)");
+  cmd.add_option("--input-size", o.input_size, "Override the crop side (multiple of 8)");
+  cmd.add_option("--batch", config.batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd.add_option("--steps", config.steps, "Training steps (total, when resuming)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd.add_option("--lr", config.lr, "Adam learning rate")->capture_default_str();
+  cmd.add_option("--lr-schedule", config.lr_schedule,
+                 "cosine (warm-up, then half a cosine down to 1% of --lr) or constant (after the warm-up)")
+      ->transform(CLI::CheckedTransformer(
+          std::map<std::string, RmtrackTrainConfig::LrSchedule>{{"cosine", RmtrackTrainConfig::LrSchedule::Cosine},
+                                                                {"constant", RmtrackTrainConfig::LrSchedule::Constant}},
+          CLI::ignore_case))
+      ->capture_default_str();
+  cmd.add_option("--warmup-steps", config.warmup_steps, "Linear learning-rate warm-up steps")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd.add_option("--rotation-deg", config.perturbation.rotation_deg, "Perturbation: Euler angle sigma (deg)")
+      ->capture_default_str();
+  cmd.add_option("--xy-m", config.perturbation.xy_m, "Perturbation: x, y sigma (m)")->capture_default_str();
+  cmd.add_option("--z-m", config.perturbation.z_m, "Perturbation: z sigma (m)")->capture_default_str();
+  cmd.add_option("--crop-scale", config.crop_scale, "Crop side / projected object diameter")->capture_default_str();
+  cmd.add_option("--min-visib", config.min_visib_fract, "Skip instances less visible than this")->capture_default_str();
+  cmd.add_option("--seed", config.seed, "Seed for initialization, sampling and perturbations")->capture_default_str();
+}
+
+void print_rmtrack_train_setup(const RmtrackTrainConfig& config) {
+  const RmtrackConfig& m = config.model;
+  fmt::print(
+      "rmtrack: {}x{} crops, stem {}-{}-{}, ViT depth {} width {} MLP {} heads {}; batch {}, {} steps, Adam lr {}\n",
+      m.input_size, m.input_size, m.stem_channels[0], m.stem_channels[1], m.vit.width, m.vit.depth, m.vit.width,
+      m.vit.mlp_dim, m.vit.heads, config.batch, config.steps, config.lr);
+  fmt::print("perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}\n", config.perturbation.rotation_deg,
+             config.perturbation.xy_m, config.perturbation.z_m, config.crop_scale);
+}
+
 void register_train_rmtrack(CLI::App& train) {
   auto* cmd = train.add_subcommand(
       "rmtrack", "Train RMTrack (render at a perturbed pose, crop, ViT, relative-pose loss, Adam: one recorded step)");
-  static RmtrackTrainConfig config;
-  static std::string device_selector, preset = "demo";
-  static int64_t depth = 0, width = 0, input_size = 0;
+  static RmtrackTrainOptions options;
+  static RmtrackTrainConfig& config = options.config;
+  static std::string device_selector;
   cmd->add_option("--dataset", config.dataset, "BOP-layout dataset root")->required();
   cmd->add_option("--split", config.split, "Training split")->capture_default_str();
   cmd->add_option("--scenes", config.scenes, "Training scene ids (default: all of the split)")->delimiter(',');
@@ -24,35 +78,7 @@ void register_train_rmtrack(CLI::App& train) {
   cmd->add_option("--val-frames", config.val_frames, "Held-out samples per validation")->capture_default_str();
   cmd->add_option("--val-every", config.val_every, "Steps between validations (0: only at the end)")
       ->capture_default_str();
-  cmd->add_option("--model", preset, "Model size: demo (64x64, 4 x 128) or paper (112x112, 14 x 384)")
-      ->check(CLI::IsMember({"demo", "paper"}))
-      ->capture_default_str();
-  cmd->add_option("--depth", depth, "Override the ViT depth");
-  cmd->add_option("--width", width, "Override the ViT width (MLP = 3 x width, 64-wide heads)");
-  cmd->add_option("--input-size", input_size, "Override the crop side (multiple of 8)");
-  cmd->add_option("--batch", config.batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--steps", config.steps, "Training steps (total, when resuming)")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--lr", config.lr, "Adam learning rate")->capture_default_str();
-  cmd->add_option("--lr-schedule", config.lr_schedule,
-                  "cosine (warm-up, then half a cosine down to 1% of --lr) or constant (after the warm-up)")
-      ->transform(CLI::CheckedTransformer(
-          std::map<std::string, RmtrackTrainConfig::LrSchedule>{{"cosine", RmtrackTrainConfig::LrSchedule::Cosine},
-                                                                {"constant", RmtrackTrainConfig::LrSchedule::Constant}},
-          CLI::ignore_case))
-      ->capture_default_str();
-  cmd->add_option("--warmup-steps", config.warmup_steps, "Linear learning-rate warm-up steps")
-      ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--rotation-deg", config.perturbation.rotation_deg, "Perturbation: Euler angle sigma (deg)")
-      ->capture_default_str();
-  cmd->add_option("--xy-m", config.perturbation.xy_m, "Perturbation: x, y sigma (m)")->capture_default_str();
-  cmd->add_option("--z-m", config.perturbation.z_m, "Perturbation: z sigma (m)")->capture_default_str();
-  cmd->add_option("--crop-scale", config.crop_scale, "Crop side / projected object diameter")->capture_default_str();
-  cmd->add_option("--min-visib", config.min_visib_fract, "Skip instances less visible than this")
-      ->capture_default_str();
-  cmd->add_option("--seed", config.seed, "Seed for initialization, sampling and perturbations")->capture_default_str();
+  add_rmtrack_train_options(*cmd, options);
   cmd->add_option("--dump-inputs", config.dump_inputs_dir,
                   "Write the first step's network inputs (frame crop | rendering) as PNGs to this directory");
   cmd->add_flag("--profile", config.profile, "Timestamp every node and print a per-op time table");
@@ -63,23 +89,10 @@ void register_train_rmtrack(CLI::App& train) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--resume", config.resume, "Continue from this checkpoint up to --steps in total");
   cmd->callback([] {
-    config.model = preset == "paper" ? RmtrackConfig::paper() : RmtrackConfig::demo();
-    if (depth > 0) config.model.vit.depth = depth;
-    if (width > 0) {
-      config.model.vit.width = width;
-      config.model.vit.mlp_dim = 3 * width;
-      config.model.vit.heads = std::max<int64_t>(1, width / 64);
-    }
-    if (input_size > 0) config.model.input_size = input_size;
+    options.resolve_model();
     auto device = Device::open({.selector = device_selector});
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
-    const RmtrackConfig& m = config.model;
-    fmt::print(
-        "rmtrack: {}x{} crops, stem {}-{}-{}, ViT depth {} width {} MLP {} heads {}; batch {}, {} steps, Adam lr {}\n",
-        m.input_size, m.input_size, m.stem_channels[0], m.stem_channels[1], m.vit.width, m.vit.depth, m.vit.width,
-        m.vit.mlp_dim, m.vit.heads, config.batch, config.steps, config.lr);
-    fmt::print("perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}\n", config.perturbation.rotation_deg,
-               config.perturbation.xy_m, config.perturbation.z_m, config.crop_scale);
+    print_rmtrack_train_setup(config);
     if (!config.resume.empty()) fmt::print("resuming from {}\n", config.resume);
     RmtrackTrainCallbacks callbacks;
     callbacks.progress = [](int step, float loss, double rate) {

@@ -3,18 +3,27 @@
 // uninterrupted one bit for bit.
 #include "trainers/rmtrack_train.h"
 
+#include <fmt/ranges.h>
 #include <gtest/gtest.h>
 
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
 
 #include "data/bop.h"
+#include "data/synth.h"
 #include "models/rmtrack_geometry.h"
 #include "render/mesh.h"
 #include "render/renderer.h"
+#include "runtime/parameters.h"
 #include "test_support.h"
+#include "trainers/checkpoint.h"
 #include "trainers/rmtrack_data.h"
+#include "trainers/rmtrack_eval.h"
 #include "trainers/rmtrack_pipeline.h"
+#include "trainers/rmtrack_track.h"
+#include "trainers/safetensors.h"
 
 namespace vkp::test {
 namespace {
@@ -198,6 +207,128 @@ TEST_F(RmtrackTrain, ResumeRepeatsTheUninterruptedRunBitForBit) {
   // A different perturbation spread is a different run: resuming with it is refused.
   c.perturbation.rotation_deg = 10;
   expect_error([&] { train_rmtrack(device(), c); }, {"rotation_deg"});
+}
+
+// The tracker chains the network frame to frame: each frame's pose is the checkpoint's network applied to the
+// previous frame's pose (replayed here with a pipeline of its own), and the reported errors are the ADD of the
+// reported poses and of the initial pose held fixed.
+TEST_F(RmtrackTrain, TrackerChainsTheNetworkFrameToFrameAndScoresTheHeldPose) {
+  write_tiny_dataset(path("bop"), 4);
+  RmtrackTrainConfig c = config();
+  c.val_every_nth_image = 0;
+  c.steps = 3;
+  c.checkpoint = path("ck.safetensors");
+  train_rmtrack(device(), c);
+  RmtrackDataset data({.root = path("bop"), .split = "train", .scenes = {0}, .min_visib_fract = 0.0});
+  RmtrackTrackOptions o;
+  o.iterations = 1;
+  o.seed = 3;
+  const RmtrackTrackResult r = track_rmtrack(device(), c.checkpoint, data, 0, o);
+  ASSERT_EQ(r.poses.size(), 4u);
+  EXPECT_EQ(r.obj_id, 1);
+  EXPECT_NEAR(r.diameter_m, data.object(1).diameter_m, 1e-12);
+
+  auto store = std::make_shared<ParameterStore>(0);
+  RmtrackPipelineOptions po;
+  po.batch = 1;
+  po.frame_width = kFrame;
+  po.frame_height = kFrame;
+  RmtrackPipeline pipeline(device(), store, data.meshes(), c.model, po);
+  load_checkpoint(c.checkpoint, *store, nullptr);
+  const metrics::Points& points = data.object(1).points->points();
+  rmtrack::Pose previous = r.initial;
+  for (size_t i = 0; i < 4; ++i) {
+    const RmtrackSample& s = data.samples()[i];
+    ASSERT_EQ(r.poses[i].im_id, s.im_id);
+    RmtrackItem item;
+    item.mesh = data.object(1).mesh;
+    item.source = previous;
+    item.K = s.K;
+    item.diameter_m = data.object(1).diameter_m;
+    item.frame = data.frame(s.rgb_path);
+    pipeline.run({item});
+    const rmtrack::Pose expected = pipeline.refined({item})[0];
+    EXPECT_LT((r.poses[i].R - expected.R).norm(), 1e-9) << "frame " << i;
+    EXPECT_LT((r.poses[i].t_m - expected.t_m).norm(), 1e-9) << "frame " << i;
+    const rmtrack::Pose reported{r.poses[i].R, r.poses[i].t_m};
+    EXPECT_NEAR(r.error_m[i], metrics::add_m(points, s.gt, reported), 1e-12);
+    EXPECT_NEAR(r.error_fixed_m[i], metrics::add_m(points, s.gt, r.initial), 1e-12);
+    previous = reported;
+  }
+  EXPECT_GT(r.mean_error_m(true), 0.0);
+  expect_error([&] { track_rmtrack(device(), c.checkpoint, data, 7, o); }, {"object 7"});
+  expect_error([&] { track_rmtrack(device(), path("missing.safetensors"), data, 0, o); }, {"missing.safetensors"});
+}
+
+// Leave-one-out on synthetic sequences of three objects (train) and two (test): the model that never saw an object
+// trained on exactly the scenes without it (its checkpoint's config says so), both models tracked every frame of
+// the object's test scene, a second run reuses the finished checkpoints, and objects without a test scene or
+// with nothing left to train on are refused by name.
+TEST_F(RmtrackTrain, LeaveOneOutTrainsWithoutEachObjectAndTracksIt) {
+  const std::string root = path("seq");
+  synth::SequenceSynthConfig s;
+  s.width = 128;
+  s.height = 96;
+  s.fx = s.fy = 140;
+  s.cx = 64;
+  s.cy = 48;
+  s.frames = 6;
+  s.obj_ids = {1, 2};
+  s.split = "test";
+  synth::generate_sequence(root, s, device());
+  s.obj_ids = {1, 2, 3};
+  s.split = "train";
+  s.seed = 1;
+  synth::generate_sequence(root, s, device());
+
+  LeaveOneOutConfig c;
+  c.train = config();
+  c.train.dataset = root;
+  c.train.val_every_nth_image = 0;
+  c.train.steps = 4;
+  c.out_dir = path("loo");
+  c.thresholds = {0.1, 0.5};
+  std::vector<std::string> log;
+  LeaveOneOutCallbacks cb;
+  cb.log = [&](const std::string& line) { log.push_back(line); };
+  const LeaveOneOutResult r = rmtrack_leave_one_out(device(), c, cb);
+  ASSERT_EQ(r.objects.size(), 2u);
+  for (const LeaveOneOutObject& o : r.objects) {
+    EXPECT_EQ(o.trained.poses.size(), 6u);
+    EXPECT_EQ(o.untrained.poses.size(), 6u);
+    EXPECT_EQ(o.trained.obj_id, o.obj_id);
+    // generate_sequence writes scene k for the k-th object of obj_ids.
+    std::vector<int> expected;
+    for (int scene = 0; scene < 3; ++scene)
+      if (scene != o.obj_id - 1) expected.push_back(scene);
+    EXPECT_EQ(o.train_scenes, expected) << "object " << o.obj_id;
+    const SafeTensorsFile file =
+        SafeTensorsFile::read(c.out_dir + "/without_obj_" + std::to_string(o.obj_id) + ".safetensors");
+    const nlohmann::json saved = nlohmann::json::parse(file.metadata.at("config"));
+    EXPECT_EQ(saved.at("scenes").get<std::vector<int>>(), expected);
+    EXPECT_EQ(file.metadata.at("step"), "4");
+  }
+  const nlohmann::json all =
+      nlohmann::json::parse(SafeTensorsFile::read(c.out_dir + "/all_objects.safetensors").metadata.at("config"));
+  EXPECT_EQ(all.at("scenes").get<std::vector<int>>(), (std::vector<int>{0, 1, 2}));
+  const nlohmann::json report = nlohmann::json::parse(std::ifstream(c.out_dir + "/leave_one_out.json"));
+  ASSERT_EQ(report.size(), 2u);
+  EXPECT_NEAR(report[0]["accuracy"][1]["untrained"].get<double>(), r.objects[0].untrained.accuracy(0.5), 1e-12);
+  const std::string table = format_leave_one_out_table(r, c.thresholds);
+  EXPECT_NE(table.find("obj 1"), std::string::npos) << table;
+  EXPECT_NE(table.find("0.50d"), std::string::npos) << table;
+
+  log.clear();
+  rmtrack_leave_one_out(device(), c, cb);
+  size_t reused = 0;
+  for (const std::string& line : log) reused += line.find("reusing") != std::string::npos;
+  EXPECT_EQ(reused, 3u) << fmt::format("{}", fmt::join(log, "\n"));
+
+  c.objects = {3};
+  expect_error([&] { rmtrack_leave_one_out(device(), c); }, {"object 3", "test"});
+  c.objects = {1};
+  c.train.scenes = {0};
+  expect_error([&] { rmtrack_leave_one_out(device(), c); }, {"object 1", "nothing is left"});
 }
 
 }  // namespace

@@ -1,0 +1,55 @@
+#pragma once
+// RMTrack tracking (paper 004, section 4.4): a trained checkpoint run over one BOP scene as a continuous sequence.
+// The first frame starts from ground truth plus noise (as the paper does for LINEMOD); every frame renders at the
+// previous estimate, crops, predicts the relative pose and applies it, `iterations` times. Shared by `vkpose track`
+// and `vkpose eval rmtrack`.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "data/bop.h"
+#include "models/rmtrack.h"
+#include "models/rmtrack_geometry.h"
+
+namespace vkp {
+
+class Device;
+class RmtrackDataset;
+
+// The model and crop scale a `vkpose train rmtrack` checkpoint was trained with (its "config" metadata).
+struct RmtrackCheckpointConfig {
+  RmtrackConfig model;
+  double crop_scale = 1.4;
+};
+RmtrackCheckpointConfig read_rmtrack_checkpoint_config(const std::string& path);
+
+struct RmtrackTrackOptions {
+  int iterations = 2;
+  rmtrack::Perturbation init_noise{5.0, 0.005, 0.01, 0.5};  // DeepIM-style sigmas of the first frame's pose
+  uint64_t seed = 0;
+  std::string overlays_dir;  // one PNG per frame (the estimate's contour on the frame); empty: none
+};
+
+struct RmtrackTrackResult {
+  int scene_id = 0, obj_id = 0;
+  double diameter_m = 0;
+  rmtrack::Pose initial;                 // the first frame's noisy start, also the held-fixed baseline
+  std::vector<bop::PoseEstimate> poses;  // one per frame, in im_id order
+  // Per frame: ADD(-S) (ADD-S for symmetric objects) and Proj2D of the tracked estimate and of the initial pose
+  // held fixed, the baseline a tracker must beat.
+  std::vector<double> error_m, error_fixed_m, proj2d_px, proj2d_fixed_px;
+  double seconds = 0;   // upload + render + crop + network, all frames
+  size_t rejected = 0;  // refinements that put the object behind the camera (the previous estimate was kept)
+
+  // Fraction of frames with ADD(-S) below `fraction` of the diameter (tracked or held fixed).
+  double accuracy(double fraction, bool fixed = false) const;
+  double proj2d_accuracy(double px, bool fixed = false) const;
+  double mean_error_m(bool fixed = false) const;
+};
+
+// Tracks object `obj_id` (0: the first annotated one) through the frames of `data`, which must hold exactly one
+// scene (RmtrackDatasetOptions::scenes).
+RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::string& weights, RmtrackDataset& data,
+                                 int obj_id, const RmtrackTrackOptions& options);
+
+}  // namespace vkp
