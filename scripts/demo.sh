@@ -16,8 +16,10 @@ mkdir -p "$out"
 # The test split first: each run writes models/ for the objects it renders, and the train run lists them all.
 ./build/vkpose synth sequence --out "$data" --split test --objects 6 --frames 100 --size 320x240
 ./build/vkpose synth sequence --out "$data" --split train --objects 1 2 3 4 5 6 7 --frames 60 --size 320x240
-./build/vkpose train rmtrack --dataset "$data" --split train --model demo --steps 1500 \
-  --checkpoint "$out/rmtrack_demo.ckpt" --checkpoint-every 500 "$@"
+# The demo config: 64x64 crops, ViT depth 2 x 128 (the paper's 14 x 384 is for GPUs), Adam 1e-3 with warm-up and
+# cosine decay, perturbations a little wider than the tracking's first-frame noise and per-frame motion.
+./build/vkpose train rmtrack --dataset "$data" --split train --model demo --depth 2 --steps 2500 --lr 1e-3 \
+  --rotation-deg 10 --xy-m 0.015 --z-m 0.03 --checkpoint "$out/rmtrack_demo.ckpt" --checkpoint-every 500 "$@"
 ./build/vkpose track --dataset "$data" --split test --scene 0 --weights "$out/rmtrack_demo.ckpt" \
   --iterations 2 --out "$out/track"
 echo "overlay images: $out/track/overlays/"
