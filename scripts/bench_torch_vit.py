@@ -1,6 +1,9 @@
 #!/usr/bin/env python3
-"""PyTorch side of `vkpose bench vit`: the same ViT encoder (pre-norm nn.TransformerEncoderLayer blocks, GELU,
-no dropout, final LayerNorm, a linear head on the class token, MSE loss, Adam) timed on the CPU.
+"""PyTorch side of `vkpose bench vit` and `vkpose bench rmtrack`: the same ViT encoder (pre-norm
+nn.TransformerEncoderLayer blocks, GELU, no dropout, final LayerNorm, a linear head on the class token, MSE loss,
+Adam) timed on the CPU. With --stem C1,C2 --image S (bench rmtrack) RMTrack's convolution stem comes first: the
+[B, 6, S, S] input through conv 3x3/2 + BatchNorm + ReLU to C1 and C2 channels, then conv 3x3/2 with bias to the
+width, flattened to (S/8)^2 tokens (models/rmtrack.h).
 
 Prints one JSON object: forward_ms and step_ms (medians after a warm-up), the torch version and its BLAS.
 Exit status 2 when torch cannot be imported (the caller then skips the comparison)."""
@@ -23,6 +26,8 @@ def main():
     p.add_argument("--outputs", type=int, default=6)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--stem", default="", help="C1,C2: RMTrack's convolution stem in front (needs --image)")
+    p.add_argument("--image", type=int, default=112)
     a = p.parse_args()
     try:
         import torch
@@ -47,16 +52,27 @@ def main():
             angle = pos / torch.pow(10000.0, (2 * (j // 2)).double() / a.width)
             pe = torch.where(j % 2 == 0, torch.sin(angle), torch.cos(angle)).float()
             self.register_buffer("pos_embed", pe[None])
+            self.stem = None
+            if a.stem:
+                c1, c2 = (int(c) for c in a.stem.split(","))
+                self.stem = nn.Sequential(
+                    nn.Conv2d(6, c1, 3, 2, 1, bias=False), nn.BatchNorm2d(c1), nn.ReLU(),
+                    nn.Conv2d(c1, c2, 3, 2, 1, bias=False), nn.BatchNorm2d(c2), nn.ReLU(),
+                    nn.Conv2d(c2, a.width, 3, 2, 1))
 
         def forward(self, x):
+            if self.stem is not None:
+                x = self.stem(x).flatten(2).transpose(1, 2)
             x = torch.cat([self.cls_token.expand(x.shape[0], -1, -1), x], dim=1) + self.pos_embed
             for block in self.blocks:
                 x = block(x)
             return self.head(self.norm(x)[:, 0])
 
+    if a.stem:
+        a.tokens = (a.image // 8) ** 2
     model = Vit()
     opt = torch.optim.Adam(model.parameters(), lr=1e-4)
-    x = torch.rand(a.batch, a.tokens, a.width) * 2 - 1
+    x = torch.rand(a.batch, 6, a.image, a.image) if a.stem else torch.rand(a.batch, a.tokens, a.width) * 2 - 1
     target = torch.rand(a.batch, a.outputs) * 2 - 1
 
     def median_ms(fn):

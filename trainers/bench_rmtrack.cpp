@@ -8,6 +8,7 @@
 #include <chrono>
 #include <fstream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -38,6 +39,9 @@ struct Options {
   std::string model = "paper";
   int frame_width = 640, frame_height = 480;
   bool profile_table = false;
+  bool torch = true;         // PyTorch's network step in the same run (scripts/bench_torch_vit.py --stem)
+  std::string python;        // empty: VKPOSE_PYTHON, else /usr/bin/python3 if present, else python3
+  std::string torch_script;  // empty: scripts/bench_torch_vit.py of the source tree
 };
 
 // LINEMOD's intrinsics; the sphere (radius 50 mm) 0.5-0.9 m away, anywhere the crop stays mostly in the frame.
@@ -212,6 +216,26 @@ void run_bench_rmtrack(const Options& o) {
         "{:.2f} frames/s at 1 iteration per frame\n",
         track_ms, 1000.0 / track_ms);
   }
+  if (o.torch) {
+    // The same network (stem, ViT, head), MSE and Adam in PyTorch on the CPU: no renderer or crop there.
+    const std::string script = bench::find_script(o.torch_script, "bench_torch_vit.py");
+    fmt::print("pytorch: {} ...\n", script);
+    std::fflush(stdout);
+    const nlohmann::json t = bench::run_json_command(fmt::format(
+        "'{}' '{}' --stem {},{} --image {} --batch {} --depth {} --width {} --mlp {} --heads {} --repeats {} 2>&1",
+        bench::find_python(o.python), script, model.stem_channels[0], model.stem_channels[1], model.input_size, o.batch,
+        model.vit.depth, model.vit.width, model.vit.mlp_dim, model.vit.heads, o.repeats));
+    if (t.contains("error")) {
+      fmt::print("pytorch: not measured ({})\n", t["error"].get<std::string>());
+    } else {
+      const double torch_forward = t.value("forward_ms", 0.0), torch_step = t.value("step_ms", 0.0);
+      fmt::print("pytorch {} ({} threads), network only:\n", t.value("torch", "?"), t.value("threads", 0));
+      fmt::print("  forward       {:9.1f} ms   vkpose / pytorch = {:.2f}\n", torch_forward,
+                 torch_forward > 0 ? forward_ms / torch_forward : 0.0);
+      fmt::print("  training step {:9.1f} ms   vkpose (with render + crop) / pytorch = {:.2f}\n", torch_step,
+                 torch_step > 0 ? step_ms / torch_step : 0.0);
+    }
+  }
   fmt::print("load average at end: {:.2f}\n", load_average());
 }
 
@@ -227,6 +251,9 @@ void register_bench_rmtrack(CLI::App& bench) {
       ->check(CLI::IsMember({"paper", "demo"}))
       ->capture_default_str();
   cmd->add_flag("--profile", options.profile_table, "Print every op of the profiled step");
+  cmd->add_flag("!--no-torch", options.torch, "Skip the PyTorch comparison");
+  cmd->add_option("--python", options.python, "Python with torch (default: VKPOSE_PYTHON or /usr/bin/python3)");
+  cmd->add_option("--torch-script", options.torch_script, "PyTorch side (default: scripts/bench_torch_vit.py)");
   cmd->callback([] { run_bench_rmtrack(options); });
 }
 
