@@ -10,12 +10,14 @@ namespace vkp::cli {
 void register_devices(CLI::App& app);
 void register_bench(CLI::App& app);
 void register_train_mlp(CLI::App& train);
+void register_train_poselectr(CLI::App& train);
 void register_train_rmtrack(CLI::App& train);
 void register_track(CLI::App& app);
 void register_run(CLI::App& app);
 void register_render(CLI::App& app);
 void register_synth(CLI::App& app);
 void register_eval(CLI::App& app);
+void register_ablate(CLI::App& app);
 
 void register_commands(CLI::App& app) {
   register_devices(app);
@@ -24,10 +26,12 @@ void register_commands(CLI::App& app) {
   register_render(app);
   register_synth(app);
   register_eval(app);
+  register_ablate(app);
   register_track(app);
   auto* train = app.add_subcommand("train", "Train a model");
   train->require_subcommand(1);
   register_train_mlp(*train);
+  register_train_poselectr(*train);
   register_train_rmtrack(*train);
 }
 

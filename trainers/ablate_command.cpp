@@ -1,0 +1,65 @@
+// `vkpose ablate poselectr`: the paper's ablation (paper 003 sec. 4.5) at the demo size: PoseLecTr, PoseLecTr+
+// (Chebyshev), PoseLecTr* (no spatial attention), PoseLecTr# (no distillation), each trained by the same schedule on
+// the same crops, then one table of held-out ADD(-S) accuracies next to the mean-pose baseline.
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <vector>
+
+#include "runtime/device.h"
+#include "runtime/error.h"
+#include "trainers/poselectr_train.h"
+
+namespace vkp::cli {
+
+void register_ablate(CLI::App& app) {
+  auto* ablate = app.add_subcommand("ablate", "Ablation studies");
+  ablate->require_subcommand(1);
+  auto* cmd = ablate->add_subcommand("poselectr", "Train the four PoseLecTr variants at the demo size and compare");
+  static PoseLecTrTrainOptions o;
+  static std::string device_selector;
+  static int epochs = 3;
+  cmd->add_option("--data", o.data, "BOP dataset root")->required();
+  cmd->add_option("--epochs", epochs, "Epochs per variant")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--steps-per-epoch", o.steps_per_epoch, "Steps per epoch (default: one pass)");
+  cmd->add_option("--max-train", o.max_train_items, "At most this many training crops (0: all)")->capture_default_str();
+  cmd->add_option("--max-test", o.max_test_items, "At most this many held-out crops (0: all)")->capture_default_str();
+  cmd->add_option("--seed", o.seed, "Seed for initialization and order")->capture_default_str();
+  cmd->add_option("--device", device_selector, "Device index or name substring");
+  cmd->callback([] {
+    auto device = Device::open({.selector = device_selector});
+    fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
+    struct Row {
+      PoseLecTrVariant variant;
+      PoseLecTrTrainResult result;
+    };
+    std::vector<Row> rows;
+    for (auto v : {PoseLecTrVariant::Legendre, PoseLecTrVariant::Chebyshev, PoseLecTrVariant::NoAttention,
+                   PoseLecTrVariant::NoDistillation}) {
+      PoseLecTrTrainOptions run = o;
+      run.model = PoseLecTrConfig::demo();
+      run.model.apply(v);
+      run.model.epochs = epochs;
+      fmt::print("== {} ({})\n", poselectr_paper_name(v), poselectr_variant_name(v));
+      std::fflush(stdout);
+      PoseLecTrCallbacks cb;
+      cb.epoch = [](const PoseLecTrEpochReport& r) {
+        fmt::print("epoch {}: loss {:.4f}, held-out ADD(-S) {:.1f}%, median errors {:.1f} deg / {:.1f} mm\n", r.epoch,
+                   r.train_loss, 100 * r.add_accuracy, r.rotation_error_deg_median,
+                   1e3 * r.translation_error_m_median);
+        std::fflush(stdout);
+      };
+      rows.push_back({v, train_poselectr(device, run, cb)});
+    }
+    fmt::print("\n| variant | ADD(-S) < 0.1 d | best epoch | median rot. err. (deg) | median trans. err. (mm) | s/step |\n"
+               "|---|---|---|---|---|---|\n");
+    for (const Row& r : rows) {
+      const PoseLecTrEpochReport& best = r.result.epochs[size_t(std::max(r.result.best_epoch, 1) - 1)];
+      fmt::print("| {} | {:.1f}% | {} | {:.1f} | {:.1f} | {:.2f} |\n", poselectr_paper_name(r.variant),
+                 100 * r.result.best_add_accuracy, r.result.best_epoch, best.rotation_error_deg_median,
+                 1e3 * best.translation_error_m_median, r.result.seconds_per_step);
+    }
+    fmt::print("| mean pose (baseline) | {:.1f}% | | | | |\n", 100 * rows.front().result.baseline_add_accuracy);
+  });
+}
+
+}  // namespace vkp::cli

@@ -1,0 +1,468 @@
+#include "trainers/poselectr_train.h"
+
+#include <Eigen/Geometry>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <numeric>
+#include <set>
+
+#include "data/bop.h"
+#include "layers/ops/eltwise.h"
+#include "layers/ops/loss.h"
+#include "layers/optimizers.h"
+#include "render/mesh.h"
+#include "runtime/device.h"
+#include "runtime/error.h"
+#include "runtime/graph.h"
+#include "runtime/random.h"
+#include "runtime/step.h"
+#include "trainers/checkpoint.h"
+#include "trainers/rmtrack_data.h"
+#include "trainers/schedules.h"
+
+namespace vkp {
+
+// ---------------------------------------------------------------------------------------------------------------
+// The compiled step.
+
+PoseLecTrPipeline::PoseLecTrPipeline(std::shared_ptr<Device> device, std::shared_ptr<ParameterStore> store,
+                                     const PoseLecTrConfig& config, bool training)
+    : config_(config), training_(training) {
+  graph_ = std::make_unique<Graph>(std::move(device), Graph::Mode::Capture, std::move(store));
+  Graph& g = *graph_;
+  g.training = training;
+  const int64_t b = config.batch;
+  frames_ = g.input("frames", {b * config.frames, 3, config.image_height, config.image_width});
+  PoseLecTrOutputs out = build_poselectr(g, frames_, config);
+  rotation_ = out.rotation6d;
+  translation_ = out.translation;
+  g.retain(rotation_);
+  g.retain(translation_);
+  if (training) {
+    target_rotation_ = g.input("target_rotation6d", {b, 6});
+    target_translation_ = g.input("target_translation", {b, 3});
+    loss_ = add(mse_loss(rotation_, target_rotation_), mse_loss(translation_, target_translation_));
+    g.backward(loss_);
+    optimizer_ = std::make_unique<Optimizer>(g, OptimizerConfig{.kind = OptimizerKind::Adam, .lr = config.lr});
+  }
+  step_ = std::make_unique<CompiledStep>(g.compile(false));
+}
+
+PoseLecTrPipeline::~PoseLecTrPipeline() = default;
+
+float PoseLecTrPipeline::run(const std::vector<const PoseLecTrExample*>& batch) {
+  const size_t b = size_t(config_.batch), image_floats = size_t(3 * config_.image_height * config_.image_width);
+  if (batch.size() != b) fail("poselectr: a step takes {} examples, got {}", b, batch.size());
+  std::vector<float> frames(b * size_t(config_.frames) * image_floats), rot(b * 6), trans(b * 3);
+  for (size_t i = 0; i < b; ++i) {
+    const PoseLecTrExample& e = *batch[i];
+    if (e.image.size() != image_floats * size_t(config_.frames))
+      fail("poselectr: example {} has {} floats, the model takes T = {} frames of 3 x {} x {}", i, e.image.size(),
+           config_.frames, config_.image_height, config_.image_width);
+    std::copy(e.image.begin(), e.image.end(), frames.begin() + ptrdiff_t(i * e.image.size()));
+    std::copy_n(e.target.begin(), 6, rot.begin() + ptrdiff_t(6 * i));
+    std::copy_n(e.target.begin() + 6, 3, trans.begin() + ptrdiff_t(3 * i));
+  }
+  step_->upload(frames_, frames);
+  if (training_) {
+    step_->upload(target_rotation_, rot);
+    step_->upload(target_translation_, trans);
+  }
+  step_->run();
+  return training_ ? step_->read_scalar(loss_) : 0.0f;
+}
+
+std::vector<float> PoseLecTrPipeline::predictions() const {
+  std::vector<float> rot = step_->read(rotation_), trans = step_->read(translation_);
+  std::vector<float> out(size_t(config_.batch) * 9);
+  for (size_t i = 0; i < size_t(config_.batch); ++i) {
+    std::copy_n(rot.begin() + ptrdiff_t(6 * i), 6, out.begin() + ptrdiff_t(9 * i));
+    std::copy_n(trans.begin() + ptrdiff_t(3 * i), 3, out.begin() + ptrdiff_t(9 * i + 6));
+  }
+  return out;
+}
+
+void PoseLecTrPipeline::set_lr(double lr) {
+  if (optimizer_) optimizer_->set_lr(lr);
+}
+
+size_t PoseLecTrPipeline::nodes() const { return step_->stats().nodes; }
+
+// ---------------------------------------------------------------------------------------------------------------
+// BOP crops.
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+constexpr float kImageNetMean[3] = {0.485f, 0.456f, 0.406f}, kImageNetStd[3] = {0.229f, 0.224f, 0.225f};
+
+// Bilinear resample of the square [centre - side/2, centre + side/2] to size x size, zero outside the image,
+// ImageNet-normalized, planar.
+std::vector<float> crop_planar(const data::ImageU8& rgb, Eigen::Vector2d centre, double side, int size) {
+  std::vector<float> out(size_t(3 * size * size));
+  const double step = side / size, x0 = centre.x() - side / 2, y0 = centre.y() - side / 2;
+  for (int v = 0; v < size; ++v)
+    for (int u = 0; u < size; ++u) {
+      const double x = x0 + (u + 0.5) * step - 0.5, y = y0 + (v + 0.5) * step - 0.5;
+      const int xi = int(std::floor(x)), yi = int(std::floor(y));
+      const double fx = x - xi, fy = y - yi;
+      for (int c = 0; c < 3; ++c) {
+        double value = 0;
+        for (int dy = 0; dy < 2; ++dy)
+          for (int dx = 0; dx < 2; ++dx) {
+            const int px = xi + dx, py = yi + dy;
+            if (px < 0 || py < 0 || px >= rgb.width || py >= rgb.height) continue;
+            value += (dx ? fx : 1 - fx) * (dy ? fy : 1 - fy) * rgb.at(px, py, c);
+          }
+        out[size_t((c * size + v) * size + u)] = (float(value / 255.0) - kImageNetMean[c]) / kImageNetStd[c];
+      }
+    }
+  return out;
+}
+
+// The header's translation code: (o - c) / s and tz s / fx.
+Eigen::Vector3d translation_code(const Eigen::Vector3d& t, const Eigen::Matrix3d& K, Eigen::Vector2d c, double s) {
+  const Eigen::Vector2d o(K(0, 0) * t.x() / t.z() + K(0, 2), K(1, 1) * t.y() / t.z() + K(1, 2));
+  const Eigen::Vector2d d = (o - c) / s;
+  return {d.x(), d.y(), t.z() * s / K(0, 0)};
+}
+
+Eigen::Vector3d translation_from_code(const Eigen::Vector3d& code, const Eigen::Matrix3d& K, Eigen::Vector2d c,
+                                      double s) {
+  const double tz = std::max(code.z() * K(0, 0) / s, 1e-3);
+  const Eigen::Vector2d o = c + code.head<2>() * s;
+  return {(o.x() - K(0, 2)) * tz / K(0, 0), (o.y() - K(1, 2)) * tz / K(1, 1), tz};
+}
+
+std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std::string& split) {
+  std::vector<PoseLecTrItem> items;
+  const int size = o.model.image_width;
+  for (int scene_id : list_scenes(o.data, split)) {
+    const std::string dir = bop::scene_dir(o.data, split, scene_id);
+    bop::Scene scene = bop::read_scene(dir);
+    if (scene.gt_info.empty()) fail("poselectr: scene '{}' has no scene_gt_info.json (the crops need its boxes)", dir);
+    for (const auto& [im_id, instances] : scene.gt) {
+      const auto& infos = scene.gt_info.at(im_id);  // read_scene checked: one per instance
+      data::ImageU8 rgb;
+      for (size_t k = 0; k < instances.size(); ++k) {
+        const bop::GtInfo& info = infos[k];
+        if (info.visib_fract < o.min_visib_fract) continue;
+        std::array<int, 4> box = info.bbox_obj[2] > 0 ? info.bbox_obj : info.bbox_visib;
+        if (box[2] <= 0 || box[3] <= 0) continue;
+        if (rgb.pixels.empty()) rgb = bop::read_rgb(bop::rgb_path(dir, im_id));
+        PoseLecTrItem item;
+        item.scene_id = scene_id;
+        item.im_id = im_id;
+        item.obj_id = instances[k].obj_id;
+        item.gt = {instances[k].R_m2c, instances[k].t_m2c_m};
+        item.K = scene.camera.at(im_id).K;
+        item.crop_centre_px = {box[0] + box[2] / 2.0, box[1] + box[3] / 2.0};
+        item.crop_side_px = o.crop_scale * std::max(box[2], box[3]);
+        item.translation_code = translation_code(item.gt.t_m, item.K, item.crop_centre_px, item.crop_side_px);
+        item.example.image = crop_planar(rgb, item.crop_centre_px, item.crop_side_px, size);
+        for (int r = 0; r < 3; ++r) {
+          item.example.target[size_t(r)] = float(item.gt.R(r, 0));
+          item.example.target[size_t(3 + r)] = float(item.gt.R(r, 1));
+        }
+        items.push_back(std::move(item));
+      }
+    }
+  }
+  return items;
+}
+
+// Model points (at most ~1000 mesh vertices, metres) and diameters of the objects that occur, for data/metrics.h.
+struct Objects {
+  std::vector<metrics::ObjectModel> models;
+  metrics::EvalConfig config;  // ADD-S in ADD(-S) for the objects models_info declares symmetric
+};
+
+Objects load_objects(const std::string& root, const std::vector<PoseLecTrItem>& items) {
+  const bop::ModelsInfo info = bop::read_models_info(bop::models_info_path(root));
+  std::set<int> ids;
+  for (const PoseLecTrItem& item : items) ids.insert(item.obj_id);
+  Objects objects;
+  for (int obj_id : ids) {
+    auto it = info.find(obj_id);
+    if (it == info.end()) fail("poselectr: object {} is not in '{}'", obj_id, bop::models_info_path(root));
+    const Mesh mesh = load_mesh(bop::model_path(root, obj_id));
+    metrics::ObjectModel m;
+    m.obj_id = obj_id;
+    m.diameter_m = it->second.diameter_m;
+    const size_t stride = std::max<size_t>(1, mesh.vertex_count() / 1000);
+    for (size_t v = 0; v < mesh.vertex_count(); v += stride)  // the PLY is in mm
+      m.points_m.emplace_back(mesh.positions[3 * v] * 1e-3, mesh.positions[3 * v + 1] * 1e-3,
+                              mesh.positions[3 * v + 2] * 1e-3);
+    if (it->second.symmetric()) objects.config.symmetric_obj_ids.insert(obj_id);
+    objects.models.push_back(std::move(m));
+  }
+  return objects;
+}
+
+// The rotation nearest (Frobenius) to the mean of rotations: the chordal L2 mean.
+Eigen::Matrix3d chordal_mean(const Eigen::Matrix3d& sum) {
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(sum, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d U = svd.matrixU();
+  if ((U * svd.matrixV().transpose()).determinant() < 0) U.col(2) *= -1;
+  return U * svd.matrixV().transpose();
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return std::nan("");
+  std::nth_element(v.begin(), v.begin() + ptrdiff_t(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+// ADD(-S) errors in diameters of one evaluator's frames.
+std::vector<double> add_s_in_diameters(const metrics::PoseEvaluator& evaluator, const Objects& objects) {
+  std::map<int, double> diameter;
+  for (const auto& m : objects.models) diameter[m.obj_id] = m.diameter_m;
+  std::vector<double> out;
+  for (const metrics::FrameErrors& f : evaluator.frames())
+    out.push_back((evaluator.symmetric(f.obj_id) ? f.adds_m : f.add_m) / diameter.at(f.obj_id));
+  return out;
+}
+
+}  // namespace
+
+Eigen::Matrix3d rotation_from_6d(const float* r6) {
+  Eigen::Vector3d a1(r6[0], r6[1], r6[2]), a2(r6[3], r6[4], r6[5]);
+  Eigen::Vector3d x = a1.norm() > 1e-12 ? Eigen::Vector3d(a1.normalized()) : Eigen::Vector3d::UnitX();
+  Eigen::Vector3d z = x.cross(a2);
+  z = z.norm() > 1e-12 ? Eigen::Vector3d(z.normalized()) : Eigen::Vector3d(x.unitOrthogonal());
+  Eigen::Matrix3d R;
+  R.col(0) = x;
+  R.col(1) = z.cross(x);
+  R.col(2) = z;
+  return R;
+}
+
+std::string poselectr_comparison_table(const metrics::PoseReport& model, const metrics::PoseReport& baseline,
+                                       const std::string& model_name) {
+  std::vector<std::pair<const metrics::ObjectReport*, const metrics::ObjectReport*>> rows;
+  for (size_t i = 0; i < model.objects.size(); ++i) {
+    const metrics::ObjectReport* b = nullptr;
+    for (const auto& o : baseline.objects)
+      if (o.obj_id == model.objects[i].obj_id) b = &o;
+    rows.push_back({&model.objects[i], b});
+  }
+  rows.push_back({&model.mean, &baseline.mean});
+  rows.push_back({&model.all, &baseline.all});
+  const std::string base = "mean pose";
+  const size_t w = std::max<size_t>({model_name.size(), base.size(), 7});
+  auto pct = [](const metrics::ObjectReport* r, double metrics::ObjectReport::*field) {
+    return !r || std::isnan(r->*field) ? std::string("-") : fmt::format("{:.1f}", 100 * (r->*field));
+  };
+  std::string out = fmt::format("{:<14} {:>6} |{:^{}}|{:^{}}|{:^{}}|\n", "", "", "ADD < 0.1d (table 1)", 2 * w + 3,
+                                "ADD-S < 0.1d (table 2)", 2 * w + 3, "ADD(-S) < 0.1d", 2 * w + 3);
+  out += fmt::format("{:<14} {:>6} |", "object", "frames");
+  for (int k = 0; k < 3; ++k) out += fmt::format(" {:>{}} {:>{}} |", model_name, w, base, w);
+  out += "\n";
+  for (const auto& [m, b] : rows) {
+    out += fmt::format("{:<14} {:>6} |", m->name + (m->symmetric ? " (s)" : ""), m->frames);
+    for (auto field : {&metrics::ObjectReport::add_accuracy, &metrics::ObjectReport::adds_accuracy,
+                       &metrics::ObjectReport::add_s_accuracy})
+      out += fmt::format(" {:>{}} {:>{}} |", pct(m, field), w, pct(b, field), w);
+    out += "\n";
+  }
+  out += "rates in %; (s): symmetric, ADD-S in ADD(-S); mean = mean of the object rows, all = every crop\n";
+  return out;
+}
+
+PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseLecTrTrainOptions& o,
+                                     const PoseLecTrCallbacks& cb) {
+  auto say = [&](const std::string& m) {
+    if (cb.message) cb.message(m);
+  };
+  const auto run_start = Clock::now();
+  if (o.model.frames != 1)
+    fail("poselectr: BOP training uses single frames (T = 1); the config has T = {}", o.model.frames);
+  if (o.model.image_width != o.model.image_height)
+    fail("poselectr: crops are square; the config's input is {}x{}", o.model.image_width, o.model.image_height);
+  std::vector<PoseLecTrItem> train = load_items(o, o.train_split), test;
+  if (train.empty()) fail("poselectr: no usable instances in '{}/{}'", o.data, o.train_split);
+  bool held_out_split = false;
+  if (o.test_split != o.train_split && std::filesystem::is_directory(std::filesystem::path(o.data) / o.test_split)) {
+    test = load_items(o, o.test_split);
+    held_out_split = true;
+  } else {  // every 5th training item held out
+    std::vector<PoseLecTrItem> kept;
+    for (size_t i = 0; i < train.size(); ++i) (i % 5 == 4 ? test : kept).push_back(std::move(train[i]));
+    train = std::move(kept);
+  }
+  if (o.max_train_items > 0 && train.size() > size_t(o.max_train_items)) train.resize(size_t(o.max_train_items));
+  if (o.max_test_items > 0 && test.size() > size_t(o.max_test_items)) test.resize(size_t(o.max_test_items));
+  if (test.empty()) fail("poselectr: no held-out instances in '{}'", o.data);
+  const int batch = o.model.batch;
+  if (int(train.size()) < batch) fail("poselectr: {} training instances, fewer than the batch {}", train.size(), batch);
+  std::vector<PoseLecTrItem> all = train;
+  all.insert(all.end(), test.begin(), test.end());
+  const Objects objects = load_objects(o.data, all);
+  all.clear();
+  say(fmt::format("poselectr: {} training and {} held-out crops ({}) of {}x{} from {} ({:.1f} s)", train.size(),
+                  test.size(), held_out_split ? "split " + o.test_split : "every 5th training crop",
+                  o.model.image_width, o.model.image_height, o.data, seconds_since(run_start)));
+
+  // Standardize the translation code by the training set's statistics.
+  Eigen::Vector3d code_mean = Eigen::Vector3d::Zero(), code_std = Eigen::Vector3d::Zero();
+  for (const auto& it : train) code_mean += it.translation_code;
+  code_mean /= double(train.size());
+  for (const auto& it : train) code_std += (it.translation_code - code_mean).cwiseAbs2();
+  code_std = (code_std / double(train.size())).cwiseSqrt().cwiseMax(1e-6);
+  for (auto* set : {&train, &test})
+    for (auto& it : *set) {
+      Eigen::Vector3d z = (it.translation_code - code_mean).cwiseQuotient(code_std);
+      for (int k = 0; k < 3; ++k) it.example.target[size_t(6 + k)] = float(z[k]);
+    }
+
+  PoseLecTrTrainResult result;
+  result.train_items = train.size();
+  result.test_items = test.size();
+  auto estimate_of = [](const PoseLecTrItem& it, const metrics::Pose& pose) {
+    bop::PoseEstimate e;
+    e.scene_id = it.scene_id, e.im_id = it.im_id, e.obj_id = it.obj_id;
+    e.R = pose.R, e.t_m = pose.t_m;
+    return e;
+  };
+
+  // The mean-pose baseline: per object, the chordal mean rotation and the mean translation of its training crops.
+  std::vector<bop::PoseEstimate> baseline_estimates;
+  {
+    std::map<int, std::pair<Eigen::Matrix3d, Eigen::Vector3d>> sums;
+    std::map<int, int> counts;
+    Eigen::Matrix3d all_R = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d all_t = Eigen::Vector3d::Zero();
+    for (const auto& it : train) {
+      auto [pos, fresh] = sums.try_emplace(it.obj_id, Eigen::Matrix3d::Zero(), Eigen::Vector3d::Zero());
+      pos->second.first += it.gt.R, pos->second.second += it.gt.t_m;
+      ++counts[it.obj_id];
+      all_R += it.gt.R, all_t += it.gt.t_m;
+    }
+    metrics::PoseEvaluator evaluator(objects.models, objects.config);
+    for (const auto& it : test) {
+      auto s = sums.find(it.obj_id);  // an object never seen in training gets the mean over all objects
+      const metrics::Pose mean_pose =
+          s == sums.end() ? metrics::Pose{chordal_mean(all_R), all_t / double(train.size())}
+                          : metrics::Pose{chordal_mean(s->second.first), s->second.second / counts.at(it.obj_id)};
+      evaluator.add(it.obj_id, it.gt, mean_pose, it.K);
+      baseline_estimates.push_back(estimate_of(it, mean_pose));
+    }
+    result.baseline_report = evaluator.report();
+    result.baseline_add_accuracy = metrics::accuracy_below(add_s_in_diameters(evaluator, objects), 0.1);
+  }
+
+  auto store = std::make_shared<ParameterStore>(o.seed);
+  say("poselectr: building and compiling the training and evaluation steps");
+  const auto compile_start = Clock::now();
+  PoseLecTrPipeline trainer(device, store, o.model, true);
+  PoseLecTrPipeline evaluator(device, store, o.model, false);
+  say(fmt::format("poselectr: {} nodes per training step, compiled in {:.1f} s", trainer.nodes(),
+                  seconds_since(compile_start)));
+
+  // Scores the held-out crops; fills `report` and returns the full report and the estimates.
+  auto evaluate = [&](PoseLecTrEpochReport& report, std::vector<bop::PoseEstimate>& estimates) {
+    metrics::PoseEvaluator scoring(objects.models, objects.config);
+    std::vector<double> rot_err, trans_err;
+    estimates.clear();
+    for (size_t first = 0; first < test.size(); first += size_t(batch)) {
+      std::vector<const PoseLecTrExample*> b;  // the last batch repeats its last crop
+      for (size_t i = 0; i < size_t(batch); ++i) b.push_back(&test[std::min(first + i, test.size() - 1)].example);
+      evaluator.run(b);
+      std::vector<float> pred = evaluator.predictions();
+      for (size_t i = 0; i < size_t(batch) && first + i < test.size(); ++i) {
+        const PoseLecTrItem& it = test[first + i];
+        const float* p = &pred[9 * i];
+        Eigen::Vector3d code = Eigen::Vector3d(p[6], p[7], p[8]).cwiseProduct(code_std) + code_mean;
+        metrics::Pose est{rotation_from_6d(p), translation_from_code(code, it.K, it.crop_centre_px, it.crop_side_px)};
+        const metrics::FrameErrors& f = scoring.add(it.obj_id, it.gt, est, it.K);
+        rot_err.push_back(f.rotation_deg);
+        trans_err.push_back(f.translation_m);
+        estimates.push_back(estimate_of(it, est));
+      }
+    }
+    std::vector<double> normalized = add_s_in_diameters(scoring, objects);
+    report.add_accuracy = metrics::accuracy_below(normalized, 0.1);
+    report.add_error_median_d = median(normalized);
+    report.rotation_error_deg_median = median(rot_err);
+    report.translation_error_m_median = median(trans_err);
+    return scoring.report();
+  };
+
+  // Sec. 4.3: lr halved every epoch, early stopping on the held-out median ADD(-S) error (continuous, so it sees
+  // progress before the accuracy at 0.1 d moves).
+  MultiplicativeLR schedule(o.model.lr, o.model.lr_decay_per_epoch);
+  EarlyStopping stopping(o.model.early_stopping_patience, 0.0, MetricMode::Min);
+  Rng rng(o.seed, "poselectr.order");
+  std::vector<size_t> order(train.size());
+  std::iota(order.begin(), order.end(), size_t(0));
+  const int steps_per_epoch = o.steps_per_epoch > 0 ? o.steps_per_epoch : std::max(1, int(train.size()) / batch);
+  size_t cursor = order.size();
+  double train_seconds = 0;
+  int steps_done = 0;
+  for (int epoch = 0; epoch < o.model.epochs; ++epoch) {
+    const auto epoch_start = Clock::now();
+    trainer.set_lr(schedule.lr());
+    double loss_sum = 0;
+    for (int s = 0; s < steps_per_epoch; ++s) {
+      std::vector<const PoseLecTrExample*> b;
+      for (int i = 0; i < batch; ++i) {
+        if (cursor == order.size()) {  // a fresh shuffle (Fisher-Yates) per pass
+          for (size_t j = order.size(); j-- > 1;) std::swap(order[j], order[rng.below(j + 1)]);
+          cursor = 0;
+        }
+        b.push_back(&train[order[cursor++]].example);
+      }
+      float loss = trainer.run(b);
+      if (!std::isfinite(loss)) fail("poselectr: loss became {} at epoch {} step {}", loss, epoch + 1, s + 1);
+      result.losses.push_back(loss);
+      loss_sum += loss;
+      ++steps_done;
+      if (cb.progress) cb.progress(epoch + 1, s + 1, steps_per_epoch, loss, (s + 1) / seconds_since(epoch_start));
+    }
+    train_seconds += seconds_since(epoch_start);
+    PoseLecTrEpochReport report;
+    report.epoch = epoch + 1;
+    report.train_loss = loss_sum / steps_per_epoch;
+    report.lr = schedule.lr();
+    std::vector<bop::PoseEstimate> estimates;
+    metrics::PoseReport full = evaluate(report, estimates);
+    report.seconds = seconds_since(epoch_start);
+    result.epochs.push_back(report);
+    if (cb.epoch) cb.epoch(report);
+    stopping.update(report.add_error_median_d);
+    if (stopping.improved()) {
+      result.best_epoch = epoch + 1;
+      result.best_add_accuracy = report.add_accuracy;
+      result.report = std::move(full);
+      result.estimates = std::move(estimates);
+      if (!o.checkpoint.empty())
+        save_checkpoint(o.checkpoint, *store, trainer.optimizer(),
+                        {.step = uint64_t(steps_done), .epoch = uint64_t(epoch + 1), .config_json = "{}", .extra = {}});
+    }
+    if (stopping.should_stop()) {
+      say(fmt::format("poselectr: early stop after epoch {} (best {})", epoch + 1, result.best_epoch));
+      break;
+    }
+    schedule.step();
+  }
+  result.seconds_per_step = steps_done ? train_seconds / steps_done : 0;
+  if (!o.out_dir.empty()) {
+    std::filesystem::create_directories(o.out_dir);
+    const std::filesystem::path dir(o.out_dir);
+    bop::write_results_csv((dir / "poselectr_results.csv").string(), result.estimates);
+    bop::write_results_csv((dir / "mean_pose_results.csv").string(), baseline_estimates);
+    result.report.write_json((dir / "report.json").string());
+    say(fmt::format("poselectr: wrote poselectr_results.csv, mean_pose_results.csv and report.json to {}{}", o.out_dir,
+                    held_out_split ? "" : " (held-out crops come from the training split)"));
+  }
+  result.seconds = seconds_since(run_start);
+  return result;
+}
+
+}  // namespace vkp

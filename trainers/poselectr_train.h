@@ -1,0 +1,131 @@
+#pragma once
+// Training and evaluating PoseLecTr (models/poselectr.h) on a BOP-layout dataset.
+//
+// Input choice: each annotated instance is cropped around its scene_gt_info box (bbox_obj, else bbox_visib; the
+// box a detector would give), squared and enlarged by crop_scale, and resized to the model's input size: the
+// paper's pipeline takes the object's image region, and a full-image input could not tell which of several objects
+// to estimate. Rotation target: R's first two columns (6D, Zhou et al.); translation target, relative to the crop
+// (so it is predictable from the crop alone): (o - c) / s for the projected centre o, the crop centre c and side s
+// in pixels, and tz s / fx. Both are standardized by the training set's mean and spread; the loss is the MSE of
+// the 6D rotation plus the MSE of the standardized translation code.
+//
+// Evaluation scores the held-out crops with data/metrics.h (ADD, ADD-S, ADD(-S) per object, paper 003 tables 1-2)
+// next to the mean-pose baseline: every held-out instance gets the mean training pose of its object (chordal mean
+// rotation, mean translation), the best a model that ignores the image can do under these metrics.
+#include <Eigen/Core>
+#include <array>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "data/bop.h"
+#include "data/metrics.h"
+#include "models/poselectr.h"
+
+namespace vkp {
+
+class Device;
+class ParameterStore;
+class CompiledStep;
+class Optimizer;
+
+// One training or evaluation item: the crop as planar normalized RGB [3, H, W] and its 9 targets (6D rotation,
+// then the standardized translation code).
+struct PoseLecTrExample {
+  std::vector<float> image;
+  std::array<float, 9> target{};
+};
+
+// A compiled step of the model over a shared ParameterStore: training (forward, backward, Adam) or evaluation.
+class PoseLecTrPipeline {
+ public:
+  PoseLecTrPipeline(std::shared_ptr<Device> device, std::shared_ptr<ParameterStore> store,
+                    const PoseLecTrConfig& config, bool training);
+  ~PoseLecTrPipeline();
+  // Runs one step on config.batch examples (a training step returns the loss, evaluation 0).
+  float run(const std::vector<const PoseLecTrExample*>& batch);
+  // [batch, 9] predictions of the last run: 6D rotation then translation code.
+  std::vector<float> predictions() const;
+  Optimizer* optimizer() { return optimizer_.get(); }
+  void set_lr(double lr);
+  const PoseLecTrConfig& config() const { return config_; }
+  size_t nodes() const;
+
+ private:
+  PoseLecTrConfig config_;
+  bool training_;
+  std::unique_ptr<Graph> graph_;
+  std::unique_ptr<Optimizer> optimizer_;
+  std::unique_ptr<CompiledStep> step_;
+  Tensor frames_, target_rotation_, target_translation_, loss_, rotation_, translation_;
+};
+
+// A BOP crop with what it takes to turn a prediction back into a pose and score it.
+struct PoseLecTrItem {
+  PoseLecTrExample example;
+  int scene_id = 0, im_id = 0, obj_id = 0;
+  metrics::Pose gt;
+  Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
+  Eigen::Vector2d crop_centre_px = Eigen::Vector2d::Zero();
+  double crop_side_px = 0;
+  Eigen::Vector3d translation_code = Eigen::Vector3d::Zero();  // before standardization
+};
+
+struct PoseLecTrTrainOptions {
+  std::string data;                   // BOP root
+  std::string train_split = "train";  // held out: test_split when it exists, else every 5th training item
+  std::string test_split = "test";
+  PoseLecTrConfig model = PoseLecTrConfig::demo();
+  int max_train_items = 0;  // 0: all
+  int max_test_items = 200;
+  int steps_per_epoch = 0;  // 0: one pass over the training items
+  double crop_scale = 1.2;
+  double min_visib_fract = 0.1;
+  uint64_t seed = 1;
+  std::string checkpoint;  // written after the best epoch when set
+  // When set: poselectr_results.csv (the best epoch's estimates) and mean_pose_results.csv (the baseline's), BOP
+  // results files that `vkpose eval bop --split <test split>` scores, and report.json of the best epoch.
+  std::string out_dir;
+};
+
+struct PoseLecTrEpochReport {
+  int epoch = 0;
+  double train_loss = 0, lr = 0;
+  double add_accuracy = 0;  // ADD(-S) < 0.1 d over every held-out crop
+  double add_error_median_d = 0;  // median ADD(-S) error in diameters (early stopping watches it)
+  double rotation_error_deg_median = 0, translation_error_m_median = 0;
+  double seconds = 0;
+};
+
+struct PoseLecTrTrainResult {
+  size_t train_items = 0, test_items = 0;
+  std::vector<PoseLecTrEpochReport> epochs;
+  int best_epoch = -1;
+  double best_add_accuracy = 0;
+  double baseline_add_accuracy = 0;  // the mean training pose of the object for every held-out item
+  metrics::PoseReport report;           // held-out crops at the best epoch
+  metrics::PoseReport baseline_report;  // the same crops, the mean-pose baseline
+  std::vector<bop::PoseEstimate> estimates;  // of the best epoch
+  double seconds_per_step = 0, seconds = 0;
+  std::vector<float> losses;  // per step
+};
+
+struct PoseLecTrCallbacks {
+  std::function<void(int epoch, int step, int steps, float loss, double steps_per_s)> progress;
+  std::function<void(const PoseLecTrEpochReport&)> epoch;
+  std::function<void(const std::string&)> message;
+};
+
+PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseLecTrTrainOptions& options,
+                                     const PoseLecTrCallbacks& callbacks = {});
+
+// Paper 003 tables 1-2 side by side: per object (then mean of objects and all crops) the accuracy below 0.1 d of
+// ADD, ADD-S and ADD(-S) for the model (named `model_name`) and the baseline, in %.
+std::string poselectr_comparison_table(const metrics::PoseReport& model, const metrics::PoseReport& baseline,
+                                       const std::string& model_name);
+
+// The rotation matrix of a 6D prediction (Gram-Schmidt: x = a1 / |a1|, z = x cross a2 normalized, y = z cross x).
+Eigen::Matrix3d rotation_from_6d(const float* r6);
+
+}  // namespace vkp

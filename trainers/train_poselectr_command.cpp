@@ -1,0 +1,88 @@
+// `vkpose train poselectr`: PoseLecTr (paper 003) on a BOP-layout dataset, held-out ADD(-S) next to the mean pose.
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <memory>
+
+#include "runtime/device.h"
+#include "runtime/error.h"
+#include "trainers/poselectr_train.h"
+
+namespace vkp::cli {
+
+void register_train_poselectr(CLI::App& train) {
+  auto* cmd = train.add_subcommand("poselectr", "Train PoseLecTr on a BOP dataset (crops from scene_gt_info boxes)");
+  static PoseLecTrTrainOptions o;
+  static std::string variant = "legendre", device_selector;
+  static bool paper_size = false;
+  static int epochs = 0, batch = 0;
+  static double lr = 0;
+  cmd->add_option("--data", o.data, "BOP dataset root")->required();
+  cmd->add_option("--variant", variant, "legendre | chebyshev (PoseLecTr+) | no-attention (*) | no-distillation (#)")
+      ->capture_default_str();
+  cmd->add_flag("--paper-size", paper_size, "224x224 crops, d 256, K 3, 3 sections, batch 32, lr 1e-4 (default: demo)");
+  cmd->add_option("--epochs", epochs, "Epochs (default: the config's, 8)");
+  cmd->add_option("--steps-per-epoch", o.steps_per_epoch, "Steps per epoch (default: one pass)");
+  cmd->add_option("--batch", batch, "Batch size (default: the config's)");
+  cmd->add_option("--lr", lr, "Initial Adam learning rate (default: the config's)");
+  cmd->add_option("--max-train", o.max_train_items, "At most this many training crops (0: all)")->capture_default_str();
+  cmd->add_option("--max-test", o.max_test_items, "At most this many held-out crops (0: all)")->capture_default_str();
+  cmd->add_option("--train-split", o.train_split, "Training split")->capture_default_str();
+  cmd->add_option("--test-split", o.test_split, "Held-out split (absent: every 5th training crop)")->capture_default_str();
+  cmd->add_option("--seed", o.seed, "Seed for initialization and order")->capture_default_str();
+  cmd->add_option("--checkpoint", o.checkpoint, "Write the best epoch's parameters here (safetensors)");
+  cmd->add_option("--out", o.out_dir,
+                  "Write the held-out estimates (poselectr_results.csv), the baseline's (mean_pose_results.csv) and "
+                  "report.json here, for `vkpose eval bop`");
+  cmd->add_option("--crop-scale", o.crop_scale, "Crop side / the larger side of the object's box")
+      ->capture_default_str();
+  cmd->add_option("--device", device_selector, "Device index or name substring");
+  cmd->callback([] {
+    auto parsed = parse_poselectr_variant(variant);
+    if (!parsed) fail("train poselectr: --variant '{}' is not legendre, chebyshev, no-attention or no-distillation",
+                      variant);
+    PoseLecTrConfig model = paper_size ? PoseLecTrConfig{} : PoseLecTrConfig::demo();
+    model.apply(*parsed);
+    if (epochs > 0) model.epochs = epochs;
+    if (batch > 0) model.batch = batch;
+    if (lr > 0) model.lr = lr;
+    o.model = model;
+    auto device = Device::open({.selector = device_selector});
+    fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
+    fmt::print("poselectr ({}): {}x{} input, d {}, K {} ({}), {} sections{}{}, d_sk {}, batch {}, Adam lr {:g} x {:g} per "
+               "epoch, {} epochs (early stopping, patience {})\n",
+               poselectr_paper_name(*parsed), model.image_width, model.image_height, model.embed_dim,
+               model.graph_order, graph_polynomial_name(model.polynomial), model.encoder_sections,
+               model.spatial_attention ? ", sparsemax attention" : ", no attention",
+               model.distillation_enabled ? ", distillation" : ", no distillation", model.bypass_dim, model.batch,
+               model.lr, model.lr_decay_per_epoch, model.epochs, model.early_stopping_patience);
+    PoseLecTrCallbacks cb;
+    cb.message = [](const std::string& m) {
+      fmt::print("{}\n", m);
+      std::fflush(stdout);
+    };
+    auto last_print = std::make_shared<std::chrono::steady_clock::time_point>(std::chrono::steady_clock::now());
+    cb.progress = [last_print](int epoch, int step, int steps, float loss, double rate) {
+      auto now = std::chrono::steady_clock::now();
+      if (step != steps && std::chrono::duration<double>(now - *last_print).count() < 5.0) return;
+      *last_print = now;
+      fmt::print("epoch {} step {:>5}/{}  loss {:.4f}  {:.2f} steps/s\n", epoch, step, steps, loss, rate);
+      std::fflush(stdout);
+    };
+    cb.epoch = [](const PoseLecTrEpochReport& r) {
+      fmt::print("epoch {}: mean loss {:.4f}, lr {:g}; held-out ADD(-S) < 0.1 d {:.1f}%, median rotation error "
+                 "{:.1f} deg, median translation error {:.1f} mm ({:.1f} s)\n",
+                 r.epoch, r.train_loss, r.lr, 100 * r.add_accuracy, r.rotation_error_deg_median,
+                 1e3 * r.translation_error_m_median, r.seconds);
+      std::fflush(stdout);
+    };
+    PoseLecTrTrainResult r = train_poselectr(device, o, cb);
+    fmt::print("\nheld-out crops, epoch {} (the best):\n{}", r.best_epoch,
+               poselectr_comparison_table(r.report, r.baseline_report, poselectr_paper_name(*parsed)));
+    fmt::print("held-out ADD(-S) accuracy at 0.1 d over {} crops: {} {:.1f}%, mean-pose baseline {:.1f}%\n",
+               r.test_items, poselectr_paper_name(*parsed), 100 * r.best_add_accuracy, 100 * r.baseline_add_accuracy);
+    fmt::print("{} training steps, {:.3f} s per step; loss first {:.4f}, last {:.4f}; {:.1f} s in all\n",
+               r.losses.size(), r.seconds_per_step, r.losses.front(), r.losses.back(), r.seconds);
+  });
+}
+
+}  // namespace vkp::cli
