@@ -36,6 +36,10 @@ struct BopSynthConfig {
   int objects_per_image = 3;           // all annotated; the others occlude each one
   double occlusion_probability = 0.5;  // chance that an object is placed in front of an earlier one
   double z_min_mm = 450, z_max_mm = 1000;
+  // 180: rotations uniform over SO(3). Below: R = exp(angle * axis) with a uniformly random axis and the angle uniform
+  // in [0, max_rotation_deg], about the model frame as placed facing the camera: a narrower viewpoint range, as the
+  // real datasets have (LINEMOD's objects are seen from the upper hemisphere).
+  double max_rotation_deg = 180;
   double depth_scale = 0.1;  // PNG units of 0.1 mm (BOP's PBR sets)
   Progress progress;
 };

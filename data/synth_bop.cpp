@@ -37,6 +37,16 @@ Eigen::Matrix3d random_rotation(Rng& rng) {
   return q.normalized().toRotationMatrix();
 }
 
+// BopSynthConfig::max_rotation_deg: uniform over SO(3) at 180 (the same random numbers as random_rotation), else a
+// random axis and an angle uniform in [0, max].
+Eigen::Matrix3d random_rotation(Rng& rng, double max_rotation_deg) {
+  if (max_rotation_deg >= 180) return random_rotation(rng);
+  Eigen::Vector3d axis(rng.normal(), rng.normal(), rng.normal());
+  if (axis.norm() < 1e-12) axis = Eigen::Vector3d::UnitZ();
+  const double angle = rng.uniform(0, max_rotation_deg) * 3.141592653589793 / 180;
+  return Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
+}
+
 std::vector<SynthObject> selected_objects(const std::vector<int>& obj_ids, uint64_t seed) {
   std::vector<SynthObject> objects;
   if (obj_ids.empty()) return make_objects(seed);
@@ -188,7 +198,7 @@ void generate_bop(const std::string& out_dir, const BopSynthConfig& c, std::shar
         std::vector<double> depths;
         for (int slot = 0; slot < per_image; ++slot) {
           const SynthObject& o = objects[size_t(order[size_t(slot)])];
-          const Eigen::Matrix3d R = random_rotation(rng);
+          const Eigen::Matrix3d R = random_rotation(rng, c.max_rotation_deg);
           double z = rng.uniform(c.z_min_mm, c.z_max_mm);
           Eigen::Vector2d uv(rng.uniform(0.2, 0.8) * c.width, rng.uniform(0.2, 0.8) * c.height);
           if (slot > 0 && rng.uniform() < c.occlusion_probability) {

@@ -93,8 +93,16 @@ void register_synth(CLI::App& app) {
         ->capture_default_str();
     cmd->add_option("--depth-scale", c.depth_scale, "Depth PNG unit in mm")->capture_default_str();
     cmd->add_option("--size", o.size, "Image size WIDTHxHEIGHT (default 640x480; LINEMOD's K is scaled)");
+    cmd->add_option("--max-rotation-deg", c.max_rotation_deg,
+                    "Object rotations: 180 uniform over SO(3), less: a random axis and an angle up to this")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 180.0));
+    cmd->add_option("--z-min-mm", c.z_min_mm, "Nearest object depth (mm)")->capture_default_str();
+    cmd->add_option("--z-max-mm", c.z_max_mm, "Farthest object depth (mm)")->capture_default_str();
     cmd->callback([] {
       parse_size(o.size, c.width, c.height);
+      if (!(c.z_min_mm > 0 && c.z_max_mm >= c.z_min_mm))
+        fail("synth bop: --z-min-mm {} and --z-max-mm {} must satisfy 0 < min <= max", c.z_min_mm, c.z_max_mm);
       c.seed = o.seed;
       c.progress = print_progress();
       timed("bop", o.out, [] { synth::generate_bop(o.out, c, Device::open({.selector = o.device})); });

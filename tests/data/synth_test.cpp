@@ -165,6 +165,28 @@ TEST_F(SynthTest, BopIsDeterministicBySeed) {
   EXPECT_NE(a.at("test/000000/scene_gt.json"), other.at("test/000000/scene_gt.json"));
 }
 
+// --max-rotation-deg: every ground-truth rotation turns by at most the bound, and they still vary.
+TEST_F(SynthTest, BopRotationsStayWithinMaxRotation) {
+  synth::BopSynthConfig c = tiny_bop(7);
+  c.width = 48, c.height = 36;
+  c.splits = {"train"};
+  c.images_per_scene = 6;
+  c.max_rotation_deg = 25;
+  synth::generate_bop(path("bop"), c, test::device());
+  const bop::Scene scene = bop::read_scene(bop::scene_dir(path("bop"), "train", 0));
+  double largest = 0;
+  size_t count = 0;
+  for (const auto& [im_id, instances] : scene.gt)
+    for (const bop::GtInstance& g : instances) {
+      const double angle_deg = Eigen::AngleAxisd(g.R_m2c).angle() * 180 / 3.141592653589793;
+      EXPECT_LE(angle_deg, 25.0 + 0.05) << "image " << im_id << " object " << g.obj_id;
+      largest = std::max(largest, angle_deg);
+      ++count;
+    }
+  EXPECT_GE(count, 6u);
+  EXPECT_GT(largest, 5.0) << "rotations should vary within the bound";
+}
+
 TEST_F(SynthTest, SequenceEventsAndLandmarksAreDeterministicBySeed) {
   auto run = [&](const std::string& name, uint64_t seed) {
     synth::SequenceSynthConfig s;
