@@ -17,12 +17,14 @@ void register_ablate(CLI::App& app) {
   auto* cmd = ablate->add_subcommand("poselectr", "Train the four PoseLecTr variants at the demo size and compare");
   static PoseLecTrTrainOptions o;
   static std::string device_selector;
-  static int epochs = 3;
+  static int epochs = 3, image_size = 0;
   cmd->add_option("--data", o.data, "BOP dataset root")->required();
   cmd->add_option("--epochs", epochs, "Epochs per variant")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--steps-per-epoch", o.steps_per_epoch, "Steps per epoch (default: one pass)");
   cmd->add_option("--max-train", o.max_train_items, "At most this many training crops (0: all)")->capture_default_str();
   cmd->add_option("--max-test", o.max_test_items, "At most this many held-out crops (0: all)")->capture_default_str();
+  cmd->add_option("--image-size", image_size, "Square crop side, a multiple of 16 (default: the demo's 64)");
+  cmd->add_option("--lr", o.model.lr, "Initial Adam learning rate")->capture_default_str();
   cmd->add_option("--seed", o.seed, "Seed for initialization and order")->capture_default_str();
   cmd->add_option("--device", device_selector, "Device index or name substring");
   cmd->callback([] {
@@ -37,7 +39,9 @@ void register_ablate(CLI::App& app) {
                    PoseLecTrVariant::NoDistillation}) {
       PoseLecTrTrainOptions run = o;
       run.model = PoseLecTrConfig::demo();
+      run.model.lr = o.model.lr;
       run.model.apply(v);
+      if (image_size > 0) run.model.image_height = run.model.image_width = image_size;
       run.model.epochs = epochs;
       fmt::print("== {} ({})\n", poselectr_paper_name(v), poselectr_variant_name(v));
       std::fflush(stdout);

@@ -126,21 +126,24 @@ std::vector<float> crop_planar(const data::ImageU8& rgb, Eigen::Vector2d centre,
   return out;
 }
 
-// The header's translation code: (o - c) / s and tz s / fx.
-Eigen::Vector3d translation_code(const Eigen::Vector3d& t, const Eigen::Matrix3d& K, Eigen::Vector2d c, double s) {
+// The header's translation code: (o - c) / s and tz s / (fx d), the crop side over the object's projected diameter
+// d fx / tz (near 1 / crop_scale times the box's share of it, whatever the object's size).
+Eigen::Vector3d translation_code(const Eigen::Vector3d& t, const Eigen::Matrix3d& K, Eigen::Vector2d c, double s,
+                                 double diameter_m) {
   const Eigen::Vector2d o(K(0, 0) * t.x() / t.z() + K(0, 2), K(1, 1) * t.y() / t.z() + K(1, 2));
   const Eigen::Vector2d d = (o - c) / s;
-  return {d.x(), d.y(), t.z() * s / K(0, 0)};
+  return {d.x(), d.y(), t.z() * s / (K(0, 0) * diameter_m)};
 }
 
 Eigen::Vector3d translation_from_code(const Eigen::Vector3d& code, const Eigen::Matrix3d& K, Eigen::Vector2d c,
-                                      double s) {
-  const double tz = std::max(code.z() * K(0, 0) / s, 1e-3);
+                                      double s, double diameter_m) {
+  const double tz = std::max(code.z() * K(0, 0) * diameter_m / s, 1e-3);
   const Eigen::Vector2d o = c + code.head<2>() * s;
   return {(o.x() - K(0, 2)) * tz / K(0, 0), (o.y() - K(1, 2)) * tz / K(1, 1), tz};
 }
 
-std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std::string& split) {
+std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std::string& split,
+                                      const bop::ModelsInfo& models) {
   std::vector<PoseLecTrItem> items;
   const int size = o.model.image_width;
   for (int scene_id : list_scenes(o.data, split)) {
@@ -164,7 +167,13 @@ std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std:
         item.K = scene.camera.at(im_id).K;
         item.crop_centre_px = {box[0] + box[2] / 2.0, box[1] + box[3] / 2.0};
         item.crop_side_px = o.crop_scale * std::max(box[2], box[3]);
-        item.translation_code = translation_code(item.gt.t_m, item.K, item.crop_centre_px, item.crop_side_px);
+        auto model = models.find(item.obj_id);
+        if (model == models.end() || !(model->second.diameter_m > 0))
+          fail("poselectr: object {} of scene '{}' has no diameter in '{}'", item.obj_id, dir,
+               bop::models_info_path(o.data));
+        item.diameter_m = model->second.diameter_m;
+        item.translation_code =
+            translation_code(item.gt.t_m, item.K, item.crop_centre_px, item.crop_side_px, item.diameter_m);
         item.example.image = crop_planar(rgb, item.crop_centre_px, item.crop_side_px, size);
         for (int r = 0; r < 3; ++r) {
           item.example.target[size_t(r)] = float(item.gt.R(r, 0));
@@ -285,11 +294,12 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
     fail("poselectr: BOP training uses single frames (T = 1); the config has T = {}", o.model.frames);
   if (o.model.image_width != o.model.image_height)
     fail("poselectr: crops are square; the config's input is {}x{}", o.model.image_width, o.model.image_height);
-  std::vector<PoseLecTrItem> train = load_items(o, o.train_split), test;
+  const bop::ModelsInfo models_info = bop::read_models_info(bop::models_info_path(o.data));
+  std::vector<PoseLecTrItem> train = load_items(o, o.train_split, models_info), test;
   if (train.empty()) fail("poselectr: no usable instances in '{}/{}'", o.data, o.train_split);
   bool held_out_split = false;
   if (o.test_split != o.train_split && std::filesystem::is_directory(std::filesystem::path(o.data) / o.test_split)) {
-    test = load_items(o, o.test_split);
+    test = load_items(o, o.test_split, models_info);
     held_out_split = true;
   } else {  // every 5th training item held out
     std::vector<PoseLecTrItem> kept;
@@ -379,7 +389,7 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
         const PoseLecTrItem& it = test[first + i];
         const float* p = &pred[9 * i];
         Eigen::Vector3d code = Eigen::Vector3d(p[6], p[7], p[8]).cwiseProduct(code_std) + code_mean;
-        metrics::Pose est{rotation_from_6d(p), translation_from_code(code, it.K, it.crop_centre_px, it.crop_side_px)};
+        metrics::Pose est{rotation_from_6d(p), translation_from_code(code, it.K, it.crop_centre_px, it.crop_side_px, it.diameter_m)};
         const metrics::FrameErrors& f = scoring.add(it.obj_id, it.gt, est, it.K);
         rot_err.push_back(f.rotation_deg);
         trans_err.push_back(f.translation_m);

@@ -6,7 +6,7 @@
 // paper's pipeline takes the object's image region, and a full-image input could not tell which of several objects
 // to estimate. Rotation target: R's first two columns (6D, Zhou et al.); translation target, relative to the crop
 // (so it is predictable from the crop alone): (o - c) / s for the projected centre o, the crop centre c and side s
-// in pixels, and tz s / fx. Both are standardized by the training set's mean and spread; the loss is the MSE of
+// in pixels, and tz s / (fx d) for the object's diameter d (the class is known, as from a detector). Both are standardized by the training set's mean and spread; the loss is the MSE of
 // the 6D rotation plus the MSE of the standardized translation code.
 //
 // Evaluation scores the held-out crops with data/metrics.h (ADD, ADD-S, ADD(-S) per object, paper 003 tables 1-2)
@@ -69,6 +69,7 @@ struct PoseLecTrItem {
   Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
   Eigen::Vector2d crop_centre_px = Eigen::Vector2d::Zero();
   double crop_side_px = 0;
+  double diameter_m = 0;  // the object's (models_info): the translation code's depth is relative to it
   Eigen::Vector3d translation_code = Eigen::Vector3d::Zero();  // before standardization
 };
 

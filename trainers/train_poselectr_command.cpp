@@ -14,7 +14,7 @@ void register_train_poselectr(CLI::App& train) {
   static PoseLecTrTrainOptions o;
   static std::string variant = "legendre", device_selector;
   static bool paper_size = false;
-  static int epochs = 0, batch = 0;
+  static int epochs = 0, batch = 0, image_size = 0;
   static double lr = 0;
   cmd->add_option("--data", o.data, "BOP dataset root")->required();
   cmd->add_option("--variant", variant, "legendre | chebyshev (PoseLecTr+) | no-attention (*) | no-distillation (#)")
@@ -23,6 +23,7 @@ void register_train_poselectr(CLI::App& train) {
   cmd->add_option("--epochs", epochs, "Epochs (default: the config's, 8)");
   cmd->add_option("--steps-per-epoch", o.steps_per_epoch, "Steps per epoch (default: one pass)");
   cmd->add_option("--batch", batch, "Batch size (default: the config's)");
+  cmd->add_option("--image-size", image_size, "Square crop side, a multiple of 16 (default: the config's)");
   cmd->add_option("--lr", lr, "Initial Adam learning rate (default: the config's)");
   cmd->add_option("--max-train", o.max_train_items, "At most this many training crops (0: all)")->capture_default_str();
   cmd->add_option("--max-test", o.max_test_items, "At most this many held-out crops (0: all)")->capture_default_str();
@@ -44,6 +45,7 @@ void register_train_poselectr(CLI::App& train) {
     model.apply(*parsed);
     if (epochs > 0) model.epochs = epochs;
     if (batch > 0) model.batch = batch;
+    if (image_size > 0) model.image_height = model.image_width = image_size;
     if (lr > 0) model.lr = lr;
     o.model = model;
     auto device = Device::open({.selector = device_selector});

@@ -1,0 +1,279 @@
+#include "trainers/camera_pose_train.h"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "data/metrics.h"
+#include "layers/ops/eltwise.h"
+#include "layers/ops/loss.h"
+#include "runtime/device.h"
+#include "runtime/error.h"
+#include "runtime/graph.h"
+#include "runtime/random.h"
+#include "runtime/step.h"
+#include "trainers/checkpoint.h"
+#include "trainers/safetensors.h"
+
+namespace vkp {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+double median(std::vector<double> v) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  const size_t m = v.size() / 2;
+  return v.size() % 2 ? v[m] : 0.5 * (v[m - 1] + v[m]);
+}
+
+double mean(const std::vector<double>& v) {
+  return v.empty() ? std::nan("") : std::accumulate(v.begin(), v.end(), 0.0) / double(v.size());
+}
+
+// (w, x, y, z) on the w >= 0 hemisphere, normalized.
+std::array<float, 4> quaternion_target(const Eigen::Quaterniond& q) {
+  Eigen::Quaterniond u = q.normalized();
+  const double s = u.w() < 0 ? -1.0 : 1.0;
+  return {float(s * u.w()), float(s * u.x()), float(s * u.y()), float(s * u.z())};
+}
+
+}  // namespace
+
+std::vector<float> load_vgg_image(const std::string& path, int size) {
+  cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
+  if (bgr.empty()) fail("camera-pose: cannot read image '{}'", path);
+  cv::Mat resized;
+  cv::resize(bgr, resized, cv::Size(size, size), 0, 0, cv::INTER_AREA);
+  const float mean_rgb[3] = {0.485f, 0.456f, 0.406f}, std_rgb[3] = {0.229f, 0.224f, 0.225f};  // ImageNet
+  std::vector<float> chw(size_t(3) * size_t(size) * size_t(size));
+  for (int y = 0; y < size; ++y)
+    for (int x = 0; x < size; ++x) {
+      const cv::Vec3b p = resized.at<cv::Vec3b>(y, x);
+      for (int c = 0; c < 3; ++c)
+        chw[(size_t(c) * size_t(size) + size_t(y)) * size_t(size) + size_t(x)] =
+            (float(p[2 - c]) / 255.0f - mean_rgb[c]) / std_rgb[c];
+    }
+  return chw;
+}
+
+std::vector<float> extract_vgg19_fc7(const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& c,
+                                     const std::vector<std::string>& image_paths, const std::string& vgg_weights,
+                                     const std::function<void(size_t, size_t)>& progress) {
+  if (image_paths.empty()) fail("camera-pose: no images to extract VGG19 features from");
+  if (c.feature_batch <= 0) fail("camera-pose: feature_batch {} must be positive", c.feature_batch);
+  const int64_t batch = c.feature_batch, size = c.image_size;
+  Graph g(device, Graph::Mode::Capture, std::make_shared<ParameterStore>(c.seed));
+  g.training = false;
+  Tensor image = g.input("image", {batch, 3, size, size});
+  Vgg19Config vc = c.vgg;
+  vc.stop_after = Vgg19Stage::Fc7;
+  Tensor fc7 = build_vgg19(g, image, vc).fc7;
+  g.retain(fc7);
+  CompiledStep step = g.compile();
+  if (!vgg_weights.empty()) {
+    SafeTensorsFile file = SafeTensorsFile::read(vgg_weights);
+    LoadReport report = load_parameters(g.parameters(), file, {.strict = false});
+    if (!report.missing.empty() || !report.mismatched.empty())
+      fail("camera-pose: VGG19 weights '{}' do not match the model: {}", vgg_weights, report.problems());
+  }
+  const int64_t width = fc7.shape()[1];
+  const size_t pixels = size_t(3 * size * size);
+  std::vector<float> features(image_paths.size() * size_t(width));
+  std::vector<float> input(size_t(batch) * pixels);
+  for (size_t first = 0; first < image_paths.size(); first += size_t(batch)) {
+    const size_t count = std::min(size_t(batch), image_paths.size() - first);
+    std::fill(input.begin(), input.end(), 0.0f);  // a short last batch is padded with zeros
+    for (size_t i = 0; i < count; ++i) {
+      std::vector<float> chw = load_vgg_image(image_paths[first + i], int(size));
+      std::copy(chw.begin(), chw.end(), input.begin() + std::ptrdiff_t(i * pixels));
+    }
+    step.upload(image, input);
+    step.run();
+    std::vector<float> out = step.read(fc7);
+    std::copy_n(out.begin(), count * size_t(width), features.begin() + std::ptrdiff_t(first * size_t(width)));
+    if (progress) progress(first + count, image_paths.size());
+  }
+  return features;
+}
+
+CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& c,
+                                        const std::vector<float>& train_features, int64_t dim,
+                                        const std::vector<CameraPoseLabel>& train_labels,
+                                        const std::vector<float>& predict_features, const std::string& model_path,
+                                        const std::function<void(const CameraPoseEpoch&)>& progress) {
+  const int64_t n = int64_t(train_labels.size());
+  if (n == 0) fail("camera-pose: no training samples");
+  if (int64_t(train_features.size()) != n * dim)
+    fail("camera-pose: {} feature values for {} samples of {} dimensions", train_features.size(), n, dim);
+  if (dim <= 0 || predict_features.size() % size_t(dim) != 0)
+    fail("camera-pose: prediction features ({} values) are not rows of {}", predict_features.size(), dim);
+  if (c.batch <= 0 || c.epochs < 0) fail("camera-pose: batch {} and epochs {} must be positive", c.batch, c.epochs);
+  CameraPoseTrainResult result;
+  auto lsa_start = Clock::now();
+  result.lsa = fit_lsa(train_features, n, dim, c.lsa);
+  result.lsa_seconds = seconds_since(lsa_start);
+  const int64_t k = result.lsa.components;
+  std::vector<float> z = result.lsa.transform(train_features, n);
+
+  // Targets: translation standardized per axis (metres are scene-dependent), quaternion as is.
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero(), sq = Eigen::Vector3d::Zero();
+  for (const auto& l : train_labels) sum += l.position_m;
+  result.translation_mean = sum / double(n);
+  for (const auto& l : train_labels) sq += (l.position_m - result.translation_mean).cwiseAbs2();
+  result.translation_std = (sq / double(n)).cwiseSqrt();
+  for (int a = 0; a < 3; ++a)
+    if (result.translation_std[a] < 1e-9) result.translation_std[a] = 1.0;
+  std::vector<float> rot_targets(size_t(n) * 4), trans_targets(size_t(n) * 3);
+  for (int64_t i = 0; i < n; ++i) {
+    auto q = quaternion_target(train_labels[size_t(i)].q);
+    std::copy(q.begin(), q.end(), rot_targets.begin() + i * 4);
+    Eigen::Vector3d t =
+        (train_labels[size_t(i)].position_m - result.translation_mean).cwiseQuotient(result.translation_std);
+    for (int a = 0; a < 3; ++a) trans_targets[size_t(i * 3 + a)] = float(t[a]);
+  }
+
+  const int64_t batch = std::min<int64_t>(c.batch, n);  // drop_last; fewer samples than a batch: one step
+  result.batch = int(batch);
+  result.steps_per_epoch = int(n / batch);
+  auto store = std::make_shared<ParameterStore>(c.seed);
+  PoseCnnConfig rot_config = c.rotation, trans_config = c.translation;
+  rot_config.outputs = 4;
+  trans_config.outputs = 3;
+
+  Graph g(device, Graph::Mode::Capture, store);
+  g.seed = c.seed;
+  Tensor x = g.input("lsa", {batch, k});
+  Tensor rot_target = g.input("rotation_target", {batch, 4});
+  Tensor trans_target = g.input("translation_target", {batch, 3});
+  // Two independent models: disjoint parameters, so one step on the summed loss trains each on its own MSE.
+  Tensor rot_loss = mse_loss(build_pose_cnn(g, x, rot_config), rot_target);
+  Tensor trans_loss = mse_loss(build_pose_cnn(g, x, trans_config), trans_target);
+  g.retain(rot_loss);
+  g.retain(trans_loss);
+  g.backward(add(rot_loss, trans_loss));
+  Optimizer optimizer(g, {.kind = c.optimizer, .lr = c.lr});
+  CompiledStep step = g.compile();
+
+  Graph eval(device, Graph::Mode::Capture, store);
+  eval.training = false;
+  Tensor eval_x = eval.input("lsa", {batch, k});
+  Tensor rot_out = build_pose_cnn(eval, eval_x, rot_config);
+  Tensor trans_out = build_pose_cnn(eval, eval_x, trans_config);
+  eval.retain(rot_out);
+  eval.retain(trans_out);
+  CompiledStep eval_step = eval.compile();
+
+  Rng rng(c.seed, "camera_pose.order");
+  std::vector<int64_t> order(static_cast<size_t>(n));
+  std::iota(order.begin(), order.end(), 0);
+  std::vector<float> bx(size_t(batch * k)), br(size_t(batch * 4)), bt(size_t(batch * 3));
+  auto start = Clock::now();
+  for (int epoch = 1; epoch <= c.epochs; ++epoch) {
+    for (size_t i = order.size(); i-- > 1;) std::swap(order[i], order[rng.below(i + 1)]);
+    double rot_sum = 0, trans_sum = 0;
+    for (int s = 0; s < result.steps_per_epoch; ++s) {
+      for (int64_t b = 0; b < batch; ++b) {
+        const int64_t i = order[size_t(s * batch + b)];
+        std::copy_n(z.begin() + i * k, k, bx.begin() + b * k);
+        std::copy_n(rot_targets.begin() + i * 4, 4, br.begin() + b * 4);
+        std::copy_n(trans_targets.begin() + i * 3, 3, bt.begin() + b * 3);
+      }
+      step.upload(x, bx);
+      step.upload(rot_target, br);
+      step.upload(trans_target, bt);
+      step.run();
+      const float lr_value = step.read_scalar(rot_loss), lt_value = step.read_scalar(trans_loss);
+      if (!std::isfinite(lr_value) || !std::isfinite(lt_value))
+        fail("camera-pose: loss became {} (rotation) / {} (translation) in epoch {}", lr_value, lt_value, epoch);
+      rot_sum += lr_value;
+      trans_sum += lt_value;
+    }
+    CameraPoseEpoch e{epoch, rot_sum / result.steps_per_epoch, trans_sum / result.steps_per_epoch,
+                      seconds_since(start)};
+    result.epochs.push_back(e);
+    if (progress) progress(e);
+  }
+  result.train_seconds = seconds_since(start);
+
+  const int64_t rows = int64_t(predict_features.size()) / dim;
+  std::vector<float> pz = result.lsa.transform(predict_features, rows);
+  for (int64_t first = 0; first < rows; first += batch) {
+    const int64_t count = std::min(batch, rows - first);
+    std::fill(bx.begin(), bx.end(), 0.0f);
+    std::copy_n(pz.begin() + first * k, count * k, bx.begin());
+    eval_step.upload(eval_x, bx);
+    eval_step.run();
+    std::vector<float> r = eval_step.read(rot_out), t = eval_step.read(trans_out);
+    for (int64_t b = 0; b < count; ++b) {
+      CameraPoseLabel p;
+      Eigen::Quaterniond q(r[size_t(b * 4)], r[size_t(b * 4 + 1)], r[size_t(b * 4 + 2)], r[size_t(b * 4 + 3)]);
+      p.q = q.norm() > 0 ? q.normalized() : Eigen::Quaterniond::Identity();
+      for (int a = 0; a < 3; ++a)
+        p.position_m[a] = result.translation_mean[a] + result.translation_std[a] * double(t[size_t(b * 3 + a)]);
+      result.predictions.push_back(p);
+    }
+  }
+
+  if (!model_path.empty()) {
+    SafeTensorsFile file;
+    file.tensors["lsa.basis"] = SafeTensor::from_f32({k, dim}, result.lsa.basis);
+    file.tensors["lsa.scale"] = SafeTensor::from_f32({1}, {result.lsa.scale});
+    file.tensors["lsa.singular_values"] = SafeTensor::from_f32(
+        {k}, std::vector<float>(result.lsa.singular_values.begin(), result.lsa.singular_values.end()));
+    std::vector<float> mean_std;
+    for (int a = 0; a < 3; ++a) mean_std.push_back(float(result.translation_mean[a]));
+    for (int a = 0; a < 3; ++a) mean_std.push_back(float(result.translation_std[a]));
+    file.tensors["target.translation_mean_std"] = SafeTensor::from_f32({2, 3}, mean_std);
+    for (size_t i = 0; i < store->entries().size(); ++i)
+      file.tensors[store->entry(int(i)).name] =
+          SafeTensor::from_f32(store->entry(int(i)).shape, store->read_values(int(i)));
+    file.metadata["config"] = camera_pose_cnn_config_json(c);
+    file.write(model_path);  // temp file + rename
+  }
+  return result;
+}
+
+double RelocalizationErrors::median_translation_m() const { return median(translation_m); }
+double RelocalizationErrors::median_rotation_deg() const { return median(rotation_deg); }
+double RelocalizationErrors::mean_translation_m() const { return mean(translation_m); }
+double RelocalizationErrors::mean_rotation_deg() const { return mean(rotation_deg); }
+
+RelocalizationErrors relocalization_errors(const std::vector<CameraPoseLabel>& truth,
+                                           const std::vector<CameraPoseLabel>& predicted) {
+  if (truth.size() != predicted.size())
+    fail("relocalization: {} ground-truth poses but {} predictions", truth.size(), predicted.size());
+  RelocalizationErrors e;
+  for (size_t i = 0; i < truth.size(); ++i) {
+    e.translation_m.push_back(metrics::translation_error_m(truth[i].position_m, predicted[i].position_m));
+    e.rotation_deg.push_back(metrics::rotation_error_deg(truth[i].q.normalized(), predicted[i].q.normalized()));
+  }
+  return e;
+}
+
+CameraPoseLabel mean_pose(const std::vector<CameraPoseLabel>& labels) {
+  if (labels.empty()) fail("mean pose: no poses");
+  CameraPoseLabel m;
+  m.position_m.setZero();
+  Eigen::Matrix4d scatter = Eigen::Matrix4d::Zero();
+  for (const auto& l : labels) {
+    m.position_m += l.position_m;
+    Eigen::Vector4d q = l.q.normalized().coeffs();
+    scatter += q * q.transpose();
+  }
+  m.position_m /= double(labels.size());
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> solver(scatter);
+  Eigen::Vector4d top = solver.eigenvectors().col(3);  // eigenvalues ascending
+  m.q.coeffs() = top;
+  m.q.normalize();
+  return m;
+}
+
+}  // namespace vkp

@@ -1,0 +1,71 @@
+#pragma once
+// Training of paper 001's camera-pose regressors (models/camera_pose_cnn.h) from VGG19 fc7 features, plus the
+// relocalisation scoring both camera-pose trainers print: held-out median errors next to those of predicting the
+// training set's mean pose.
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "models/camera_pose_cnn.h"
+
+namespace vkp {
+
+class Device;
+
+struct CameraPoseLabel {
+  Eigen::Vector3d position_m = Eigen::Vector3d::Zero();
+  Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
+};
+
+// An image file as VGG19 takes it: resized to size x size, RGB, ImageNet mean / std normalized, [3, size, size].
+std::vector<float> load_vgg_image(const std::string& path, int size);
+
+// VGG19 (eval mode) fc7 features of every image, [images, fc7 width] row-major. `vgg_weights`: a torchvision
+// vgg19 state dict as safetensors (classifier.6 may be there and is ignored); empty: random initialization from
+// config.seed. `progress(done, total)` after each batch.
+std::vector<float> extract_vgg19_fc7(const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& config,
+                                     const std::vector<std::string>& image_paths, const std::string& vgg_weights,
+                                     const std::function<void(size_t, size_t)>& progress = {});
+
+struct CameraPoseEpoch {
+  int epoch = 0;
+  double rotation_loss = 0, translation_loss = 0;  // mean MSE over the epoch's steps (normalized targets)
+  double seconds = 0;                              // since training started
+};
+
+struct CameraPoseTrainResult {
+  LsaProjection lsa;
+  Eigen::Vector3d translation_mean = Eigen::Vector3d::Zero(), translation_std = Eigen::Vector3d::Ones();
+  std::vector<CameraPoseEpoch> epochs;
+  std::vector<CameraPoseLabel> predictions;  // for the `predict` features, quaternions normalized
+  double lsa_seconds = 0, train_seconds = 0;
+  int batch = 0, steps_per_epoch = 0;
+};
+
+// Fits the LSA on `train_features` ([n, dim]), trains both regressors (translations standardized per axis,
+// quaternions on the w >= 0 hemisphere), then predicts a pose for every row of `predict_features`. Writes the
+// model (LSA, target statistics, both regressors' parameters, config in the metadata) to `model_path` if given.
+CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& config,
+                                        const std::vector<float>& train_features, int64_t dim,
+                                        const std::vector<CameraPoseLabel>& train_labels,
+                                        const std::vector<float>& predict_features,
+                                        const std::string& model_path = "",
+                                        const std::function<void(const CameraPoseEpoch&)>& progress = {});
+
+// Translation (m) and rotation 2 acos(|<q, q^>|) (degrees) errors.
+struct RelocalizationErrors {
+  std::vector<double> translation_m, rotation_deg;
+  double median_translation_m() const;
+  double median_rotation_deg() const;
+  double mean_translation_m() const;
+  double mean_rotation_deg() const;
+};
+RelocalizationErrors relocalization_errors(const std::vector<CameraPoseLabel>& truth,
+                                           const std::vector<CameraPoseLabel>& predicted);
+// Mean position, and the rotation maximizing sum <q, q_i>^2 (largest eigenvector of sum q_i q_i^T, Markley 2007).
+CameraPoseLabel mean_pose(const std::vector<CameraPoseLabel>& labels);
+
+}  // namespace vkp

@@ -1,0 +1,154 @@
+// `vkpose train camera-pose --data DIR`: paper 001 (VGG19 fc7 -> LSA -> two small CNNs) on a Cambridge Landmarks
+// scene directory (dataset_train.txt, dataset_test.txt, images), real or from `vkpose synth landmarks`.
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <filesystem>
+#include <fmt/ranges.h>
+
+#include "data/cambridge.h"
+#include "runtime/device.h"
+#include "runtime/error.h"
+#include "trainers/camera_pose_train.h"
+
+namespace vkp::cli {
+
+namespace {
+
+struct CameraPoseOptions {
+  std::string data, device, vgg_weights, model, predictions, optimizer, activation;
+  bool demo = false;
+  int epochs = 0, batch = 0, image_size = 0, max_train = 0;
+  int64_t components = 0;
+  double lr = 0;
+  uint64_t seed = 1;
+};
+
+std::vector<CameraPoseLabel> labels_of(const std::vector<cambridge::Frame>& frames) {
+  std::vector<CameraPoseLabel> labels;
+  for (const auto& f : frames) labels.push_back({f.position_m, f.q});
+  return labels;
+}
+
+Activation parse_head_activation(const std::string& name) {
+  if (name == "tanh") return Activation::Tanh;
+  if (name == "linear") return Activation::None;
+  if (name == "relu") return Activation::ReLU;
+  fail("train camera-pose: --activation '{}' is not one of tanh, linear, relu", name);
+}
+
+void run(const CameraPoseOptions& o) {
+  CameraPoseCnnConfig c = o.demo ? CameraPoseCnnConfig::demo() : CameraPoseCnnConfig{};
+  if (o.epochs > 0) c.epochs = o.epochs;
+  if (o.batch > 0) c.batch = o.batch;
+  if (o.image_size > 0) c.image_size = o.image_size;
+  if (o.components > 0) c.lsa.components = o.components;
+  if (o.lr > 0) c.lr = o.lr;
+  if (!o.optimizer.empty()) c.optimizer = parse_optimizer(o.optimizer);
+  if (!o.activation.empty()) c.rotation.activation = c.translation.activation = parse_head_activation(o.activation);
+  c.seed = o.seed;
+  c.lsa.seed = o.seed;
+
+  namespace fs = std::filesystem;
+  const fs::path root(o.data);
+  auto train_frames = cambridge::read_frames((root / "dataset_train.txt").string());
+  auto test_frames = cambridge::read_frames((root / "dataset_test.txt").string());
+  if (o.max_train > 0 && int(train_frames.size()) > o.max_train) {
+    std::vector<cambridge::Frame> kept;  // evenly spread
+    for (int i = 0; i < o.max_train; ++i) kept.push_back(train_frames[size_t(i) * train_frames.size() / size_t(o.max_train)]);
+    train_frames = kept;
+  }
+  if (train_frames.empty() || test_frames.empty())
+    fail("train camera-pose: '{}' has {} training and {} test frames; both are needed", o.data, train_frames.size(),
+         test_frames.size());
+
+  auto device = Device::open({.selector = o.device});
+  fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
+  fmt::print("camera-pose ({} config): {} train / {} test images at {}x{}, VGG19 widths /{} classifier {}{}\n",
+             o.demo ? "demo" : "paper", train_frames.size(), test_frames.size(), c.image_size, c.image_size,
+             c.vgg.width_divisor, c.vgg.classifier_width,
+             o.vgg_weights.empty() ? " (random init: no --vgg-weights)" : "");
+  fmt::print("regressors: rotation filters {}, translation filters {}, {} {} lr {}, batch {}, {} epochs\n",
+             fmt::join(c.rotation.filters, ","), fmt::join(c.translation.filters, ","),
+             activation_name(c.rotation.activation), optimizer_name(c.optimizer), c.lr, c.batch, c.epochs);
+  std::fflush(stdout);
+
+  auto paths = [&](const std::vector<cambridge::Frame>& frames) {
+    std::vector<std::string> out;
+    for (const auto& f : frames) out.push_back((root / f.image).string());
+    return out;
+  };
+  auto start = std::chrono::steady_clock::now();
+  auto report = [&](const char* what) {
+    return [&, what](size_t done, size_t total) {
+      if (done == total || done % 64 < size_t(c.feature_batch))
+        fmt::print("vgg19 fc7 ({}): {}/{} images, {:.1f} s\n", what, done, total,
+                   std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+      std::fflush(stdout);
+    };
+  };
+  std::vector<float> train_features = extract_vgg19_fc7(device, c, paths(train_frames), o.vgg_weights, report("train"));
+  std::vector<float> test_features = extract_vgg19_fc7(device, c, paths(test_frames), o.vgg_weights, report("test"));
+  const int64_t dim = int64_t(train_features.size() / train_frames.size());
+
+  const auto train_labels = labels_of(train_frames), test_labels = labels_of(test_frames);
+  const int every = std::max(1, c.epochs / 20);
+  CameraPoseTrainResult r = train_camera_pose(
+      device, c, train_features, dim, train_labels, test_features, o.model, [&](const CameraPoseEpoch& e) {
+        if (e.epoch == 1 || e.epoch % every == 0 || e.epoch == c.epochs) {
+          fmt::print("epoch {:>4}  loss rotation {:.5f}  translation {:.5f}  {:.1f} s\n", e.epoch, e.rotation_loss,
+                     e.translation_loss, e.seconds);
+          std::fflush(stdout);
+        }
+      });
+  fmt::print("lsa: {} -> {} components ({} requested) in {:.2f} s; {} steps/epoch of batch {}; training {:.1f} s\n",
+             dim, r.lsa.components, c.lsa.components, r.lsa_seconds, r.steps_per_epoch, r.batch, r.train_seconds);
+
+  RelocalizationErrors model = relocalization_errors(test_labels, r.predictions);
+  std::vector<CameraPoseLabel> baseline(test_labels.size(), mean_pose(train_labels));
+  RelocalizationErrors mean = relocalization_errors(test_labels, baseline);
+  fmt::print("held-out ({} images)       median translation  median rotation  mean translation  mean rotation\n",
+             test_labels.size());
+  fmt::print("  camera-pose CNN            {:>10.3f} m  {:>12.2f} deg  {:>14.3f} m  {:>10.2f} deg\n",
+             model.median_translation_m(), model.median_rotation_deg(), model.mean_translation_m(),
+             model.mean_rotation_deg());
+  fmt::print("  training-set mean pose     {:>10.3f} m  {:>12.2f} deg  {:>14.3f} m  {:>10.2f} deg\n",
+             mean.median_translation_m(), mean.median_rotation_deg(), mean.mean_translation_m(),
+             mean.mean_rotation_deg());
+  fmt::print("rotation error is 2 acos(|<q, q^>|)\n");
+  if (!o.predictions.empty()) {
+    std::vector<cambridge::Frame> out = test_frames;
+    for (size_t i = 0; i < out.size(); ++i) {
+      out[i].position_m = r.predictions[i].position_m;
+      out[i].q = r.predictions[i].q;
+    }
+    cambridge::write_frames(o.predictions, out);
+    fmt::print("predictions: {} (score with `vkpose eval relocalization`)\n", o.predictions);
+  }
+  if (!o.model.empty()) fmt::print("model: {}\n", o.model);
+}
+
+}  // namespace
+
+void register_train_camera_pose(CLI::App& train) {
+  auto* cmd = train.add_subcommand(
+      "camera-pose", "Paper 001: VGG19 fc7 -> LSA -> rotation and translation CNNs on a Cambridge Landmarks scene");
+  static CameraPoseOptions o;
+  cmd->add_option("--data", o.data, "Scene directory (dataset_train.txt, dataset_test.txt, images)")->required();
+  cmd->add_flag("--demo", o.demo, "Reduced config for lavapipe: 64x64 images, VGG widths /8, narrow CNNs, 150 epochs");
+  cmd->add_option("--epochs", o.epochs, "Epochs (paper 500)")->check(CLI::PositiveNumber);
+  cmd->add_option("--batch", o.batch, "Batch size (paper 32)")->check(CLI::PositiveNumber);
+  cmd->add_option("--lr", o.lr, "Learning rate (1e-3)")->check(CLI::PositiveNumber);
+  cmd->add_option("--optimizer", o.optimizer, "adam (paper), adadelta, sgd, adamw, nadam");
+  cmd->add_option("--activation", o.activation, "CNN activation: tanh (default), linear, relu");
+  cmd->add_option("--image-size", o.image_size, "Square VGG19 input (paper 224)")->check(CLI::PositiveNumber);
+  cmd->add_option("--components", o.components, "LSA components (paper 1000)")->check(CLI::PositiveNumber);
+  cmd->add_option("--max-train", o.max_train, "Use at most N training images (evenly spread)");
+  cmd->add_option("--vgg-weights", o.vgg_weights, "torchvision vgg19 weights (safetensors); else random init");
+  cmd->add_option("--model", o.model, "Write the trained model (LSA + both CNNs) here (safetensors)");
+  cmd->add_option("--predictions", o.predictions, "Write test predictions in dataset_test.txt's format");
+  cmd->add_option("--seed", o.seed, "Seed (initialization, order, LSA sketch)")->capture_default_str();
+  cmd->add_option("--device", o.device, "Device index or name substring");
+  cmd->callback([] { run(o); });
+}
+
+}  // namespace vkp::cli
