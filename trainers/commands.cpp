@@ -12,6 +12,7 @@ void register_bench(CLI::App& app);
 void register_train_mlp(CLI::App& train);
 void register_train_poselectr(CLI::App& train);
 void register_train_camera_pose(CLI::App& train);
+void register_train_event_pose(CLI::App& train);
 void register_train_rmtrack(CLI::App& train);
 void register_track(CLI::App& app);
 void register_run(CLI::App& app);
@@ -34,6 +35,7 @@ void register_commands(CLI::App& app) {
   register_train_mlp(*train);
   register_train_poselectr(*train);
   register_train_camera_pose(*train);
+  register_train_event_pose(*train);
   register_train_rmtrack(*train);
 }
 

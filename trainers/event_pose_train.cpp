@@ -1,0 +1,190 @@
+#include "trainers/event_pose_train.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+
+#include "data/event_camera.h"
+#include "data/event_image.h"
+#include "layers/ops/loss.h"
+#include "layers/optimizers.h"
+#include "runtime/device.h"
+#include "runtime/error.h"
+#include "runtime/graph.h"
+#include "runtime/random.h"
+#include "runtime/step.h"
+#include "trainers/schedules.h"
+
+namespace vkp {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+}  // namespace
+
+Eigen::Vector3d euler_xyz_from_quaternion(const Eigen::Quaterniond& q) {
+  const Eigen::Matrix3d R = q.normalized().toRotationMatrix();
+  return {std::atan2(R(2, 1), R(2, 2)), std::asin(std::clamp(-R(2, 0), -1.0, 1.0)), std::atan2(R(1, 0), R(0, 0))};
+}
+
+Eigen::Quaterniond quaternion_from_euler_xyz(const Eigen::Vector3d& a) {
+  return Eigen::Quaterniond(Eigen::AngleAxisd(a.z(), Eigen::Vector3d::UnitZ()) *
+                            Eigen::AngleAxisd(a.y(), Eigen::Vector3d::UnitY()) *
+                            Eigen::AngleAxisd(a.x(), Eigen::Vector3d::UnitX()));
+}
+
+EventPoseSamples load_event_pose_samples(const std::string& sequence_dir, int size) {
+  namespace fs = std::filesystem;
+  const fs::path dir(sequence_dir);
+  auto groundtruth = event_camera::read_groundtruth((dir / "groundtruth.txt").string());
+  if (groundtruth.empty()) fail("event-pose: '{}' has no ground-truth poses", (dir / "groundtruth.txt").string());
+  data::EventImageConfig ic;
+  ic.out_width = ic.out_height = size;
+  ic.out_channels = 1;
+  EventPoseSamples s;
+  s.size = size;
+  data::for_each_event_image((dir / "events.txt").string(), groundtruth, ic, [&](const data::EventImageSample& e) {
+    for (float v : e.image.pixels) s.images.push_back(uint8_t(std::lround(std::clamp(v, 0.0f, 1.0f) * 255.0f)));
+    CameraPoseLabel l;
+    l.position_m = Eigen::Vector3d(e.label[0], e.label[1], e.label[2]);
+    l.q = Eigen::Quaterniond(e.label[6], e.label[3], e.label[4], e.label[5]);
+    s.labels.push_back(l);
+    s.t_s.push_back(e.t_s);
+  });
+  return s;
+}
+
+EventPoseTrainResult train_event_pose(const std::shared_ptr<Device>& device, const EventPoseTransformerConfig& c,
+                                      const EventPoseSamples& samples, const std::vector<size_t>& train_all,
+                                      const std::vector<size_t>& test,
+                                      const std::function<void(const EventPoseEpoch&)>& progress) {
+  if (train_all.size() < 2) fail("event-pose: {} training samples; at least 2 are needed", train_all.size());
+  if (c.batch <= 0 || c.epochs < 0) fail("event-pose: batch {} and epochs {} must be positive", c.batch, c.epochs);
+  const size_t pixels = size_t(samples.size) * size_t(samples.size);
+  if (samples.images.size() != pixels * samples.labels.size())
+    fail("event-pose: {} image bytes for {} samples of {}x{}", samples.images.size(), samples.labels.size(),
+         samples.size, samples.size);
+  // The last 10% of the training list (at least one) is the validation set of the plateau schedule.
+  const size_t val_count = std::max<size_t>(1, train_all.size() / 10);
+  std::vector<size_t> train(train_all.begin(), train_all.end() - std::ptrdiff_t(val_count));
+  std::vector<size_t> val(train_all.end() - std::ptrdiff_t(val_count), train_all.end());
+
+  EventPoseTrainResult result;
+  result.train_samples = train.size();
+  result.val_samples = val.size();
+  const int64_t batch = std::min<int64_t>(c.batch, int64_t(train.size()));
+  result.batch = int(batch);
+  result.steps_per_epoch = int(int64_t(train.size()) / batch);
+  const int64_t outputs = c.pose_outputs(), size = samples.size;
+
+  Eigen::Vector3d t_mean = Eigen::Vector3d::Zero(), t_std = Eigen::Vector3d::Zero();
+  for (size_t i : train) t_mean += samples.labels[i].position_m;
+  t_mean /= double(train.size());
+  for (size_t i : train) t_std += (samples.labels[i].position_m - t_mean).cwiseAbs2();
+  t_std = (t_std / double(train.size())).cwiseSqrt();
+  for (int a = 0; a < 3; ++a)
+    if (t_std[a] < 1e-9) t_std[a] = 1.0;
+  auto target_of = [&](size_t i, float* out) {
+    const CameraPoseLabel& l = samples.labels[i];
+    for (int a = 0; a < 3; ++a) out[a] = float((l.position_m[a] - t_mean[a]) / t_std[a]);
+    if (c.rotation == RotationHead::Euler) {
+      Eigen::Vector3d e = euler_xyz_from_quaternion(l.q);
+      for (int a = 0; a < 3; ++a) out[3 + a] = float(e[a]);
+    } else {
+      Eigen::Quaterniond q = l.q.normalized();
+      const double s = q.w() < 0 ? -1.0 : 1.0;
+      out[3] = float(s * q.w()), out[4] = float(s * q.x()), out[5] = float(s * q.y()), out[6] = float(s * q.z());
+    }
+  };
+  auto fill_batch = [&](const std::vector<size_t>& list, size_t first, std::vector<float>& images,
+                        std::vector<float>* targets) {
+    std::fill(images.begin(), images.end(), 0.0f);
+    for (int64_t b = 0; b < batch && first + size_t(b) < list.size(); ++b) {
+      const size_t i = list[first + size_t(b)];
+      const uint8_t* src = samples.images.data() + i * pixels;
+      for (int ch = 0; ch < 3; ++ch)
+        for (size_t p = 0; p < pixels; ++p) images[(size_t(b) * 3 + size_t(ch)) * pixels + p] = float(src[p]) / 255.0f;
+      if (targets) target_of(i, targets->data() + b * outputs);
+    }
+  };
+
+  auto store = std::make_shared<ParameterStore>(c.seed);
+  Graph g(device, Graph::Mode::Capture, store);
+  g.seed = c.seed;
+  Tensor image = g.input("event_image", {batch, 3, size, size});
+  Tensor target = g.input("pose_target", {batch, outputs});
+  Tensor loss = mse_loss(build_event_pose_transformer(g, image, c).pose, target);
+  g.backward(loss);
+  Adam adam(g, {.lr = c.lr});
+  CompiledStep step = g.compile();
+
+  Graph eval(device, Graph::Mode::Capture, store);
+  eval.training = false;
+  Tensor eval_image = eval.input("event_image", {batch, 3, size, size});
+  Tensor eval_pose = build_event_pose_transformer(eval, eval_image, c).pose;
+  eval.retain(eval_pose);
+  CompiledStep eval_step = eval.compile();
+  auto predict = [&](const std::vector<size_t>& list) {
+    std::vector<float> images(size_t(batch) * 3 * pixels), out;
+    for (size_t first = 0; first < list.size(); first += size_t(batch)) {
+      fill_batch(list, first, images, nullptr);
+      eval_step.upload(eval_image, images);
+      eval_step.run();
+      std::vector<float> p = eval_step.read(eval_pose);
+      const size_t count = std::min(size_t(batch), list.size() - first);
+      out.insert(out.end(), p.begin(), p.begin() + std::ptrdiff_t(count * size_t(outputs)));
+    }
+    return out;
+  };
+
+  ReduceLROnPlateau plateau(c.lr, {.factor = 0.1, .patience = c.plateau_patience});
+  Rng rng(c.seed, "event_pose.order");
+  std::vector<float> images(size_t(batch) * 3 * pixels), targets(size_t(batch * outputs));
+  auto start = Clock::now();
+  for (int epoch = 1; epoch <= c.epochs; ++epoch) {
+    for (size_t i = train.size(); i-- > 1;) std::swap(train[i], train[rng.below(i + 1)]);
+    double sum = 0;
+    for (int s = 0; s < result.steps_per_epoch; ++s) {
+      fill_batch(train, size_t(s) * size_t(batch), images, &targets);
+      step.upload(image, images);
+      step.upload(target, targets);
+      step.run();
+      const float value = step.read_scalar(loss);
+      if (!std::isfinite(value)) fail("event-pose: loss became {} in epoch {}", value, epoch);
+      sum += value;
+    }
+    std::vector<float> p = predict(val);
+    double val_loss = 0;
+    std::vector<float> t(static_cast<size_t>(outputs));
+    for (size_t v = 0; v < val.size(); ++v) {
+      target_of(val[v], t.data());
+      for (int64_t o = 0; o < outputs; ++o) val_loss += std::pow(double(p[v * size_t(outputs) + size_t(o)]) - t[size_t(o)], 2);
+    }
+    val_loss /= double(val.size() * size_t(outputs));
+    EventPoseEpoch e{epoch, sum / result.steps_per_epoch, val_loss, adam.lr(), seconds_since(start)};
+    adam.set_lr(plateau.step(val_loss));
+    result.epochs.push_back(e);
+    if (progress) progress(e);
+  }
+  result.train_seconds = seconds_since(start);
+
+  std::vector<float> p = predict(test);
+  for (size_t k = 0; k < test.size(); ++k) {
+    const float* o = p.data() + k * size_t(outputs);
+    CameraPoseLabel l;
+    for (int a = 0; a < 3; ++a) l.position_m[a] = t_mean[a] + t_std[a] * double(o[a]);
+    if (c.rotation == RotationHead::Euler) {
+      l.q = quaternion_from_euler_xyz(Eigen::Vector3d(o[3], o[4], o[5]));
+    } else {
+      Eigen::Quaterniond q(o[3], o[4], o[5], o[6]);
+      l.q = q.norm() > 0 ? q.normalized() : Eigen::Quaterniond::Identity();
+    }
+    result.predictions.push_back(l);
+  }
+  return result;
+}
+
+}  // namespace vkp

@@ -1,0 +1,107 @@
+// `vkpose train event-pose --data DIR [--split random|novel]`: paper 000 (ResNet50 -> transformer encoder ->
+// bilinear pooling -> FC) on one Event Camera Dataset sequence, real or from `vkpose synth events`.
+#include <CLI/CLI.hpp>
+
+#include "data/event_camera.h"
+#include "data/event_image.h"
+#include "runtime/device.h"
+#include "runtime/error.h"
+#include "runtime/random.h"
+#include "trainers/event_pose_train.h"
+
+namespace vkp::cli {
+
+namespace {
+
+struct EventPoseOptions {
+  std::string data, device, split = "random", rotation, predictions;
+  bool demo = false;
+  int epochs = 0, batch = 0, image_size = 0;
+  double lr = 0;
+  uint64_t seed = 1;
+};
+
+void run(const EventPoseOptions& o) {
+  EventPoseTransformerConfig c = o.demo ? EventPoseTransformerConfig::demo() : EventPoseTransformerConfig{};
+  if (o.epochs > 0) c.epochs = o.epochs;
+  if (o.batch > 0) c.batch = o.batch;
+  if (o.image_size > 0) c.image_size = o.image_size;
+  if (o.lr > 0) c.lr = o.lr;
+  if (o.rotation == "quaternion") c.rotation = RotationHead::Quaternion;
+  else if (o.rotation == "euler") c.rotation = RotationHead::Euler;
+  else if (!o.rotation.empty()) fail("train event-pose: --rotation '{}' is not euler or quaternion", o.rotation);
+  c.seed = o.seed;
+
+  EventPoseSamples samples = load_event_pose_samples(o.data, c.image_size);
+  data::Split split;
+  if (o.split == "random") split = data::random_split(samples.labels.size(), c.seed);
+  else if (o.split == "novel") split = data::novel_split(samples.labels.size());
+  else fail("train event-pose: --split '{}' is not random or novel", o.split);
+  if (o.split == "random") {  // random_split lists ascend; train in a shuffled order and keep a random val tail
+    Rng rng(c.seed, "event_pose.split");
+    for (size_t i = split.train.size(); i-- > 1;) std::swap(split.train[i], split.train[rng.below(i + 1)]);
+  }
+
+  auto device = Device::open({.selector = o.device});
+  fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
+  fmt::print("event-pose ({} config): {} event images {}x{}, {} split: {} train / {} test; backbone to {}, d_model {}, "
+             "{} encoder layer(s), {} head\n",
+             o.demo ? "demo" : "paper", samples.labels.size(), c.image_size, c.image_size, o.split, split.train.size(),
+             split.test.size(), resnet50_stage_name(c.backbone.stop_after), c.d_model, c.layers,
+             c.rotation == RotationHead::Euler ? "Euler" : "quaternion");
+  fmt::print("Adam lr {} (ReduceLROnPlateau x0.1, patience {}), batch {}, {} epochs, MSE\n", c.lr, c.plateau_patience,
+             c.batch, c.epochs);
+  std::fflush(stdout);
+  EventPoseTrainResult r = train_event_pose(device, c, samples, split.train, split.test, [](const EventPoseEpoch& e) {
+    fmt::print("epoch {:>4}  loss {:.5f}  val {:.5f}  lr {:.1e}  {:.1f} s\n", e.epoch, e.train_loss, e.val_loss, e.lr,
+               e.seconds);
+    std::fflush(stdout);
+  });
+  fmt::print("{} train / {} validation samples, {} steps/epoch of batch {}, training {:.1f} s\n", r.train_samples,
+             r.val_samples, r.steps_per_epoch, r.batch, r.train_seconds);
+
+  std::vector<CameraPoseLabel> truth, train_labels;
+  for (size_t i : split.test) truth.push_back(samples.labels[i]);
+  for (size_t i : split.train) train_labels.push_back(samples.labels[i]);
+  RelocalizationErrors model = relocalization_errors(truth, r.predictions);
+  RelocalizationErrors mean =
+      relocalization_errors(truth, std::vector<CameraPoseLabel>(truth.size(), mean_pose(train_labels)));
+  fmt::print("held-out ({} images)       median translation  median rotation  mean translation  mean rotation\n",
+             truth.size());
+  fmt::print("  event-pose transformer     {:>10.3f} m  {:>12.2f} deg  {:>14.3f} m  {:>10.2f} deg\n",
+             model.median_translation_m(), model.median_rotation_deg(), model.mean_translation_m(),
+             model.mean_rotation_deg());
+  fmt::print("  training-set mean pose     {:>10.3f} m  {:>12.2f} deg  {:>14.3f} m  {:>10.2f} deg\n",
+             mean.median_translation_m(), mean.median_rotation_deg(), mean.mean_translation_m(),
+             mean.mean_rotation_deg());
+  fmt::print("rotation error is 2 acos(|<q, q^>|)\n");
+  if (!o.predictions.empty()) {
+    std::vector<event_camera::StampedPose> out;
+    for (size_t k = 0; k < split.test.size(); ++k)
+      out.push_back({samples.t_s[split.test[k]], r.predictions[k].position_m, r.predictions[k].q});
+    event_camera::write_groundtruth(o.predictions, out);
+    fmt::print("predictions: {} (groundtruth.txt format; score with `vkpose eval relocalization`)\n", o.predictions);
+  }
+}
+
+}  // namespace
+
+void register_train_event_pose(CLI::App& train) {
+  auto* cmd = train.add_subcommand(
+      "event-pose", "Paper 000: ResNet50 -> transformer encoder -> bilinear pooling -> pose, on an event sequence");
+  static EventPoseOptions o;
+  cmd->add_option("--data", o.data, "Sequence directory (events.txt, groundtruth.txt)")->required();
+  cmd->add_option("--split", o.split, "random (shuffled 70/30) or novel (first 70% train)")->capture_default_str();
+  cmd->add_flag("--demo", o.demo, "Reduced config for lavapipe: 64x64, backbone to layer3, d_model 32, 20 epochs");
+  cmd->add_option("--epochs", o.epochs, "Epochs (paper 100)")->check(CLI::PositiveNumber);
+  cmd->add_option("--batch", o.batch, "Batch size (paper 32)")->check(CLI::PositiveNumber);
+  cmd->add_option("--lr", o.lr, "Adam learning rate (paper 1e-4)")->check(CLI::PositiveNumber);
+  cmd->add_option("--rotation", o.rotation, "Rotation head: euler (paper) or quaternion");
+  cmd->add_option("--image-size", o.image_size, "Square event image side (paper 224)")->check(CLI::PositiveNumber);
+  cmd->add_option("--predictions", o.predictions, "Write test predictions in groundtruth.txt's format");
+  cmd->add_option("--seed", o.seed, "Seed (initialization, split, order)")->capture_default_str();
+  cmd->add_option("--device", o.device, "Device index or name substring");
+  cmd->callback([] { run(o); });
+}
+
+}  // namespace vkp::cli
