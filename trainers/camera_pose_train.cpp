@@ -38,10 +38,12 @@ double mean(const std::vector<double>& v) {
   return v.empty() ? std::nan("") : std::accumulate(v.begin(), v.end(), 0.0) / double(v.size());
 }
 
-// (w, x, y, z) on the w >= 0 hemisphere, normalized.
-std::array<float, 4> quaternion_target(const Eigen::Quaterniond& q) {
+// (w, x, y, z), normalized, on the hemisphere of `reference` (<q, reference> >= 0). q and -q are one rotation; a
+// fixed w >= 0 cut would split camera orientations whose w is near 0 (a camera looking along the horizon of a z-up
+// scene) into far-apart targets, and the regressor would average them.
+std::array<float, 4> quaternion_target(const Eigen::Quaterniond& q, const Eigen::Quaterniond& reference) {
   Eigen::Quaterniond u = q.normalized();
-  const double s = u.w() < 0 ? -1.0 : 1.0;
+  const double s = u.coeffs().dot(reference.coeffs()) < 0 ? -1.0 : 1.0;
   return {float(s * u.w()), float(s * u.x()), float(s * u.y()), float(s * u.z())};
 }
 
@@ -131,9 +133,10 @@ CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, c
   result.translation_std = (sq / double(n)).cwiseSqrt();
   for (int a = 0; a < 3; ++a)
     if (result.translation_std[a] < 1e-9) result.translation_std[a] = 1.0;
+  const CameraPoseLabel reference = mean_pose(train_labels);  // the rotation targets' hemisphere
   std::vector<float> rot_targets(size_t(n) * 4), trans_targets(size_t(n) * 3);
   for (int64_t i = 0; i < n; ++i) {
-    auto q = quaternion_target(train_labels[size_t(i)].q);
+    auto q = quaternion_target(train_labels[size_t(i)].q, reference.q);
     std::copy(q.begin(), q.end(), rot_targets.begin() + i * 4);
     Eigen::Vector3d t =
         (train_labels[size_t(i)].position_m - result.translation_mean).cwiseQuotient(result.translation_std);

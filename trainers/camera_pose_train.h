@@ -46,8 +46,8 @@ struct CameraPoseTrainResult {
 };
 
 // Fits the LSA on `train_features` ([n, dim]), trains both regressors (translations standardized per axis,
-// quaternions on the w >= 0 hemisphere), then predicts a pose for every row of `predict_features`. Writes the
-// model (LSA, target statistics, both regressors' parameters, config in the metadata) to `model_path` if given.
+// quaternions on the hemisphere of the training set's mean rotation), then predicts a pose for every row of
+// `predict_features`. Writes the model (LSA, target statistics, both regressors' parameters, config in the metadata) to `model_path` if given.
 CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& config,
                                         const std::vector<float>& train_features, int64_t dim,
                                         const std::vector<CameraPoseLabel>& train_labels,

@@ -294,6 +294,10 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
     fail("poselectr: BOP training uses single frames (T = 1); the config has T = {}", o.model.frames);
   if (o.model.image_width != o.model.image_height)
     fail("poselectr: crops are square; the config's input is {}x{}", o.model.image_width, o.model.image_height);
+  // Output directories first: a missing one should fail now, not after the first epoch.
+  if (!o.out_dir.empty()) std::filesystem::create_directories(o.out_dir);
+  if (!o.checkpoint.empty() && std::filesystem::path(o.checkpoint).has_parent_path())
+    std::filesystem::create_directories(std::filesystem::path(o.checkpoint).parent_path());
   const bop::ModelsInfo models_info = bop::read_models_info(bop::models_info_path(o.data));
   std::vector<PoseLecTrItem> train = load_items(o, o.train_split, models_info), test;
   if (train.empty()) fail("poselectr: no usable instances in '{}/{}'", o.data, o.train_split);
@@ -463,7 +467,6 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
   }
   result.seconds_per_step = steps_done ? train_seconds / steps_done : 0;
   if (!o.out_dir.empty()) {
-    std::filesystem::create_directories(o.out_dir);
     const std::filesystem::path dir(o.out_dir);
     bop::write_results_csv((dir / "poselectr_results.csv").string(), result.estimates);
     bop::write_results_csv((dir / "mean_pose_results.csv").string(), baseline_estimates);
