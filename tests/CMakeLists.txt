@@ -30,3 +30,7 @@ add_test(NAME models.torch_agreement
          COMMAND ${VKPOSE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/models/torch_agreement.py --vkpose $<TARGET_FILE:vkpose_cli>
                  --export ${CMAKE_SOURCE_DIR}/scripts/export_torchvision_weights.py)
 set_tests_properties(models.torch_agreement PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1" TIMEOUT 600)
+# `vkpose sweep` end to end over `train mlp`: 4 points run, ranked by final loss; the second sweep reuses all 4.
+add_test(NAME cli.sweep_mlp
+         COMMAND sh -c "rm -rf sweep_mlp && $<TARGET_FILE:vkpose_cli> sweep --grid lr=0.01,0.001 --grid hidden=8,16 --metric final_loss --out sweep_mlp -- train mlp --steps 30 && $<TARGET_FILE:vkpose_cli> sweep --grid lr=0.01,0.001 --grid hidden=8,16 --metric final_loss --out sweep_mlp -- train mlp --steps 30 | grep -q '4 run(s), 4 reused, 0 failed'")
+set_tests_properties(cli.sweep_mlp PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1")

@@ -20,6 +20,7 @@ void register_render(CLI::App& app);
 void register_synth(CLI::App& app);
 void register_eval(CLI::App& app);
 void register_ablate(CLI::App& app);
+void register_sweep(CLI::App& app);
 
 void register_commands(CLI::App& app) {
   register_devices(app);
@@ -29,6 +30,7 @@ void register_commands(CLI::App& app) {
   register_synth(app);
   register_eval(app);
   register_ablate(app);
+  register_sweep(app);
   register_track(app);
   auto* train = app.add_subcommand("train", "Train a model");
   train->require_subcommand(1);

@@ -1,21 +1,23 @@
 // `vkpose train camera-pose --data DIR`: paper 001 (VGG19 fc7 -> LSA -> two small CNNs) on a Cambridge Landmarks
 // scene directory (dataset_train.txt, dataset_test.txt, images), real or from `vkpose synth landmarks`.
+#include <fmt/ranges.h>
+
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <filesystem>
-#include <fmt/ranges.h>
 
 #include "data/cambridge.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "trainers/camera_pose_train.h"
+#include "trainers/sweep.h"
 
 namespace vkp::cli {
 
 namespace {
 
 struct CameraPoseOptions {
-  std::string data, device, vgg_weights, model, predictions, optimizer, activation;
+  std::string data, device, vgg_weights, model, predictions, optimizer, activation, metrics;
   bool demo = false;
   int epochs = 0, batch = 0, image_size = 0, max_train = 0;
   int64_t components = 0;
@@ -54,7 +56,8 @@ void run(const CameraPoseOptions& o) {
   auto test_frames = cambridge::read_frames((root / "dataset_test.txt").string());
   if (o.max_train > 0 && int(train_frames.size()) > o.max_train) {
     std::vector<cambridge::Frame> kept;  // evenly spread
-    for (int i = 0; i < o.max_train; ++i) kept.push_back(train_frames[size_t(i) * train_frames.size() / size_t(o.max_train)]);
+    for (int i = 0; i < o.max_train; ++i)
+      kept.push_back(train_frames[size_t(i) * train_frames.size() / size_t(o.max_train)]);
     train_frames = kept;
   }
   if (train_frames.empty() || test_frames.empty())
@@ -115,6 +118,13 @@ void run(const CameraPoseOptions& o) {
              mean.median_translation_m(), mean.median_rotation_deg(), mean.mean_translation_m(),
              mean.mean_rotation_deg());
   fmt::print("rotation error is 2 acos(|<q, q^>|)\n");
+  if (!o.metrics.empty())
+    write_run_metrics(o.metrics, {{"median_translation_m", model.median_translation_m()},
+                                  {"median_rotation_deg", model.median_rotation_deg()},
+                                  {"mean_translation_m", model.mean_translation_m()},
+                                  {"mean_rotation_deg", model.mean_rotation_deg()},
+                                  {"baseline_median_translation_m", mean.median_translation_m()},
+                                  {"baseline_median_rotation_deg", mean.median_rotation_deg()}});
   if (!o.predictions.empty()) {
     std::vector<cambridge::Frame> out = test_frames;
     for (size_t i = 0; i < out.size(); ++i) {
@@ -133,6 +143,7 @@ void register_train_camera_pose(CLI::App& train) {
   auto* cmd = train.add_subcommand(
       "camera-pose", "Paper 001: VGG19 fc7 -> LSA -> rotation and translation CNNs on a Cambridge Landmarks scene");
   static CameraPoseOptions o;
+  cmd->add_option("--metrics", o.metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)");
   cmd->add_option("--data", o.data, "Scene directory (dataset_train.txt, dataset_test.txt, images)")->required();
   cmd->add_flag("--demo", o.demo, "Reduced config for lavapipe: 64x64 images, VGG widths /8, narrow CNNs, 150 epochs");
   cmd->add_option("--epochs", o.epochs, "Epochs (paper 500)")->check(CLI::PositiveNumber);

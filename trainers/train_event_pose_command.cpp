@@ -8,13 +8,14 @@
 #include "runtime/error.h"
 #include "runtime/random.h"
 #include "trainers/event_pose_train.h"
+#include "trainers/sweep.h"
 
 namespace vkp::cli {
 
 namespace {
 
 struct EventPoseOptions {
-  std::string data, device, split = "random", rotation, predictions;
+  std::string data, device, split = "random", rotation, predictions, metrics;
   bool demo = false;
   int epochs = 0, batch = 0, image_size = 0;
   double lr = 0;
@@ -27,16 +28,22 @@ void run(const EventPoseOptions& o) {
   if (o.batch > 0) c.batch = o.batch;
   if (o.image_size > 0) c.image_size = o.image_size;
   if (o.lr > 0) c.lr = o.lr;
-  if (o.rotation == "quaternion") c.rotation = RotationHead::Quaternion;
-  else if (o.rotation == "euler") c.rotation = RotationHead::Euler;
-  else if (!o.rotation.empty()) fail("train event-pose: --rotation '{}' is not euler or quaternion", o.rotation);
+  if (o.rotation == "quaternion")
+    c.rotation = RotationHead::Quaternion;
+  else if (o.rotation == "euler")
+    c.rotation = RotationHead::Euler;
+  else if (!o.rotation.empty())
+    fail("train event-pose: --rotation '{}' is not euler or quaternion", o.rotation);
   c.seed = o.seed;
 
   EventPoseSamples samples = load_event_pose_samples(o.data, c.image_size);
   data::Split split;
-  if (o.split == "random") split = data::random_split(samples.labels.size(), c.seed);
-  else if (o.split == "novel") split = data::novel_split(samples.labels.size());
-  else fail("train event-pose: --split '{}' is not random or novel", o.split);
+  if (o.split == "random")
+    split = data::random_split(samples.labels.size(), c.seed);
+  else if (o.split == "novel")
+    split = data::novel_split(samples.labels.size());
+  else
+    fail("train event-pose: --split '{}' is not random or novel", o.split);
   if (o.split == "random") {  // random_split lists ascend; train in a shuffled order and keep a random val tail
     Rng rng(c.seed, "event_pose.split");
     for (size_t i = split.train.size(); i-- > 1;) std::swap(split.train[i], split.train[rng.below(i + 1)]);
@@ -44,11 +51,12 @@ void run(const EventPoseOptions& o) {
 
   auto device = Device::open({.selector = o.device});
   fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
-  fmt::print("event-pose ({} config): {} event images {}x{}, {} split: {} train / {} test; backbone to {}, d_model {}, "
-             "{} encoder layer(s), {} head\n",
-             o.demo ? "demo" : "paper", samples.labels.size(), c.image_size, c.image_size, o.split, split.train.size(),
-             split.test.size(), resnet50_stage_name(c.backbone.stop_after), c.d_model, c.layers,
-             c.rotation == RotationHead::Euler ? "Euler" : "quaternion");
+  fmt::print(
+      "event-pose ({} config): {} event images {}x{}, {} split: {} train / {} test; backbone to {}, d_model {}, "
+      "{} encoder layer(s), {} head\n",
+      o.demo ? "demo" : "paper", samples.labels.size(), c.image_size, c.image_size, o.split, split.train.size(),
+      split.test.size(), resnet50_stage_name(c.backbone.stop_after), c.d_model, c.layers,
+      c.rotation == RotationHead::Euler ? "Euler" : "quaternion");
   fmt::print("Adam lr {} (ReduceLROnPlateau x0.1, patience {}), batch {}, {} epochs, MSE\n", c.lr, c.plateau_patience,
              c.batch, c.epochs);
   std::fflush(stdout);
@@ -75,6 +83,13 @@ void run(const EventPoseOptions& o) {
              mean.median_translation_m(), mean.median_rotation_deg(), mean.mean_translation_m(),
              mean.mean_rotation_deg());
   fmt::print("rotation error is 2 acos(|<q, q^>|)\n");
+  if (!o.metrics.empty())
+    write_run_metrics(o.metrics, {{"median_translation_m", model.median_translation_m()},
+                                  {"median_rotation_deg", model.median_rotation_deg()},
+                                  {"mean_translation_m", model.mean_translation_m()},
+                                  {"mean_rotation_deg", model.mean_rotation_deg()},
+                                  {"baseline_median_translation_m", mean.median_translation_m()},
+                                  {"baseline_median_rotation_deg", mean.median_rotation_deg()}});
   if (!o.predictions.empty()) {
     std::vector<event_camera::StampedPose> out;
     for (size_t k = 0; k < split.test.size(); ++k)
@@ -90,6 +105,7 @@ void register_train_event_pose(CLI::App& train) {
   auto* cmd = train.add_subcommand(
       "event-pose", "Paper 000: ResNet50 -> transformer encoder -> bilinear pooling -> pose, on an event sequence");
   static EventPoseOptions o;
+  cmd->add_option("--metrics", o.metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)");
   cmd->add_option("--data", o.data, "Sequence directory (events.txt, groundtruth.txt)")->required();
   cmd->add_option("--split", o.split, "random (shuffled 70/30) or novel (first 70% train)")->capture_default_str();
   cmd->add_flag("--demo", o.demo, "Reduced config for lavapipe: 64x64, backbone to layer3, d_model 32, 20 epochs");

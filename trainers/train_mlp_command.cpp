@@ -4,22 +4,26 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "trainers/mlp_example.h"
+#include "trainers/sweep.h"
 
 namespace vkp::cli {
 
 void register_train_mlp(CLI::App& train) {
   auto* cmd = train.add_subcommand("mlp", "Train an MLP on synthetic teacher-network data (captured, replayed step)");
   static MlpConfig config;
-  static std::string device_selector;
+  static std::string device_selector, metrics;
   cmd->add_option("--steps", config.steps, "Training steps")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--batch", config.batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--hidden", config.hidden, "Hidden width")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--layers", config.hidden_layers, "Hidden layers")->capture_default_str()->check(CLI::NonNegativeNumber);
+  cmd->add_option("--layers", config.hidden_layers, "Hidden layers")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--samples", config.samples, "Synthetic samples")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--lr", config.lr, "Adam learning rate")->capture_default_str();
   cmd->add_option("--seed", config.seed, "Seed for data, initialization and order")->capture_default_str();
   cmd->add_flag("--profile", config.profile, "Timestamp every node and print a per-op time table");
   cmd->add_option("--device", device_selector, "Device index or name substring");
+  cmd->add_option("--metrics", metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)");
   cmd->add_option("--checkpoint", config.checkpoint, "Write a checkpoint (safetensors) here after the last step");
   cmd->add_option("--checkpoint-every", config.checkpoint_every, "Also write the checkpoint every N steps")
       ->check(CLI::NonNegativeNumber);
@@ -47,6 +51,8 @@ void register_train_mlp(CLI::App& train) {
       fmt::print(", {:.3f} ms on the device (timestamps), {:.3f} ms host overhead\n\n{}", r.device_ms_per_step,
                  r.wall_ms_per_step - r.device_ms_per_step, r.profile_table);
     fmt::print("\n");
+    if (!metrics.empty())
+      write_run_metrics(metrics, {{"final_loss", last}, {"first_loss", first}, {"ms_per_step", r.wall_ms_per_step}});
   });
 }
 

@@ -6,13 +6,14 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "trainers/poselectr_train.h"
+#include "trainers/sweep.h"
 
 namespace vkp::cli {
 
 void register_train_poselectr(CLI::App& train) {
   auto* cmd = train.add_subcommand("poselectr", "Train PoseLecTr on a BOP dataset (crops from scene_gt_info boxes)");
   static PoseLecTrTrainOptions o;
-  static std::string variant = "legendre", device_selector;
+  static std::string variant = "legendre", device_selector, metrics;
   static bool paper_size = false;
   static int epochs = 0, batch = 0, image_size = 0;
   static double lr = 0;
@@ -28,7 +29,8 @@ void register_train_poselectr(CLI::App& train) {
   cmd->add_option("--max-train", o.max_train_items, "At most this many training crops (0: all)")->capture_default_str();
   cmd->add_option("--max-test", o.max_test_items, "At most this many held-out crops (0: all)")->capture_default_str();
   cmd->add_option("--train-split", o.train_split, "Training split")->capture_default_str();
-  cmd->add_option("--test-split", o.test_split, "Held-out split (absent: every 5th training crop)")->capture_default_str();
+  cmd->add_option("--test-split", o.test_split, "Held-out split (absent: every 5th training crop)")
+      ->capture_default_str();
   cmd->add_option("--seed", o.seed, "Seed for initialization and order")->capture_default_str();
   cmd->add_option("--checkpoint", o.checkpoint, "Write the best epoch's parameters here (safetensors)");
   cmd->add_option("--out", o.out_dir,
@@ -37,10 +39,11 @@ void register_train_poselectr(CLI::App& train) {
   cmd->add_option("--crop-scale", o.crop_scale, "Crop side / the larger side of the object's box")
       ->capture_default_str();
   cmd->add_option("--device", device_selector, "Device index or name substring");
+  cmd->add_option("--metrics", metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)");
   cmd->callback([] {
     auto parsed = parse_poselectr_variant(variant);
-    if (!parsed) fail("train poselectr: --variant '{}' is not legendre, chebyshev, no-attention or no-distillation",
-                      variant);
+    if (!parsed)
+      fail("train poselectr: --variant '{}' is not legendre, chebyshev, no-attention or no-distillation", variant);
     PoseLecTrConfig model = paper_size ? PoseLecTrConfig{} : PoseLecTrConfig::demo();
     model.apply(*parsed);
     if (epochs > 0) model.epochs = epochs;
@@ -50,13 +53,14 @@ void register_train_poselectr(CLI::App& train) {
     o.model = model;
     auto device = Device::open({.selector = device_selector});
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
-    fmt::print("poselectr ({}): {}x{} input, d {}, K {} ({}), {} sections{}{}, d_sk {}, batch {}, Adam lr {:g} x {:g} per "
-               "epoch, {} epochs (early stopping, patience {})\n",
-               poselectr_paper_name(*parsed), model.image_width, model.image_height, model.embed_dim,
-               model.graph_order, graph_polynomial_name(model.polynomial), model.encoder_sections,
-               model.spatial_attention ? ", sparsemax attention" : ", no attention",
-               model.distillation_enabled ? ", distillation" : ", no distillation", model.bypass_dim, model.batch,
-               model.lr, model.lr_decay_per_epoch, model.epochs, model.early_stopping_patience);
+    fmt::print(
+        "poselectr ({}): {}x{} input, d {}, K {} ({}), {} sections{}{}, d_sk {}, batch {}, Adam lr {:g} x {:g} per "
+        "epoch, {} epochs (early stopping, patience {})\n",
+        poselectr_paper_name(*parsed), model.image_width, model.image_height, model.embed_dim, model.graph_order,
+        graph_polynomial_name(model.polynomial), model.encoder_sections,
+        model.spatial_attention ? ", sparsemax attention" : ", no attention",
+        model.distillation_enabled ? ", distillation" : ", no distillation", model.bypass_dim, model.batch, model.lr,
+        model.lr_decay_per_epoch, model.epochs, model.early_stopping_patience);
     PoseLecTrCallbacks cb;
     cb.message = [](const std::string& m) {
       fmt::print("{}\n", m);
@@ -71,10 +75,11 @@ void register_train_poselectr(CLI::App& train) {
       std::fflush(stdout);
     };
     cb.epoch = [](const PoseLecTrEpochReport& r) {
-      fmt::print("epoch {}: mean loss {:.4f}, lr {:g}; held-out ADD(-S) < 0.1 d {:.1f}%, median rotation error "
-                 "{:.1f} deg, median translation error {:.1f} mm ({:.1f} s)\n",
-                 r.epoch, r.train_loss, r.lr, 100 * r.add_accuracy, r.rotation_error_deg_median,
-                 1e3 * r.translation_error_m_median, r.seconds);
+      fmt::print(
+          "epoch {}: mean loss {:.4f}, lr {:g}; held-out ADD(-S) < 0.1 d {:.1f}%, median rotation error "
+          "{:.1f} deg, median translation error {:.1f} mm ({:.1f} s)\n",
+          r.epoch, r.train_loss, r.lr, 100 * r.add_accuracy, r.rotation_error_deg_median,
+          1e3 * r.translation_error_m_median, r.seconds);
       std::fflush(stdout);
     };
     PoseLecTrTrainResult r = train_poselectr(device, o, cb);
@@ -84,6 +89,11 @@ void register_train_poselectr(CLI::App& train) {
                r.test_items, poselectr_paper_name(*parsed), 100 * r.best_add_accuracy, 100 * r.baseline_add_accuracy);
     fmt::print("{} training steps, {:.3f} s per step; loss first {:.4f}, last {:.4f}; {:.1f} s in all\n",
                r.losses.size(), r.seconds_per_step, r.losses.front(), r.losses.back(), r.seconds);
+    if (!metrics.empty())
+      write_run_metrics(metrics, {{"add_accuracy", r.best_add_accuracy},
+                                  {"baseline_add_accuracy", r.baseline_add_accuracy},
+                                  {"best_epoch", double(r.best_epoch)},
+                                  {"final_loss", double(r.losses.back())}});
   });
 }
 

@@ -5,6 +5,7 @@
 #include "runtime/error.h"
 #include "trainers/rmtrack_cli.h"
 #include "trainers/rmtrack_train.h"
+#include "trainers/sweep.h"
 
 namespace vkp::cli {
 
@@ -66,7 +67,7 @@ void register_train_rmtrack(CLI::App& train) {
       "rmtrack", "Train RMTrack (render at a perturbed pose, crop, ViT, relative-pose loss, Adam: one recorded step)");
   static RmtrackTrainOptions options;
   static RmtrackTrainConfig& config = options.config;
-  static std::string device_selector;
+  static std::string device_selector, metrics;
   cmd->add_option("--dataset", config.dataset, "BOP-layout dataset root")->required();
   cmd->add_option("--split", config.split, "Training split")->capture_default_str();
   cmd->add_option("--scenes", config.scenes, "Training scene ids (default: all of the split)")->delimiter(',');
@@ -83,6 +84,7 @@ void register_train_rmtrack(CLI::App& train) {
                   "Write the first step's network inputs (frame crop | rendering) as PNGs to this directory");
   cmd->add_flag("--profile", config.profile, "Timestamp every node and print a per-op time table");
   cmd->add_option("--device", device_selector, "Device index or name substring");
+  cmd->add_option("--metrics", metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)");
   cmd->add_option("--checkpoint", config.checkpoint,
                   "Write a checkpoint here (every --checkpoint-every, and at the end)");
   cmd->add_option("--checkpoint-every", config.checkpoint_every, "Checkpoint every N steps")
@@ -121,6 +123,16 @@ void register_train_rmtrack(CLI::App& train) {
     if (config.profile)
       fmt::print(", {:.1f} ms on the device (timestamps)\n\n{}", r.device_ms_per_step, r.profile_table);
     fmt::print("\n");
+    if (!metrics.empty()) {
+      std::map<std::string, double> m = {{"loss_tail_mean", tail_mean},
+                                         {"zero_prediction_loss", r.zero_prediction_loss}};
+      if (!r.validations.empty()) {
+        m["val_add_accuracy"] = r.validations.back().accuracy_refined;
+        m["val_add_accuracy_start"] = r.validations.back().accuracy_initial;
+        m["val_mean_add_m"] = r.validations.back().mean_add_refined_m;
+      }
+      write_run_metrics(metrics, m);
+    }
   });
 }
 
