@@ -134,18 +134,22 @@ std::string format_sweep_table(std::vector<SweepRow> rows, const std::string& me
         if (k != metric) names.insert(k);
     others.assign(names.begin(), names.end());
   }
+  // Each column as wide as its header (at least 12 for grid values, 14 for figures).
+  const std::string metric_header = metric + (maximize ? " (max)" : " (min)");
+  auto width = [](const std::string& header, size_t least) { return std::max(header.size(), least); };
   std::string out = fmt::format("{:>4}", "rank");
-  for (const std::string& k : keys) out += fmt::format(" {:>12}", k);
-  out += fmt::format(" {:>14}", metric + (maximize ? " (max)" : " (min)"));
-  for (const std::string& k : others) out += fmt::format(" {:>14}", k);
+  for (const std::string& k : keys) out += fmt::format(" {:>{}}", k, width(k, 12));
+  out += fmt::format(" {:>{}}", metric_header, width(metric_header, 14));
+  for (const std::string& k : others) out += fmt::format(" {:>{}}", k, width(k, 14));
   out += "\n";
   for (size_t i = 0; i < rows.size(); ++i) {
     out += fmt::format("{:>4}", i + 1);
-    for (const std::string& k : keys) out += fmt::format(" {:>12}", rows[i].point.at(k));
-    out += fmt::format(" {:>14.6g}", rows[i].metrics.at(metric));
+    for (const std::string& k : keys) out += fmt::format(" {:>{}}", rows[i].point.at(k), width(k, 12));
+    out += fmt::format(" {:>{}.6g}", rows[i].metrics.at(metric), width(metric_header, 14));
     for (const std::string& k : others) {
       auto it = rows[i].metrics.find(k);
-      out += it == rows[i].metrics.end() ? fmt::format(" {:>14}", "-") : fmt::format(" {:>14.6g}", it->second);
+      out += it == rows[i].metrics.end() ? fmt::format(" {:>{}}", "-", width(k, 14))
+                                         : fmt::format(" {:>{}.6g}", it->second, width(k, 14));
     }
     out += "\n";
   }
