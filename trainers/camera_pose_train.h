@@ -47,12 +47,12 @@ struct CameraPoseTrainResult {
 
 // Fits the LSA on `train_features` ([n, dim]), trains both regressors (translations standardized per axis,
 // quaternions on the hemisphere of the training set's mean rotation), then predicts a pose for every row of
-// `predict_features`. Writes the model (LSA, target statistics, both regressors' parameters, config in the metadata) to `model_path` if given.
+// `predict_features`. Writes the model (LSA, target statistics, both regressors' parameters, config in the metadata) to
+// `model_path` if given.
 CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& config,
                                         const std::vector<float>& train_features, int64_t dim,
                                         const std::vector<CameraPoseLabel>& train_labels,
-                                        const std::vector<float>& predict_features,
-                                        const std::string& model_path = "",
+                                        const std::vector<float>& predict_features, const std::string& model_path = "",
                                         const std::function<void(const CameraPoseEpoch&)>& progress = {});
 
 // Translation (m) and rotation 2 acos(|<q, q^>|) (degrees) errors.
@@ -67,5 +67,11 @@ RelocalizationErrors relocalization_errors(const std::vector<CameraPoseLabel>& t
                                            const std::vector<CameraPoseLabel>& predicted);
 // Mean position, and the rotation maximizing sum <q, q_i>^2 (largest eigenvector of sum q_i q_i^T, Markley 2007).
 CameraPoseLabel mean_pose(const std::vector<CameraPoseLabel>& labels);
+
+// The held-out table of a relocalization trainer: `model_name`'s median / mean errors next to predicting the mean
+// training pose for every image; with `metrics_path`, the same figures as the JSON `vkpose sweep` ranks.
+void report_relocalization(const std::string& model_name, const std::vector<CameraPoseLabel>& truth,
+                           const std::vector<CameraPoseLabel>& predicted,
+                           const std::vector<CameraPoseLabel>& train_labels, const std::string& metrics_path);
 
 }  // namespace vkp

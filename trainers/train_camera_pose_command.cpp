@@ -10,7 +10,6 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "trainers/camera_pose_train.h"
-#include "trainers/sweep.h"
 
 namespace vkp::cli {
 
@@ -106,25 +105,7 @@ void run(const CameraPoseOptions& o) {
   fmt::print("lsa: {} -> {} components ({} requested) in {:.2f} s; {} steps/epoch of batch {}; training {:.1f} s\n",
              dim, r.lsa.components, c.lsa.components, r.lsa_seconds, r.steps_per_epoch, r.batch, r.train_seconds);
 
-  RelocalizationErrors model = relocalization_errors(test_labels, r.predictions);
-  std::vector<CameraPoseLabel> baseline(test_labels.size(), mean_pose(train_labels));
-  RelocalizationErrors mean = relocalization_errors(test_labels, baseline);
-  fmt::print("held-out ({} images)       median translation  median rotation  mean translation  mean rotation\n",
-             test_labels.size());
-  fmt::print("  camera-pose CNN            {:>10.3f} m  {:>12.2f} deg  {:>14.3f} m  {:>10.2f} deg\n",
-             model.median_translation_m(), model.median_rotation_deg(), model.mean_translation_m(),
-             model.mean_rotation_deg());
-  fmt::print("  training-set mean pose     {:>10.3f} m  {:>12.2f} deg  {:>14.3f} m  {:>10.2f} deg\n",
-             mean.median_translation_m(), mean.median_rotation_deg(), mean.mean_translation_m(),
-             mean.mean_rotation_deg());
-  fmt::print("rotation error is 2 acos(|<q, q^>|)\n");
-  if (!o.metrics.empty())
-    write_run_metrics(o.metrics, {{"median_translation_m", model.median_translation_m()},
-                                  {"median_rotation_deg", model.median_rotation_deg()},
-                                  {"mean_translation_m", model.mean_translation_m()},
-                                  {"mean_rotation_deg", model.mean_rotation_deg()},
-                                  {"baseline_median_translation_m", mean.median_translation_m()},
-                                  {"baseline_median_rotation_deg", mean.median_rotation_deg()}});
+  report_relocalization("camera-pose CNN", test_labels, r.predictions, train_labels, o.metrics);
   if (!o.predictions.empty()) {
     std::vector<cambridge::Frame> out = test_frames;
     for (size_t i = 0; i < out.size(); ++i) {

@@ -8,7 +8,6 @@
 #include "runtime/error.h"
 #include "runtime/random.h"
 #include "trainers/event_pose_train.h"
-#include "trainers/sweep.h"
 
 namespace vkp::cli {
 
@@ -71,25 +70,7 @@ void run(const EventPoseOptions& o) {
   std::vector<CameraPoseLabel> truth, train_labels;
   for (size_t i : split.test) truth.push_back(samples.labels[i]);
   for (size_t i : split.train) train_labels.push_back(samples.labels[i]);
-  RelocalizationErrors model = relocalization_errors(truth, r.predictions);
-  RelocalizationErrors mean =
-      relocalization_errors(truth, std::vector<CameraPoseLabel>(truth.size(), mean_pose(train_labels)));
-  fmt::print("held-out ({} images)       median translation  median rotation  mean translation  mean rotation\n",
-             truth.size());
-  fmt::print("  event-pose transformer     {:>10.3f} m  {:>12.2f} deg  {:>14.3f} m  {:>10.2f} deg\n",
-             model.median_translation_m(), model.median_rotation_deg(), model.mean_translation_m(),
-             model.mean_rotation_deg());
-  fmt::print("  training-set mean pose     {:>10.3f} m  {:>12.2f} deg  {:>14.3f} m  {:>10.2f} deg\n",
-             mean.median_translation_m(), mean.median_rotation_deg(), mean.mean_translation_m(),
-             mean.mean_rotation_deg());
-  fmt::print("rotation error is 2 acos(|<q, q^>|)\n");
-  if (!o.metrics.empty())
-    write_run_metrics(o.metrics, {{"median_translation_m", model.median_translation_m()},
-                                  {"median_rotation_deg", model.median_rotation_deg()},
-                                  {"mean_translation_m", model.mean_translation_m()},
-                                  {"mean_rotation_deg", model.mean_rotation_deg()},
-                                  {"baseline_median_translation_m", mean.median_translation_m()},
-                                  {"baseline_median_rotation_deg", mean.median_rotation_deg()}});
+  report_relocalization("event-pose transformer", truth, r.predictions, train_labels, o.metrics);
   if (!o.predictions.empty()) {
     std::vector<event_camera::StampedPose> out;
     for (size_t k = 0; k < split.test.size(); ++k)
