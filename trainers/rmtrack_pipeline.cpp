@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "layers/ops/crop_resize.h"
+#include "layers/ops/eltwise.h"
 #include "layers/ops/loss.h"
 #include "layers/ops/shape.h"
 #include "runtime/error.h"
@@ -35,8 +36,20 @@ RmtrackPipeline::RmtrackPipeline(std::shared_ptr<Device> device, std::shared_ptr
   g.retain(rendered_);  // readable after a run: overlays, debugging, tests
   g.retain(frame_crop_);
   if (o.training) {
-    labels_ = g.input("rmtrack.labels", {B, 6});
-    loss_ = mse_loss(prediction_, labels_);
+    Tensor label_loss, pm_loss;
+    if (o.loss != RmtrackLoss::PointMatching) {
+      labels_ = g.input("rmtrack.labels", {B, 6});
+      label_loss = mse_loss(prediction_, labels_);
+    }
+    if (o.loss != RmtrackLoss::Label) {
+      if (o.loss_points < 1) fail("rmtrack: the point-matching loss needs at least one point, not {}", o.loss_points);
+      const int64_t P = o.loss_points;
+      point_matching_ = {g.input("rmtrack.pm_source_points", {B, P, 3}), g.input("rmtrack.pm_source_translation", {B, 1, 3}),
+                         g.input("rmtrack.pm_source_depth", {B, 1, 1}), g.input("rmtrack.pm_target_points", {B, P, 3})};
+      pm_loss = point_matching_loss(prediction_, point_matching_, model.translation_output_scale);
+      for (int m = 0; m < meshes.size(); ++m) model_points_m_.push_back(sample_model_points(meshes.mesh(m), P));
+    }
+    loss_ = !label_loss.valid() ? pm_loss : !pm_loss.valid() ? label_loss : add(label_loss, pm_loss);
     g.retain(loss_);
     g.backward(loss_);
     optimizer_ = std::make_unique<Optimizer>(g, o.optimizer);
@@ -54,6 +67,8 @@ float RmtrackPipeline::run(const std::vector<RmtrackItem>& items) {
   const size_t frame_floats = 3 * size_t(options_.frame_height) * size_t(options_.frame_width);
   std::vector<int32_t> ids(B);
   std::vector<float> poses(B * 12), intrinsics(B * 4), crops(B * 4), labels(B * 6);
+  const size_t P = model_points_m_.empty() ? 0 : size_t(options_.loss_points);
+  std::vector<float> pm_source(B * P * 3), pm_translation(B * 3), pm_depth(B), pm_target(B * P * 3);
   bool frames_changed = false;
   for (size_t b = 0; b < B; ++b) {
     const RmtrackItem& it = items[b];
@@ -84,6 +99,18 @@ float RmtrackPipeline::run(const std::vector<RmtrackItem>& items) {
       const rmtrack::Label label = rmtrack::relative_pose_label(it.source, *it.target);
       for (size_t k = 0; k < 6; ++k)
         labels[b * 6 + k] = float(k < 3 ? label[k] : label[k] * model_config_.translation_output_scale);
+      if (P > 0) {
+        if (it.mesh < 0 || size_t(it.mesh) >= model_points_m_.size()) fail("rmtrack: item {} has mesh {}", b, it.mesh);
+        if (!(it.diameter_m > 0)) fail("rmtrack: item {} has diameter {} m", b, it.diameter_m);
+        const double inv_d = 1.0 / it.diameter_m;
+        for (size_t p = 0; p < P; ++p) {
+          const Eigen::Vector3d& x = model_points_m_[size_t(it.mesh)][p];
+          const Eigen::Vector3d q = it.source.R * x * inv_d, y = (it.target->R * x + it.target->t_m) * inv_d;
+          for (int a = 0; a < 3; ++a) pm_source[(b * P + p) * 3 + size_t(a)] = float(q[a]), pm_target[(b * P + p) * 3 + size_t(a)] = float(y[a]);
+        }
+        for (int a = 0; a < 3; ++a) pm_translation[b * 3 + size_t(a)] = float(it.source.t_m[a] * inv_d);
+        pm_depth[b] = float(it.source.t_m.z() * inv_d);
+      }
     }
   }
   if (frames_changed) step_->upload(frames_, frame_data_);
@@ -91,9 +118,34 @@ float RmtrackPipeline::run(const std::vector<RmtrackItem>& items) {
   step_->upload(poses_, poses);
   step_->upload(intrinsics_, intrinsics);
   step_->upload(crops_, crops);
-  if (options_.training) step_->upload(labels_, labels);
+  if (labels_.valid()) step_->upload(labels_, labels);
+  if (P > 0) {
+    step_->upload(point_matching_.source_points, pm_source);
+    step_->upload(point_matching_.source_translation, pm_translation);
+    step_->upload(point_matching_.source_depth, pm_depth);
+    step_->upload(point_matching_.target_points, pm_target);
+  }
   step_->run();
   return options_.training ? step_->read_scalar(loss_) : 0.0f;
+}
+
+double RmtrackPipeline::zero_prediction_loss(const std::vector<RmtrackItem>& items) const {
+  double loss = 0;
+  for (const RmtrackItem& it : items) {
+    if (!it.target) fail("rmtrack: zero_prediction_loss needs items with a target pose");
+    if (options_.loss != RmtrackLoss::PointMatching) {
+      const rmtrack::Label label = rmtrack::relative_pose_label(it.source, *it.target);
+      for (size_t k = 0; k < 6; ++k) {
+        const double v = k < 3 ? label[k] : label[k] * model_config_.translation_output_scale;
+        loss += v * v / double(6 * items.size());
+      }
+    }
+    if (options_.loss != RmtrackLoss::Label)
+      loss += point_matching_error(it.source, rmtrack::Label{}, *it.target, model_points_m_.at(size_t(it.mesh)),
+                                            it.diameter_m) /
+              double(items.size());
+  }
+  return loss;
 }
 
 std::vector<rmtrack::Label> RmtrackPipeline::predictions() const {

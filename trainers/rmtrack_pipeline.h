@@ -13,6 +13,7 @@
 #include "layers/optimizers.h"
 #include "models/rmtrack.h"
 #include "models/rmtrack_geometry.h"
+#include "models/rmtrack_loss.h"
 #include "render/renderer.h"
 #include "runtime/step.h"
 
@@ -25,6 +26,8 @@ struct RmtrackPipelineOptions {
   OptimizerConfig optimizer;  // training only (Adam by default)
   double crop_scale = 1.4;    // window side = crop_scale * projected diameter (models/rmtrack_geometry.h)
   bool profile = false;       // timestamps per node
+  RmtrackLoss loss = RmtrackLoss::Label;  // training only (models/rmtrack_loss.h)
+  int loss_points = 64;                   // model points per object of the point-matching loss
 };
 
 struct RmtrackItem {
@@ -44,6 +47,9 @@ class RmtrackPipeline {
 
   // Uploads a batch (exactly `batch` items) and replays the step. Returns the loss (training) or 0.
   float run(const std::vector<RmtrackItem>& items);
+  // The training loss a prediction of "no change" (all zeros) would score on these items, computed on the host:
+  // the level the network must get below.
+  double zero_prediction_loss(const std::vector<RmtrackItem>& items) const;
   // The labels the network predicted in the last run, decoded (translation_output_scale undone).
   std::vector<rmtrack::Label> predictions() const;
   // The poses after applying them to the items' sources.
@@ -66,6 +72,8 @@ class RmtrackPipeline {
   std::unique_ptr<Optimizer> optimizer_;
   std::unique_ptr<CompiledStep> step_;
   Tensor frames_, mesh_ids_, poses_, intrinsics_, crops_, labels_, prediction_, loss_, rendered_, frame_crop_;
+  PointMatchingInputs point_matching_;
+  std::vector<std::vector<Eigen::Vector3d>> model_points_m_;  // per mesh id, for the point-matching loss
   std::vector<float> frame_data_;
 };
 

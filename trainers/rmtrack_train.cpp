@@ -129,6 +129,8 @@ std::string rmtrack_train_config_json(const RmtrackTrainConfig& c) {
       {"perturbation",
        {{"rotation_deg", p.rotation_deg}, {"xy_m", p.xy_m}, {"z_m", p.z_m}, {"min_z_fraction", p.min_z_fraction}}},
       {"crop_scale", c.crop_scale},
+      {"loss", rmtrack_loss_name(c.loss)},
+      {"loss_points", c.loss_points},
       {"seed", c.seed}}
       .dump();
 }
@@ -186,6 +188,8 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
   po.optimizer.lr = c.lr;
   po.crop_scale = c.crop_scale;
   po.profile = c.profile;
+  po.loss = c.loss;
+  po.loss_points = c.loss_points;
   RmtrackPipeline pipeline(device, store, data.meshes(), c.model, po);
   std::unique_ptr<RmtrackPipeline> val_pipeline;
   if (!val.empty()) {
@@ -237,17 +241,11 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
   auto last_report = start;
   std::vector<RmtrackItem> items(size_t(c.batch));
   for (int s = result.first_step; s < c.steps; ++s) {
-    double zero_loss = 0;
     for (RmtrackItem& it : items) {
       const RmtrackSample& sample = data.samples()[train[rng.below(train.size())]];
       it = make_item(data, sample, rmtrack::perturb_pose(sample.gt, c.perturbation, rng));
-      const rmtrack::Label label = rmtrack::relative_pose_label(it.source, *it.target);
-      for (size_t k = 0; k < 6; ++k) {
-        const double v = k < 3 ? label[k] : label[k] * c.model.translation_output_scale;
-        zero_loss += v * v / double(6 * items.size());
-      }
     }
-    result.zero_prediction_loss += zero_loss / double(c.steps - result.first_step);
+    result.zero_prediction_loss += pipeline.zero_prediction_loss(items) / double(c.steps - result.first_step);
     pipeline.optimizer()->set_lr(rmtrack_learning_rate(c, s));
     const float loss = pipeline.run(items);
     if (!std::isfinite(loss)) fail("rmtrack: loss became {} at step {}", loss, s);

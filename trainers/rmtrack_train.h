@@ -14,6 +14,7 @@
 
 #include "models/rmtrack.h"
 #include "models/rmtrack_geometry.h"
+#include "models/rmtrack_loss.h"
 
 namespace vkp {
 
@@ -41,6 +42,8 @@ struct RmtrackTrainConfig {
   enum class LrSchedule { Cosine, Constant } lr_schedule = LrSchedule::Cosine;
   int warmup_steps = 100;
   rmtrack::Perturbation perturbation;
+  RmtrackLoss loss = RmtrackLoss::Label;  // label MSE (the paper's), DeepIM's point matching, or both
+  int loss_points = 64;                   // model points per object of the point-matching loss
   double crop_scale = 1.4;
   uint64_t seed = 1;
   bool profile = false;
@@ -70,7 +73,8 @@ struct RmtrackValidation {
 struct RmtrackTrainResult {
   int first_step = 0;
   std::vector<float> losses;
-  // The loss of predicting "no change" (a zero label) on the same batches: the level a model must get below.
+  // The loss of predicting "no change" (a zero label) on the same batches, under the same loss: the level a model
+  // must get below.
   double zero_prediction_loss = 0;
   std::vector<RmtrackValidation> validations;
   size_t train_samples = 0, val_samples = 0;

@@ -47,6 +47,17 @@ void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
       ->capture_default_str();
   cmd.add_option("--xy-m", config.perturbation.xy_m, "Perturbation: x, y sigma (m)")->capture_default_str();
   cmd.add_option("--z-m", config.perturbation.z_m, "Perturbation: z sigma (m)")->capture_default_str();
+  cmd.add_option("--loss", config.loss,
+                 "label (MSE on the relative-pose label, the paper's), point-matching (DeepIM's: model points moved by "
+                 "the prediction vs the ground truth, in diameters) or both (their sum)")
+      ->transform(CLI::CheckedTransformer(std::map<std::string, RmtrackLoss>{{"label", RmtrackLoss::Label},
+                                                                             {"point-matching", RmtrackLoss::PointMatching},
+                                                                             {"both", RmtrackLoss::Both}},
+                                          CLI::ignore_case))
+      ->capture_default_str();
+  cmd.add_option("--loss-points", config.loss_points, "Model points per object of the point-matching loss")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd.add_option("--crop-scale", config.crop_scale, "Crop side / projected object diameter")->capture_default_str();
   cmd.add_option("--min-visib", config.min_visib_fract, "Skip instances less visible than this")->capture_default_str();
   cmd.add_option("--seed", config.seed, "Seed for initialization, sampling and perturbations")->capture_default_str();
@@ -58,8 +69,9 @@ void print_rmtrack_train_setup(const RmtrackTrainConfig& config) {
       "rmtrack: {}x{} crops, stem {}-{}-{}, ViT depth {} width {} MLP {} heads {}; batch {}, {} steps, Adam lr {}\n",
       m.input_size, m.input_size, m.stem_channels[0], m.stem_channels[1], m.vit.width, m.vit.depth, m.vit.width,
       m.vit.mlp_dim, m.vit.heads, config.batch, config.steps, config.lr);
-  fmt::print("perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}\n", config.perturbation.rotation_deg,
-             config.perturbation.xy_m, config.perturbation.z_m, config.crop_scale);
+  fmt::print("perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}; loss {}\n",
+             config.perturbation.rotation_deg, config.perturbation.xy_m, config.perturbation.z_m, config.crop_scale,
+             rmtrack_loss_name(config.loss));
 }
 
 void register_train_rmtrack(CLI::App& train) {

@@ -163,6 +163,56 @@ TEST_F(RmtrackTrain, LossFallsAndValidationRuns) {
   EXPECT_TRUE(std::isfinite(r.validations[0].mean_add_refined_m));
 }
 
+// The device's loss of a training step under each loss kind equals the float64 host loss of the same step's
+// predictions (read back before Adam moves the weights): points, diameters, poses and labels reach the graph as
+// models/rmtrack_loss.h says. The host's zero-prediction loss is that of an all-zero prediction.
+TEST_F(RmtrackTrain, PointMatchingLossOnTheDeviceMatchesTheHostFormula) {
+  write_tiny_dataset(path("bop"), 4);
+  RmtrackDataset data({.root = path("bop")});
+  Rng rng(3, "pm-test");
+  for (RmtrackLoss kind : {RmtrackLoss::Label, RmtrackLoss::PointMatching, RmtrackLoss::Both}) {
+    RmtrackPipelineOptions o;
+    o.batch = 4;
+    o.frame_width = data.width();
+    o.frame_height = data.height();
+    o.training = true;
+    o.loss = kind;
+    o.loss_points = 17;
+    RmtrackPipeline pipeline(device(), std::make_shared<ParameterStore>(1), data.meshes(), config().model, o);
+    std::vector<RmtrackItem> items;
+    for (const RmtrackSample& s : data.samples()) {
+      RmtrackItem it;
+      it.mesh = data.object(s.obj_id).mesh;
+      it.source = rmtrack::perturb_pose(s.gt, {}, rng);
+      it.K = s.K;
+      it.diameter_m = data.object(s.obj_id).diameter_m;
+      it.frame = data.frame(s.rgb_path);
+      it.target = s.gt;
+      items.push_back(it);
+    }
+    const double device_loss = pipeline.run(items);
+    const std::vector<rmtrack::Label> predicted = pipeline.predictions();
+    const std::vector<Eigen::Vector3d> points = sample_model_points(data.meshes().mesh(0), 17);
+    double host_loss = 0, zero_loss = 0;
+    for (size_t b = 0; b < items.size(); ++b) {
+      const RmtrackItem& it = items[b];
+      const rmtrack::Label label = rmtrack::relative_pose_label(it.source, *it.target);
+      for (size_t k = 0; k < 6; ++k) {
+        const double s = k < 3 ? 1.0 : config().model.translation_output_scale;
+        const double e = (predicted[b][k] - label[k]) * s;
+        if (kind != RmtrackLoss::PointMatching) host_loss += e * e / 24.0, zero_loss += label[k] * s * label[k] * s / 24.0;
+      }
+      if (kind != RmtrackLoss::Label) {
+        host_loss += point_matching_error(it.source, predicted[b], *it.target, points, it.diameter_m) / 4.0;
+        zero_loss += point_matching_error(it.source, rmtrack::Label{}, *it.target, points, it.diameter_m) / 4.0;
+      }
+    }
+    EXPECT_NEAR(device_loss, host_loss, 1e-4 * host_loss) << rmtrack_loss_name(kind);
+    EXPECT_NEAR(pipeline.zero_prediction_loss(items), zero_loss, 1e-12 * zero_loss) << rmtrack_loss_name(kind);
+    EXPECT_GT(zero_loss, 0.0);
+  }
+}
+
 TEST(RmtrackSchedule, WarmsUpLinearlyThenFollowsHalfACosineToOnePercent) {
   RmtrackTrainConfig c;
   c.lr = 1e-3;

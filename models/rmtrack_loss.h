@@ -1,0 +1,50 @@
+#pragma once
+// RMTrack's training losses on the predicted relative pose (models/rmtrack_geometry.h has the label convention).
+//   Label:         MSE between the network's output and the scaled label (rotation vector, translation / tz
+//                  * translation_output_scale), the paper's regression target.
+//   PointMatching: DeepIM's point-matching loss (MATH.md): the mean squared distance between the object's model
+//                  points moved by the predicted pose and by the ground truth, in units of the object's diameter.
+//                  It weighs rotation and translation by what they do to the object: under the label MSE with
+//                  the demo's perturbations, the rotation components are about a twentieth of the loss.
+//   Both:          their sum.
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "models/rmtrack_geometry.h"
+#include "runtime/graph.h"
+
+namespace vkp {
+
+struct Mesh;
+
+enum class RmtrackLoss { Label, PointMatching, Both };
+RmtrackLoss parse_rmtrack_loss(const std::string& name);  // label | point-matching | both
+const char* rmtrack_loss_name(RmtrackLoss loss);
+
+// R(r) q for rotation vectors r [B, 1, 3] and points q [B, P, 3], by Rodrigues' formula
+//   R q = q + a (r x q) + b (r (r . q) - |r|^2 q),  a = sin t / t,  b = (1 - cos t) / t^2,  t = |r|,
+// with a and b as their Taylor series in t^2 up to t^14 (truncation error below 1e-9 for t <= 2 rad), smooth at
+// t = 0, and built from elementwise ops only (no sin / cos kernel needed).
+Tensor rotate_points_by_vector(Tensor r, Tensor q);
+
+// The graph inputs of the point-matching loss of a batch, all in units of each object's diameter d:
+//   source_points [B, P, 3]: R_src p / d for the model points p; source_translation [B, 1, 3]: t_src / d;
+//   source_depth [B, 1, 1]: tz_src / d; target_points [B, P, 3]: (R_gt p + t_gt) / d.
+struct PointMatchingInputs {
+  Tensor source_points, source_translation, source_depth, target_points;
+};
+
+// prediction [B, 6] (rotation vector, translation label * translation_output_scale) applied to the source pose
+// (R = exp(r) R_src, t = t_src + tz_src * label_t), then the mean over points and axes of the squared distance
+// to the target points.
+Tensor point_matching_loss(Tensor prediction, const PointMatchingInputs& inputs, double translation_output_scale);
+
+// `count` vertices spread evenly over the mesh's vertex list, in metres (meshes are in mm): the loss's points.
+std::vector<Eigen::Vector3d> sample_model_points(const Mesh& mesh, int count);
+
+// The same loss on the host, float64, for one item: points p (metres, model frame) and diameter_m.
+double point_matching_error(const rmtrack::Pose& source, const rmtrack::Label& label, const rmtrack::Pose& target,
+                            const std::vector<Eigen::Vector3d>& points_m, double diameter_m);
+
+}  // namespace vkp
