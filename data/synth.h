@@ -51,7 +51,9 @@ struct SequenceSynthConfig {
   uint64_t seed = 0;
   int width = 640, height = 480;
   double fx = 572.4114, fy = 573.57043, cx = 325.2611, cy = 242.04899;
-  std::vector<int> obj_ids = {1, 6};  // one scene per object
+  std::vector<int> obj_ids = {1, 6};
+  // Scenes per object: object k's are scenes k n .. k n + n - 1, each on its own trajectory, background and light.
+  int scenes_per_object = 1;
   std::string split = "test";
   int frames = 120;
   double fps = 30;

@@ -259,6 +259,7 @@ void generate_bop(const std::string& out_dir, const BopSynthConfig& c, std::shar
 void generate_sequence(const std::string& out_dir, const SequenceSynthConfig& c, std::shared_ptr<Device> device) {
   if (c.frames < 1) fail("synth sequence: --frames {} must be at least 1", c.frames);
   if (c.obj_ids.empty()) fail("synth sequence: no objects given (--objects)");
+  if (c.scenes_per_object < 1) fail("synth sequence: --scenes-per-object {} must be at least 1", c.scenes_per_object);
   const std::vector<SynthObject> objects = selected_objects(c.obj_ids, c.seed);
   write_models(out_dir, objects);
   const CameraIntrinsics k = scaled_intrinsics(c.fx, c.fy, c.cx, c.cy, c.width, c.height);
@@ -268,9 +269,12 @@ void generate_sequence(const std::string& out_dir, const SequenceSynthConfig& c,
   constexpr size_t kBatch = 8;  // frames per render call (one compiled step for every call)
   const size_t hw = size_t(c.width) * size_t(c.height);
 
-  for (size_t s = 0; s < objects.size(); ++s) {
+  for (size_t scene_index = 0; scene_index < objects.size() * size_t(c.scenes_per_object); ++scene_index) {
+    const size_t s = scene_index / size_t(c.scenes_per_object), variant = scene_index % size_t(c.scenes_per_object);
     const SynthObject& o = objects[s];
-    Rng rng(c.seed, "synth_sequence_" + std::to_string(s));
+    // Each scene of an object: its own trajectory, background and lighting (the first keeps the stream it had
+    // before there were several).
+    Rng rng(c.seed, "synth_sequence_" + std::to_string(s) + (variant ? "_" + std::to_string(variant) : ""));
     // The trajectory: x_cam = R(t) x + t(t), R(t) = exp(w(t)) R0 with w a sum of sinusoids per axis plus a steady
     // spin, t(t) sinusoids about (0, 0, z): smooth (C-infinity), different per scene.
     const Eigen::Matrix3d R0 = random_rotation(rng);
@@ -292,7 +296,7 @@ void generate_sequence(const std::string& out_dir, const SequenceSynthConfig& c,
     };
     const data::ImageU8 background = background_image(c.width, c.height, rng);
     const Lighting light = random_lighting(rng);
-    const std::string dir = bop::scene_dir(out_dir, c.split, int(s));
+    const std::string dir = bop::scene_dir(out_dir, c.split, int(scene_index));
     bop::Scene scene;
     scene.dir = dir;
     for (int first = 0; first < c.frames; first += int(kBatch)) {
@@ -327,7 +331,7 @@ void generate_sequence(const std::string& out_dir, const SequenceSynthConfig& c,
       }
       const int written = std::min(first + int(kBatch), c.frames);
       if (c.progress && (written % 40 == 0 || written == c.frames))
-        c.progress(fmt::format("synth sequence: scene {} ({}) {}/{} frames", s, o.name, written, c.frames));
+        c.progress(fmt::format("synth sequence: scene {} ({}) {}/{} frames", scene_index, o.name, written, c.frames));
     }
     bop::write_scene(dir, scene);
   }

@@ -114,7 +114,12 @@ void register_synth(CLI::App& app) {
     auto* cmd =
         add_common(*synth, "sequence", "BOP-layout tracking sequences: one object per scene on a smooth trajectory", o);
     add_device(cmd, o);
-    cmd->add_option("--objects", c.obj_ids, "Object ids, one scene each")->delimiter(',')->capture_default_str();
+    cmd->add_option("--objects", c.obj_ids, "Object ids")->delimiter(',')->capture_default_str();
+    cmd->add_option("--scenes-per-object", c.scenes_per_object,
+                    "Scenes per object (object k: scenes k n .. k n + n - 1), each with its own trajectory, background "
+                    "and lighting")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
     cmd->add_option("--frames", c.frames, "Frames per scene")->capture_default_str();
     cmd->add_option("--fps", c.fps, "Frame rate of the trajectory")->capture_default_str();
     cmd->add_option("--split", c.split, "Split directory")->capture_default_str();

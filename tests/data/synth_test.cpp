@@ -208,6 +208,30 @@ TEST_F(SynthTest, SequenceEventsAndLandmarksAreDeterministicBySeed) {
     EXPECT_NE(a.at(f), c.at(f)) << f;
 }
 
+// Several scenes per object: object k's come as scenes k n .. k n + n - 1, each on its own trajectory and
+// background; the first of each keeps the bytes of the one-scene-per-object run.
+TEST_F(SynthTest, SequenceScenesPerObjectAreNumberedByObjectAndDiffer) {
+  synth::SequenceSynthConfig c;
+  c.seed = 4, c.width = 32, c.height = 24, c.obj_ids = {3, 6}, c.frames = 2;
+  synth::generate_sequence(path("one"), c, test::device());
+  c.scenes_per_object = 2;
+  synth::generate_sequence(path("two"), c, test::device());
+  const auto one = tree(path("one")), two = tree(path("two"));
+  for (int scene = 0; scene < 4; ++scene) {
+    const bop::Scene s = bop::read_scene(bop::scene_dir(path("two"), "test", scene));
+    ASSERT_EQ(s.gt.size(), 2u) << scene;
+    EXPECT_EQ(s.gt.at(0)[0].obj_id, scene < 2 ? 3 : 6) << scene;
+  }
+  EXPECT_FALSE(fs::exists(bop::scene_dir(path("two"), "test", 4)));
+  EXPECT_EQ(one.at("test/000000/scene_gt.json"), two.at("test/000000/scene_gt.json"));
+  EXPECT_EQ(one.at("test/000001/scene_gt.json"), two.at("test/000002/scene_gt.json"));
+  EXPECT_EQ(one.at("test/000001/rgb/000000.png"), two.at("test/000002/rgb/000000.png"));
+  EXPECT_NE(two.at("test/000000/scene_gt.json"), two.at("test/000001/scene_gt.json"));
+  EXPECT_NE(two.at("test/000002/rgb/000000.png"), two.at("test/000003/rgb/000000.png"));
+  c.scenes_per_object = 0;
+  test::expect_error([&] { synth::generate_sequence(path("zero"), c, test::device()); }, {"--scenes-per-object 0"});
+}
+
 TEST_F(SynthTest, SequenceIsSmoothAndComplete) {
   synth::SequenceSynthConfig c;
   c.seed = 2;
