@@ -272,9 +272,9 @@ void generate_sequence(const std::string& out_dir, const SequenceSynthConfig& c,
   for (size_t scene_index = 0; scene_index < objects.size() * size_t(c.scenes_per_object); ++scene_index) {
     const size_t s = scene_index / size_t(c.scenes_per_object), variant = scene_index % size_t(c.scenes_per_object);
     const SynthObject& o = objects[s];
-    // Each scene of an object: its own trajectory, background and lighting (the first keeps the stream it had
-    // before there were several).
-    Rng rng(c.seed, "synth_sequence_" + std::to_string(s) + (variant ? "_" + std::to_string(variant) : ""));
+    // Each scene of an object and split: its own trajectory, background and lighting (the seed also makes the
+    // objects, which must stay the same across the splits of one dataset).
+    Rng rng(c.seed, "synth_sequence_" + c.split + "_" + std::to_string(s) + "_" + std::to_string(variant));
     // The trajectory: x_cam = R(t) x + t(t), R(t) = exp(w(t)) R0 with w a sum of sinusoids per axis plus a steady
     // spin, t(t) sinusoids about (0, 0, z): smooth (C-infinity), different per scene.
     const Eigen::Matrix3d R0 = random_rotation(rng);

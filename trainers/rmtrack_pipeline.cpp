@@ -30,6 +30,20 @@ RmtrackPipeline::RmtrackPipeline(std::shared_ptr<Device> device, std::shared_ptr
   // The rendering at the source pose, drawn directly as the crop (K adjusted), and the frame at the same window.
   rendered_ = render(mesh_tensors, mesh_ids_, poses_, intrinsics_, crops_, int(S), int(S)).rgb;
   frame_crop_ = crop_resize(frames_, crops_, S, S);
+  if (o.synthetic_frames) {
+    if (!o.training) fail("rmtrack: synthetic frames are for training steps only");
+    // select 1: mask * clamp(light * rgb(target)) + (1 - mask) * background crop; select 0: the real crop.
+    target_poses_ = g.input("rmtrack.synthetic_target_poses_mm", {B, 3, 4});
+    background_windows_ = g.input("rmtrack.synthetic_background_windows", {B, 4});
+    light_ = g.input("rmtrack.synthetic_light", {B, 3, 1, 1});
+    synthetic_select_ = g.input("rmtrack.synthetic_select", {B, 1, 1, 1});
+    const RenderTensors target = render(mesh_tensors, mesh_ids_, target_poses_, intrinsics_, crops_, int(S), int(S));
+    const Tensor lit = mul(target.rgb, light_);
+    const Tensor clamped = scale(relu(scale(relu(lit), -1.0f, 1.0f)), -1.0f, 1.0f);  // 1 - relu(1 - relu(x))
+    const Tensor background = crop_resize(frames_, background_windows_, S, S);
+    const Tensor synthetic = add(background, mul(target.mask, sub(clamped, background)));
+    frame_crop_ = add(frame_crop_, mul(synthetic_select_, sub(synthetic, frame_crop_)));
+  }
   model_ = std::make_unique<Rmtrack>(g, model);
   prediction_ = (*model_)(concat({frame_crop_, rendered_}, 1));
   g.retain(prediction_);
@@ -69,6 +83,7 @@ float RmtrackPipeline::run(const std::vector<RmtrackItem>& items) {
   std::vector<float> poses(B * 12), intrinsics(B * 4), crops(B * 4), labels(B * 6);
   const size_t P = model_points_m_.empty() ? 0 : size_t(options_.loss_points);
   std::vector<float> pm_source(B * P * 3), pm_translation(B * 3), pm_depth(B), pm_target(B * P * 3);
+  std::vector<float> target_poses(B * 12), background_windows(B * 4), light(B * 3, 1.0f), select(B, 0.0f);
   bool frames_changed = false;
   for (size_t b = 0; b < B; ++b) {
     const RmtrackItem& it = items[b];
@@ -87,6 +102,21 @@ float RmtrackPipeline::run(const std::vector<RmtrackItem>& items) {
     crops[b * 4 + 1] = float(w.y0);
     crops[b * 4 + 2] = float(w.width);
     crops[b * 4 + 3] = float(w.height);
+    if (it.synthetic && !options_.synthetic_frames)
+      fail("rmtrack: item {} has a synthetic frame; the step was built without synthetic_frames", b);
+    if (options_.synthetic_frames) {
+      const rmtrack::Pose& pose = it.synthetic ? it.target.value() : it.source;  // unused when not synthetic
+      for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 3; ++c) target_poses[b * 12 + size_t(r) * 4 + size_t(c)] = float(pose.R(r, c));
+        target_poses[b * 12 + size_t(r) * 4 + 3] = float(pose.t_m(r) * 1e3);
+      }
+      const RmtrackSyntheticFrame f = it.synthetic.value_or(RmtrackSyntheticFrame{{w.x0, w.y0, w.width, w.height}});
+      for (size_t k = 0; k < 4; ++k) background_windows[b * 4 + k] = float(f.background_window[k]);
+      if (!(f.background_window[2] > 0 && f.background_window[3] > 0))
+        fail("rmtrack: item {} has a background window of {} x {} pixels", b, f.background_window[2], f.background_window[3]);
+      for (size_t c = 0; c < 3; ++c) light[b * 3 + c] = float(f.light[c]);
+      select[b] = it.synthetic ? 1.0f : 0.0f;
+    }
     if (it.frame) {
       if (it.frame->size() != frame_floats)
         fail("rmtrack: item {} has a frame of {} values, the step takes [3, {}, {}]", b, it.frame->size(),
@@ -119,6 +149,12 @@ float RmtrackPipeline::run(const std::vector<RmtrackItem>& items) {
   step_->upload(intrinsics_, intrinsics);
   step_->upload(crops_, crops);
   if (labels_.valid()) step_->upload(labels_, labels);
+  if (options_.synthetic_frames) {
+    step_->upload(target_poses_, target_poses);
+    step_->upload(background_windows_, background_windows);
+    step_->upload(light_, light);
+    step_->upload(synthetic_select_, select);
+  }
   if (P > 0) {
     step_->upload(point_matching_.source_points, pm_source);
     step_->upload(point_matching_.source_translation, pm_translation);

@@ -6,6 +6,7 @@
 // the scaled label), backward and Adam, all in the same recorded command buffer; the host only uploads the
 // frames, poses, windows and labels of each run.
 #include <Eigen/Core>
+#include <array>
 #include <memory>
 #include <optional>
 #include <vector>
@@ -27,7 +28,18 @@ struct RmtrackPipelineOptions {
   double crop_scale = 1.4;    // window side = crop_scale * projected diameter (models/rmtrack_geometry.h)
   bool profile = false;       // timestamps per node
   RmtrackLoss loss = RmtrackLoss::Label;  // training only (models/rmtrack_loss.h)
+  // Training only: items may carry a synthetic frame (RmtrackItem::synthetic), rendered inside the step.
+  bool synthetic_frames = false;
   int loss_points = 64;                   // model points per object of the point-matching loss
+};
+
+// A frame made inside the step: the object rendered at the item's target pose into the same window as the
+// rendering (so it is the crop directly), lit by a gain per channel, over the crop of the item's frame at
+// background_window (x0, y0, width, height in frame pixels). Unlimited target poses: the network cannot learn a
+// sequence's poses by heart, only to compare the two images.
+struct RmtrackSyntheticFrame {
+  std::array<double, 4> background_window{};
+  std::array<double, 3> light{1, 1, 1};
 };
 
 struct RmtrackItem {
@@ -37,6 +49,7 @@ struct RmtrackItem {
   double diameter_m = 0;
   std::shared_ptr<const std::vector<float>> frame;  // planar [3, H, W] in [0, 1]; null: keep the last upload
   std::optional<rmtrack::Pose> target;              // training: the ground truth the label points to
+  std::optional<RmtrackSyntheticFrame> synthetic;   // training with synthetic_frames: the frame crop is made
 };
 
 class RmtrackPipeline {
@@ -72,6 +85,7 @@ class RmtrackPipeline {
   std::unique_ptr<Optimizer> optimizer_;
   std::unique_ptr<CompiledStep> step_;
   Tensor frames_, mesh_ids_, poses_, intrinsics_, crops_, labels_, prediction_, loss_, rendered_, frame_crop_;
+  Tensor target_poses_, background_windows_, light_, synthetic_select_;  // synthetic frames
   PointMatchingInputs point_matching_;
   std::vector<std::vector<Eigen::Vector3d>> model_points_m_;  // per mesh id, for the point-matching loss
   std::vector<float> frame_data_;

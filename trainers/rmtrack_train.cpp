@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
 #include "render/image_io.h"
@@ -34,6 +35,32 @@ RmtrackItem make_item(RmtrackDataset& data, const RmtrackSample& s, const rmtrac
   it.diameter_m = obj.diameter_m;
   it.frame = data.frame(s.rgb_path);
   it.target = s.gt;
+  return it;
+}
+
+// Uniform over SO(3): a unit quaternion from four normal deviates.
+Eigen::Matrix3d uniform_rotation(Rng& rng) {
+  Eigen::Quaterniond q;
+  do q = Eigen::Quaterniond(rng.normal(), rng.normal(), rng.normal(), rng.normal());
+  while (q.squaredNorm() < 1e-12);
+  return q.normalized().toRotationMatrix();
+}
+
+// The sample's object at a random rotation (its translation kept, so it stays where objects of the dataset are),
+// perturbed as usual, its frame made in the step (RmtrackTrainConfig::synthetic_fraction).
+RmtrackItem make_synthetic_item(RmtrackDataset& data, const RmtrackSample& s, const RmtrackTrainConfig& c, Rng& rng) {
+  rmtrack::Pose target = s.gt;
+  target.R = uniform_rotation(rng);
+  RmtrackItem it = make_item(data, s, rmtrack::perturb_pose(target, c.perturbation, rng));
+  it.target = target;
+  const rmtrack::ViewFieldWindow w = rmtrack::view_field_crop(it.source.t_m, it.K, it.diameter_m, c.crop_scale);
+  RmtrackSyntheticFrame f;
+  const double width = std::min(w.width, double(data.width())), height = std::min(w.height, double(data.height()));
+  f.background_window = {rng.uniform(0, double(data.width()) - width), rng.uniform(0, double(data.height()) - height),
+                         width, height};
+  const double gain = rng.uniform(0.7, 1.3);
+  for (double& l : f.light) l = gain * rng.uniform(0.88, 1.12);
+  it.synthetic = f;
   return it;
 }
 
@@ -131,6 +158,7 @@ std::string rmtrack_train_config_json(const RmtrackTrainConfig& c) {
       {"crop_scale", c.crop_scale},
       {"loss", rmtrack_loss_name(c.loss)},
       {"loss_points", c.loss_points},
+      {"synthetic_fraction", c.synthetic_fraction},
       {"seed", c.seed}}
       .dump();
 }
@@ -190,11 +218,13 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
   po.profile = c.profile;
   po.loss = c.loss;
   po.loss_points = c.loss_points;
+  po.synthetic_frames = c.synthetic_fraction > 0;
   RmtrackPipeline pipeline(device, store, data.meshes(), c.model, po);
   std::unique_ptr<RmtrackPipeline> val_pipeline;
   if (!val.empty()) {
     RmtrackPipelineOptions vo = po;
     vo.training = false;
+    vo.synthetic_frames = false;
     vo.profile = false;
     vo.frame_width = vdata.width();
     vo.frame_height = vdata.height();
@@ -243,6 +273,10 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
   for (int s = result.first_step; s < c.steps; ++s) {
     for (RmtrackItem& it : items) {
       const RmtrackSample& sample = data.samples()[train[rng.below(train.size())]];
+      if (c.synthetic_fraction > 0 && rng.uniform() < c.synthetic_fraction) {
+        it = make_synthetic_item(data, sample, c, rng);
+        continue;
+      }
       it = make_item(data, sample, rmtrack::perturb_pose(sample.gt, c.perturbation, rng));
     }
     result.zero_prediction_loss += pipeline.zero_prediction_loss(items) / double(c.steps - result.first_step);

@@ -45,6 +45,11 @@ struct RmtrackTrainConfig {
   RmtrackLoss loss = RmtrackLoss::Label;  // label MSE (the paper's), DeepIM's point matching, or both
   int loss_points = 64;                   // model points per object of the point-matching loss
   double crop_scale = 1.4;
+  // The share of samples whose frame is made inside the step (RmtrackSyntheticFrame, trainers/rmtrack_pipeline.h):
+  // the sample's object at a uniformly random rotation (its translation kept), lit by a random gain (0.7-1.3)
+  // and tint (0.88-1.12) per channel, over a random window of the sample's frame of the crop's size. 0: only
+  // the dataset's frames (the paper's setting).
+  double synthetic_fraction = 0.0;
   uint64_t seed = 1;
   bool profile = false;
   // Written after the first step: one PNG per batch item, the frame crop next to the rendering (what the network

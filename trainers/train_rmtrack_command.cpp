@@ -58,6 +58,11 @@ void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
   cmd.add_option("--loss-points", config.loss_points, "Model points per object of the point-matching loss")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  cmd.add_option("--synthetic-fraction", config.synthetic_fraction,
+                 "Share of samples whose frame is rendered in the step: the object at a random rotation, randomly lit, "
+                 "over a random window of a dataset frame (0: dataset frames only, as the paper)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   cmd.add_option("--crop-scale", config.crop_scale, "Crop side / projected object diameter")->capture_default_str();
   cmd.add_option("--min-visib", config.min_visib_fract, "Skip instances less visible than this")->capture_default_str();
   cmd.add_option("--seed", config.seed, "Seed for initialization, sampling and perturbations")->capture_default_str();
@@ -69,9 +74,9 @@ void print_rmtrack_train_setup(const RmtrackTrainConfig& config) {
       "rmtrack: {}x{} crops, stem {}-{}-{}, ViT depth {} width {} MLP {} heads {}; batch {}, {} steps, Adam lr {}\n",
       m.input_size, m.input_size, m.stem_channels[0], m.stem_channels[1], m.vit.width, m.vit.depth, m.vit.width,
       m.vit.mlp_dim, m.vit.heads, config.batch, config.steps, config.lr);
-  fmt::print("perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}; loss {}\n",
+  fmt::print("perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}; loss {}; synthetic frames {:.0f}%\n",
              config.perturbation.rotation_deg, config.perturbation.xy_m, config.perturbation.z_m, config.crop_scale,
-             rmtrack_loss_name(config.loss));
+             rmtrack_loss_name(config.loss), 100 * config.synthetic_fraction);
 }
 
 void register_train_rmtrack(CLI::App& train) {

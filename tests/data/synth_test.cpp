@@ -209,7 +209,8 @@ TEST_F(SynthTest, SequenceEventsAndLandmarksAreDeterministicBySeed) {
 }
 
 // Several scenes per object: object k's come as scenes k n .. k n + n - 1, each on its own trajectory and
-// background; the first of each keeps the bytes of the one-scene-per-object run.
+// background; the first of each keeps the bytes of the one-scene-per-object run. Another split with the same
+// seed has the same objects on new trajectories.
 TEST_F(SynthTest, SequenceScenesPerObjectAreNumberedByObjectAndDiffer) {
   synth::SequenceSynthConfig c;
   c.seed = 4, c.width = 32, c.height = 24, c.obj_ids = {3, 6}, c.frames = 2;
@@ -228,6 +229,12 @@ TEST_F(SynthTest, SequenceScenesPerObjectAreNumberedByObjectAndDiffer) {
   EXPECT_EQ(one.at("test/000001/rgb/000000.png"), two.at("test/000002/rgb/000000.png"));
   EXPECT_NE(two.at("test/000000/scene_gt.json"), two.at("test/000001/scene_gt.json"));
   EXPECT_NE(two.at("test/000002/rgb/000000.png"), two.at("test/000003/rgb/000000.png"));
+  c.scenes_per_object = 1;
+  c.split = "train";
+  synth::generate_sequence(path("one"), c, test::device());
+  const auto both = tree(path("one"));
+  EXPECT_NE(both.at("test/000000/scene_gt.json"), both.at("train/000000/scene_gt.json"));
+  EXPECT_EQ(one.at("models/obj_000003.ply"), both.at("models/obj_000003.ply"));
   c.scenes_per_object = 0;
   test::expect_error([&] { synth::generate_sequence(path("zero"), c, test::device()); }, {"--scenes-per-object 0"});
 }

@@ -213,6 +213,76 @@ TEST_F(RmtrackTrain, PointMatchingLossOnTheDeviceMatchesTheHostFormula) {
   }
 }
 
+// A synthetic frame is the object rendered at the target pose, lit, over the background crop: with the target at
+// the source pose and the background window at the source window, the object's pixels hold the rendering times
+// the light (clamped to 1) and the others the real frame crop of a non-synthetic item; unselected items are
+// untouched.
+TEST_F(RmtrackTrain, SyntheticFramesRenderTheTargetOverTheBackgroundCrop) {
+  write_tiny_dataset(path("bop"), 4);
+  RmtrackDataset data({.root = path("bop")});
+  RmtrackPipelineOptions o;
+  o.batch = 4;
+  o.frame_width = data.width();
+  o.frame_height = data.height();
+  o.training = true;
+  o.synthetic_frames = true;
+  const RmtrackConfig model = config().model;
+  RmtrackPipeline pipeline(device(), std::make_shared<ParameterStore>(1), data.meshes(), model, o);
+  std::vector<RmtrackItem> items;
+  for (const RmtrackSample& s : data.samples()) {
+    RmtrackItem it;
+    it.mesh = data.object(s.obj_id).mesh;
+    it.source = s.gt;
+    it.K = s.K;
+    it.diameter_m = data.object(s.obj_id).diameter_m;
+    it.frame = data.frame(s.rgb_path);
+    it.target = s.gt;
+    items.push_back(it);
+  }
+  ASSERT_EQ(items.size(), 4u);
+  const std::array<double, 3> light = {0.6, 1.0, 1.8};
+  for (size_t b : {1u, 3u}) {
+    const rmtrack::ViewFieldWindow w = rmtrack::view_field_crop(items[b].source.t_m, items[b].K, items[b].diameter_m, o.crop_scale);
+    items[b].synthetic = RmtrackSyntheticFrame{{w.x0, w.y0, w.width, w.height}, light};
+  }
+  pipeline.run(items);
+  const std::vector<float> crop = pipeline.step().read(pipeline.frame_crop());
+  const std::vector<float> rendered = pipeline.step().read(pipeline.rendered());
+  std::vector<RmtrackItem> real = items;
+  for (RmtrackItem& it : real) it.synthetic.reset();
+  pipeline.run(real);
+  const std::vector<float> real_crop = pipeline.step().read(pipeline.frame_crop());
+  const size_t hw = size_t(model.input_size) * size_t(model.input_size);
+  for (size_t b = 0; b < 4; ++b) {
+    size_t object_pixels = 0, changed = 0;
+    for (size_t i = 0; i < hw; ++i) {
+      bool drawn = false;
+      for (size_t c = 0; c < 3; ++c) drawn = drawn || rendered[(b * 3 + c) * hw + i] > 0.0f;
+      object_pixels += drawn;
+      for (size_t c = 0; c < 3; ++c) {
+        const size_t k = (b * 3 + c) * hw + i;
+        // Blending (a + s (b - a), float32) may move the last bit; unselected items stay exact.
+        if (b % 2 == 0) {
+          EXPECT_EQ(crop[k], real_crop[k]) << "item " << b << " pixel " << i;
+        } else if (!drawn) {
+          EXPECT_NEAR(crop[k], real_crop[k], 1e-6) << "item " << b << " pixel " << i;  // the background crop
+        } else {
+          EXPECT_NEAR(crop[k], std::min(1.0f, float(light[c]) * rendered[k]), 1e-6) << "item " << b << " pixel " << i;
+          changed += crop[k] != real_crop[k];
+        }
+      }
+    }
+    EXPECT_GT(object_pixels, 100u) << "item " << b;
+    if (b % 2) {
+      EXPECT_GT(changed, object_pixels) << "item " << b;  // the light differs from the frame's
+    }
+  }
+  // A step without synthetic frames refuses items that carry one.
+  o.synthetic_frames = false;
+  RmtrackPipeline plain(device(), std::make_shared<ParameterStore>(1), data.meshes(), model, o);
+  expect_error([&] { plain.run(items); }, {"item 1 has a synthetic frame"});
+}
+
 TEST(RmtrackSchedule, WarmsUpLinearlyThenFollowsHalfACosineToOnePercent) {
   RmtrackTrainConfig c;
   c.lr = 1e-3;
