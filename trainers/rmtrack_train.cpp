@@ -120,6 +120,10 @@ RmtrackValidation validate(RmtrackPipeline& pipeline, RmtrackDataset& data, cons
         return obj.symmetric ? obj.points->adds_m(s.gt, est) : metrics::add_m(obj.points->points(), s.gt, est);
       };
       const double e0 = error(items[b].source), e1 = error(refined[b]);
+      v.mean_rotation_initial_deg += metrics::rotation_error_deg(items[b].source.R, s.gt.R);
+      v.mean_rotation_refined_deg += metrics::rotation_error_deg(refined[b].R, s.gt.R);
+      v.mean_translation_initial_m += (items[b].source.t_m - s.gt.t_m).norm();
+      v.mean_translation_refined_m += (refined[b].t_m - s.gt.t_m).norm();
       add_initial += e0;
       add_refined += e1;
       correct_initial += e0 < 0.1 * obj.diameter_m;
@@ -132,6 +136,9 @@ RmtrackValidation validate(RmtrackPipeline& pipeline, RmtrackDataset& data, cons
     v.accuracy_refined = double(correct_refined) / double(v.frames);
     v.mean_add_initial_m = add_initial / double(v.frames);
     v.mean_add_refined_m = add_refined / double(v.frames);
+    for (double* m : {&v.mean_rotation_initial_deg, &v.mean_rotation_refined_deg, &v.mean_translation_initial_m,
+                      &v.mean_translation_refined_m})
+      *m /= double(v.frames);
   }
   return v;
 }

@@ -73,6 +73,10 @@ struct RmtrackValidation {
   size_t frames = 0;
   double accuracy_initial = 0, accuracy_refined = 0;  // fraction with ADD(-S) < 0.1 diameter
   double mean_add_initial_m = 0, mean_add_refined_m = 0;
+  // Where the error is: mean rotation angle to the ground truth (deg; symmetric objects included as they are)
+  // and translation distance (m), before and after the iteration.
+  double mean_rotation_initial_deg = 0, mean_rotation_refined_deg = 0;
+  double mean_translation_initial_m = 0, mean_translation_refined_m = 0;
 };
 
 struct RmtrackTrainResult {

@@ -121,9 +121,11 @@ void register_train_rmtrack(CLI::App& train) {
     callbacks.validation = [](const RmtrackValidation& v) {
       fmt::print(
           "validation at step {}: {} frames, ADD(-S) < 0.1d {:.1f}% after one iteration ({:.1f}% at the "
-          "perturbed start), mean ADD(-S) {:.2f} mm ({:.2f} mm)\n",
+          "perturbed start), mean ADD(-S) {:.2f} mm ({:.2f} mm), rotation {:.2f} deg ({:.2f}), translation {:.2f} mm "
+          "({:.2f})\n",
           v.step, v.frames, 100 * v.accuracy_refined, 100 * v.accuracy_initial, 1e3 * v.mean_add_refined_m,
-          1e3 * v.mean_add_initial_m);
+          1e3 * v.mean_add_initial_m, v.mean_rotation_refined_deg, v.mean_rotation_initial_deg,
+          1e3 * v.mean_translation_refined_m, 1e3 * v.mean_translation_initial_m);
       std::fflush(stdout);
     };
     RmtrackTrainResult r = train_rmtrack(device, config, callbacks);
