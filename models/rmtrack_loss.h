@@ -4,8 +4,8 @@
 //                  * translation_output_scale), the paper's regression target.
 //   PointMatching: DeepIM's point-matching loss (MATH.md): the mean squared distance between the object's model
 //                  points moved by the predicted pose and by the ground truth, in units of the object's diameter.
-//                  It weighs rotation and translation by what they do to the object: under the label MSE with
-//                  the demo's perturbations, the rotation components are about a twentieth of the loss.
+//                  It weighs rotation and translation by how far they move the object's surface, where the label
+//                  MSE weighs a radian of rotation like a tenth of tz of translation whatever the object's size.
 //   Both:          their sum.
 #include <Eigen/Core>
 #include <string>
