@@ -76,6 +76,17 @@ Tensor sine_position_embedding_2d(Graph& g, int64_t height, int64_t width, int64
   return g.constant("sine_position_embedding_2d", shape, sine_table_2d(height, width, channels, o));
 }
 
+std::vector<float> sine_box_embedding(const std::vector<float>& boxes, int64_t feats, double temperature) {
+  check_positive("sine_box_embedding", "feats", feats);
+  if (boxes.size() % 4 != 0) fail("sine_box_embedding: {} numbers are not whole boxes of 4", boxes.size());
+  constexpr double kTwoPi = 6.283185307179586;
+  std::vector<float> out(boxes.size() * size_t(feats));
+  for (size_t b = 0; b < boxes.size(); ++b)
+    for (int64_t i = 0; i < feats; ++i)
+      out[b * size_t(feats) + size_t(i)] = float(sinusoid(kTwoPi * boxes[b], i, feats, temperature));
+  return out;
+}
+
 LearnedPositionEmbedding::LearnedPositionEmbedding(Graph& g, const std::string& name, int64_t max_length,
                                                    int64_t channels) {
   check_positive("LearnedPositionEmbedding", "max_length", max_length);

@@ -33,6 +33,12 @@ std::vector<float> sine_table_2d(int64_t height, int64_t width, int64_t channels
 Tensor sine_position_embedding_2d(Graph& g, int64_t height, int64_t width, int64_t channels,
                                   const SinePosition2dOptions& o = {});
 
+// Deformable DETR's sine embedding of boxes (get_proposal_pos_embed), which PoET uses for its box queries: each of
+// the 4 box numbers b (cx, cy, w, h in [0, 1] of the image) becomes `feats` channels sin / cos(2 pi b / T^(2 floor(i/2)
+// / feats)), interleaved, the 4 blocks concatenated: boxes [count * 4] -> [count, 4 * feats] row-major. Computed on
+// the host: the boxes are inputs known before each step.
+std::vector<float> sine_box_embedding(const std::vector<float>& boxes, int64_t feats, double temperature = 10000.0);
+
 // A learned table <name> of [max_length, channels] (normal, std 0.02 as ViT's trunc_normal_): x [B, L, C] plus
 // its first L rows, L <= max_length.
 class LearnedPositionEmbedding {

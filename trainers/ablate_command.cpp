@@ -11,9 +11,12 @@
 
 namespace vkp::cli {
 
+void register_ablate_stpose(CLI::App& ablate);  // trainers/train_stpose_command.cpp
+
 void register_ablate(CLI::App& app) {
   auto* ablate = app.add_subcommand("ablate", "Ablation studies");
   ablate->require_subcommand(1);
+  register_ablate_stpose(*ablate);
   auto* cmd = ablate->add_subcommand("poselectr", "Train the four PoseLecTr variants at the demo size and compare");
   static PoseLecTrTrainOptions o;
   static std::string device_selector;

@@ -9,6 +9,7 @@ void register_bench_render(CLI::App& bench);
 void register_bench_resnet50(CLI::App& bench);
 void register_bench_vit(CLI::App& bench);
 void register_bench_deform(CLI::App& bench);
+void register_bench_stpose_encoder(CLI::App& bench);
 void register_bench_graph(CLI::App& bench);
 void register_bench_rmtrack(CLI::App& bench);
 
@@ -20,6 +21,7 @@ void register_bench(CLI::App& app) {
   register_bench_resnet50(*bench);
   register_bench_vit(*bench);
   register_bench_deform(*bench);
+  register_bench_stpose_encoder(*bench);
   register_bench_graph(*bench);
   register_bench_rmtrack(*bench);
 }

@@ -11,6 +11,7 @@ void register_devices(CLI::App& app);
 void register_bench(CLI::App& app);
 void register_train_mlp(CLI::App& train);
 void register_train_poselectr(CLI::App& train);
+void register_train_stpose(CLI::App& train);
 void register_train_camera_pose(CLI::App& train);
 void register_train_event_pose(CLI::App& train);
 void register_train_rmtrack(CLI::App& train);
@@ -36,6 +37,7 @@ void register_commands(CLI::App& app) {
   train->require_subcommand(1);
   register_train_mlp(*train);
   register_train_poselectr(*train);
+  register_train_stpose(*train);
   register_train_camera_pose(*train);
   register_train_event_pose(*train);
   register_train_rmtrack(*train);

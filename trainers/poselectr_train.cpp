@@ -1,7 +1,5 @@
 #include "trainers/poselectr_train.h"
 
-#include <Eigen/Geometry>
-#include <Eigen/SVD>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -14,12 +12,12 @@
 #include "layers/ops/eltwise.h"
 #include "layers/ops/loss.h"
 #include "layers/optimizers.h"
-#include "render/mesh.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
+#include "trainers/bop_pose_common.h"
 #include "trainers/checkpoint.h"
 #include "trainers/rmtrack_data.h"
 #include "trainers/schedules.h"
@@ -100,30 +98,9 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-constexpr float kImageNetMean[3] = {0.485f, 0.456f, 0.406f}, kImageNetStd[3] = {0.229f, 0.224f, 0.225f};
-
-// Bilinear resample of the square [centre - side/2, centre + side/2] to size x size, zero outside the image,
-// ImageNet-normalized, planar.
+// The square [centre - side/2, centre + side/2] resampled to size x size.
 std::vector<float> crop_planar(const data::ImageU8& rgb, Eigen::Vector2d centre, double side, int size) {
-  std::vector<float> out(size_t(3 * size * size));
-  const double step = side / size, x0 = centre.x() - side / 2, y0 = centre.y() - side / 2;
-  for (int v = 0; v < size; ++v)
-    for (int u = 0; u < size; ++u) {
-      const double x = x0 + (u + 0.5) * step - 0.5, y = y0 + (v + 0.5) * step - 0.5;
-      const int xi = int(std::floor(x)), yi = int(std::floor(y));
-      const double fx = x - xi, fy = y - yi;
-      for (int c = 0; c < 3; ++c) {
-        double value = 0;
-        for (int dy = 0; dy < 2; ++dy)
-          for (int dx = 0; dx < 2; ++dx) {
-            const int px = xi + dx, py = yi + dy;
-            if (px < 0 || py < 0 || px >= rgb.width || py >= rgb.height) continue;
-            value += (dx ? fx : 1 - fx) * (dy ? fy : 1 - fy) * rgb.at(px, py, c);
-          }
-        out[size_t((c * size + v) * size + u)] = (float(value / 255.0) - kImageNetMean[c]) / kImageNetStd[c];
-      }
-    }
-  return out;
+  return resample_planar(rgb, centre.x() - side / 2, centre.y() - side / 2, side / size, side / size, size, size);
 }
 
 // The header's translation code: (o - c) / s and tz s / (fx d), the crop side over the object's projected diameter
@@ -186,103 +163,7 @@ std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std:
   return items;
 }
 
-// Model points (at most ~1000 mesh vertices, metres) and diameters of the objects that occur, for data/metrics.h.
-struct Objects {
-  std::vector<metrics::ObjectModel> models;
-  metrics::EvalConfig config;  // ADD-S in ADD(-S) for the objects models_info declares symmetric
-};
-
-Objects load_objects(const std::string& root, const std::vector<PoseLecTrItem>& items) {
-  const bop::ModelsInfo info = bop::read_models_info(bop::models_info_path(root));
-  std::set<int> ids;
-  for (const PoseLecTrItem& item : items) ids.insert(item.obj_id);
-  Objects objects;
-  for (int obj_id : ids) {
-    auto it = info.find(obj_id);
-    if (it == info.end()) fail("poselectr: object {} is not in '{}'", obj_id, bop::models_info_path(root));
-    const Mesh mesh = load_mesh(bop::model_path(root, obj_id));
-    metrics::ObjectModel m;
-    m.obj_id = obj_id;
-    m.diameter_m = it->second.diameter_m;
-    const size_t stride = std::max<size_t>(1, mesh.vertex_count() / 1000);
-    for (size_t v = 0; v < mesh.vertex_count(); v += stride)  // the PLY is in mm
-      m.points_m.emplace_back(mesh.positions[3 * v] * 1e-3, mesh.positions[3 * v + 1] * 1e-3,
-                              mesh.positions[3 * v + 2] * 1e-3);
-    if (it->second.symmetric()) objects.config.symmetric_obj_ids.insert(obj_id);
-    objects.models.push_back(std::move(m));
-  }
-  return objects;
-}
-
-// The rotation nearest (Frobenius) to the mean of rotations: the chordal L2 mean.
-Eigen::Matrix3d chordal_mean(const Eigen::Matrix3d& sum) {
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(sum, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d U = svd.matrixU();
-  if ((U * svd.matrixV().transpose()).determinant() < 0) U.col(2) *= -1;
-  return U * svd.matrixV().transpose();
-}
-
-double median(std::vector<double> v) {
-  if (v.empty()) return std::nan("");
-  std::nth_element(v.begin(), v.begin() + ptrdiff_t(v.size() / 2), v.end());
-  return v[v.size() / 2];
-}
-
-// ADD(-S) errors in diameters of one evaluator's frames.
-std::vector<double> add_s_in_diameters(const metrics::PoseEvaluator& evaluator, const Objects& objects) {
-  std::map<int, double> diameter;
-  for (const auto& m : objects.models) diameter[m.obj_id] = m.diameter_m;
-  std::vector<double> out;
-  for (const metrics::FrameErrors& f : evaluator.frames())
-    out.push_back((evaluator.symmetric(f.obj_id) ? f.adds_m : f.add_m) / diameter.at(f.obj_id));
-  return out;
-}
-
 }  // namespace
-
-Eigen::Matrix3d rotation_from_6d(const float* r6) {
-  Eigen::Vector3d a1(r6[0], r6[1], r6[2]), a2(r6[3], r6[4], r6[5]);
-  Eigen::Vector3d x = a1.norm() > 1e-12 ? Eigen::Vector3d(a1.normalized()) : Eigen::Vector3d::UnitX();
-  Eigen::Vector3d z = x.cross(a2);
-  z = z.norm() > 1e-12 ? Eigen::Vector3d(z.normalized()) : Eigen::Vector3d(x.unitOrthogonal());
-  Eigen::Matrix3d R;
-  R.col(0) = x;
-  R.col(1) = z.cross(x);
-  R.col(2) = z;
-  return R;
-}
-
-std::string poselectr_comparison_table(const metrics::PoseReport& model, const metrics::PoseReport& baseline,
-                                       const std::string& model_name) {
-  std::vector<std::pair<const metrics::ObjectReport*, const metrics::ObjectReport*>> rows;
-  for (size_t i = 0; i < model.objects.size(); ++i) {
-    const metrics::ObjectReport* b = nullptr;
-    for (const auto& o : baseline.objects)
-      if (o.obj_id == model.objects[i].obj_id) b = &o;
-    rows.push_back({&model.objects[i], b});
-  }
-  rows.push_back({&model.mean, &baseline.mean});
-  rows.push_back({&model.all, &baseline.all});
-  const std::string base = "mean pose";
-  const size_t w = std::max<size_t>({model_name.size(), base.size(), 7});
-  auto pct = [](const metrics::ObjectReport* r, double metrics::ObjectReport::*field) {
-    return !r || std::isnan(r->*field) ? std::string("-") : fmt::format("{:.1f}", 100 * (r->*field));
-  };
-  std::string out = fmt::format("{:<14} {:>6} |{:^{}}|{:^{}}|{:^{}}|\n", "", "", "ADD < 0.1d (table 1)", 2 * w + 3,
-                                "ADD-S < 0.1d (table 2)", 2 * w + 3, "ADD(-S) < 0.1d", 2 * w + 3);
-  out += fmt::format("{:<14} {:>6} |", "object", "frames");
-  for (int k = 0; k < 3; ++k) out += fmt::format(" {:>{}} {:>{}} |", model_name, w, base, w);
-  out += "\n";
-  for (const auto& [m, b] : rows) {
-    out += fmt::format("{:<14} {:>6} |", m->name + (m->symmetric ? " (s)" : ""), m->frames);
-    for (auto field : {&metrics::ObjectReport::add_accuracy, &metrics::ObjectReport::adds_accuracy,
-                       &metrics::ObjectReport::add_s_accuracy})
-      out += fmt::format(" {:>{}} {:>{}} |", pct(m, field), w, pct(b, field), w);
-    out += "\n";
-  }
-  out += "rates in %; (s): symmetric, ADD-S in ADD(-S); mean = mean of the object rows, all = every crop\n";
-  return out;
-}
 
 PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseLecTrTrainOptions& o,
                                      const PoseLecTrCallbacks& cb) {
@@ -315,10 +196,10 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
   if (test.empty()) fail("poselectr: no held-out instances in '{}'", o.data);
   const int batch = o.model.batch;
   if (int(train.size()) < batch) fail("poselectr: {} training instances, fewer than the batch {}", train.size(), batch);
-  std::vector<PoseLecTrItem> all = train;
-  all.insert(all.end(), test.begin(), test.end());
-  const Objects objects = load_objects(o.data, all);
-  all.clear();
+  std::set<int> obj_ids;
+  for (const auto* set : {&train, &test})
+    for (const PoseLecTrItem& item : *set) obj_ids.insert(item.obj_id);
+  const PoseObjects objects = load_pose_objects(o.data, obj_ids);
   say(fmt::format("poselectr: {} training and {} held-out crops ({}) of {}x{} from {} ({:.1f} s)", train.size(),
                   test.size(), held_out_split ? "split " + o.test_split : "every 5th training crop",
                   o.model.image_width, o.model.image_height, o.data, seconds_since(run_start)));
@@ -339,33 +220,19 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
   result.train_items = train.size();
   result.test_items = test.size();
   auto estimate_of = [](const PoseLecTrItem& it, const metrics::Pose& pose) {
-    bop::PoseEstimate e;
-    e.scene_id = it.scene_id, e.im_id = it.im_id, e.obj_id = it.obj_id;
-    e.R = pose.R, e.t_m = pose.t_m;
-    return e;
+    return pose_estimate(it.scene_id, it.im_id, it.obj_id, pose);
   };
 
-  // The mean-pose baseline: per object, the chordal mean rotation and the mean translation of its training crops.
+  // The mean-pose baseline (trainers/bop_pose_common.h).
   std::vector<bop::PoseEstimate> baseline_estimates;
   {
-    std::map<int, std::pair<Eigen::Matrix3d, Eigen::Vector3d>> sums;
-    std::map<int, int> counts;
-    Eigen::Matrix3d all_R = Eigen::Matrix3d::Zero();
-    Eigen::Vector3d all_t = Eigen::Vector3d::Zero();
-    for (const auto& it : train) {
-      auto [pos, fresh] = sums.try_emplace(it.obj_id, Eigen::Matrix3d::Zero(), Eigen::Vector3d::Zero());
-      pos->second.first += it.gt.R, pos->second.second += it.gt.t_m;
-      ++counts[it.obj_id];
-      all_R += it.gt.R, all_t += it.gt.t_m;
-    }
+    MeanPoseBaseline mean_pose;
+    for (const auto& it : train) mean_pose.add(it.obj_id, it.gt);
     metrics::PoseEvaluator evaluator(objects.models, objects.config);
     for (const auto& it : test) {
-      auto s = sums.find(it.obj_id);  // an object never seen in training gets the mean over all objects
-      const metrics::Pose mean_pose =
-          s == sums.end() ? metrics::Pose{chordal_mean(all_R), all_t / double(train.size())}
-                          : metrics::Pose{chordal_mean(s->second.first), s->second.second / counts.at(it.obj_id)};
-      evaluator.add(it.obj_id, it.gt, mean_pose, it.K);
-      baseline_estimates.push_back(estimate_of(it, mean_pose));
+      const metrics::Pose pose = mean_pose.predict(it.obj_id);
+      evaluator.add(it.obj_id, it.gt, pose, it.K);
+      baseline_estimates.push_back(estimate_of(it, pose));
     }
     result.baseline_report = evaluator.report();
     result.baseline_add_accuracy = metrics::accuracy_below(add_s_in_diameters(evaluator, objects), 0.1);
@@ -402,9 +269,9 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
     }
     std::vector<double> normalized = add_s_in_diameters(scoring, objects);
     report.add_accuracy = metrics::accuracy_below(normalized, 0.1);
-    report.add_error_median_d = median(normalized);
-    report.rotation_error_deg_median = median(rot_err);
-    report.translation_error_m_median = median(trans_err);
+    report.add_error_median_d = median_of(normalized);
+    report.rotation_error_deg_median = median_of(rot_err);
+    report.translation_error_m_median = median_of(trans_err);
     return scoring.report();
   };
 

@@ -22,6 +22,7 @@
 #include "data/bop.h"
 #include "data/metrics.h"
 #include "models/poselectr.h"
+#include "trainers/bop_pose_common.h"
 
 namespace vkp {
 
@@ -90,14 +91,7 @@ struct PoseLecTrTrainOptions {
   std::string out_dir;
 };
 
-struct PoseLecTrEpochReport {
-  int epoch = 0;
-  double train_loss = 0, lr = 0;
-  double add_accuracy = 0;  // ADD(-S) < 0.1 d over every held-out crop
-  double add_error_median_d = 0;  // median ADD(-S) error in diameters (early stopping watches it)
-  double rotation_error_deg_median = 0, translation_error_m_median = 0;
-  double seconds = 0;
-};
+using PoseLecTrEpochReport = BopPoseEpochReport;
 
 struct PoseLecTrTrainResult {
   size_t train_items = 0, test_items = 0;
@@ -112,21 +106,9 @@ struct PoseLecTrTrainResult {
   std::vector<float> losses;  // per step
 };
 
-struct PoseLecTrCallbacks {
-  std::function<void(int epoch, int step, int steps, float loss, double steps_per_s)> progress;
-  std::function<void(const PoseLecTrEpochReport&)> epoch;
-  std::function<void(const std::string&)> message;
-};
+using PoseLecTrCallbacks = BopPoseCallbacks;
 
 PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseLecTrTrainOptions& options,
                                      const PoseLecTrCallbacks& callbacks = {});
-
-// Paper 003 tables 1-2 side by side: per object (then mean of objects and all crops) the accuracy below 0.1 d of
-// ADD, ADD-S and ADD(-S) for the model (named `model_name`) and the baseline, in %.
-std::string poselectr_comparison_table(const metrics::PoseReport& model, const metrics::PoseReport& baseline,
-                                       const std::string& model_name);
-
-// The rotation matrix of a 6D prediction (Gram-Schmidt: x = a1 / |a1|, z = x cross a2 normalized, y = z cross x).
-Eigen::Matrix3d rotation_from_6d(const float* r6);
 
 }  // namespace vkp

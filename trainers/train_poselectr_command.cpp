@@ -84,7 +84,7 @@ void register_train_poselectr(CLI::App& train) {
     };
     PoseLecTrTrainResult r = train_poselectr(device, o, cb);
     fmt::print("\nheld-out crops, epoch {} (the best):\n{}", r.best_epoch,
-               poselectr_comparison_table(r.report, r.baseline_report, poselectr_paper_name(*parsed)));
+               pose_comparison_table(r.report, r.baseline_report, poselectr_paper_name(*parsed)));
     fmt::print("held-out ADD(-S) accuracy at 0.1 d over {} crops: {} {:.1f}%, mean-pose baseline {:.1f}%\n",
                r.test_items, poselectr_paper_name(*parsed), 100 * r.best_add_accuracy, 100 * r.baseline_add_accuracy);
     fmt::print("{} training steps, {:.3f} s per step; loss first {:.4f}, last {:.4f}; {:.1f} s in all\n",

@@ -1,0 +1,149 @@
+#include "trainers/bop_pose_common.h"
+
+#include <Eigen/Geometry>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <cmath>
+#include <fmt/format.h>
+
+#include "data/image.h"
+#include "render/mesh.h"
+#include "runtime/error.h"
+
+namespace vkp {
+
+namespace {
+constexpr float kImageNetMean[3] = {0.485f, 0.456f, 0.406f}, kImageNetStd[3] = {0.229f, 0.224f, 0.225f};
+}  // namespace
+
+std::vector<float> resample_planar(const data::ImageU8& rgb, double x0, double y0, double step_x, double step_y,
+                                   int width, int height) {
+  std::vector<float> out(size_t(3 * width * height));
+  for (int v = 0; v < height; ++v)
+    for (int u = 0; u < width; ++u) {
+      const double x = x0 + (u + 0.5) * step_x - 0.5, y = y0 + (v + 0.5) * step_y - 0.5;
+      const int xi = int(std::floor(x)), yi = int(std::floor(y));
+      const double fx = x - xi, fy = y - yi;
+      for (int c = 0; c < 3; ++c) {
+        double value = 0;
+        for (int dy = 0; dy < 2; ++dy)
+          for (int dx = 0; dx < 2; ++dx) {
+            const int px = xi + dx, py = yi + dy;
+            if (px < 0 || py < 0 || px >= rgb.width || py >= rgb.height) continue;
+            value += (dx ? fx : 1 - fx) * (dy ? fy : 1 - fy) * rgb.at(px, py, c);
+          }
+        out[size_t((c * height + v) * width + u)] = (float(value / 255.0) - kImageNetMean[c]) / kImageNetStd[c];
+      }
+    }
+  return out;
+}
+
+PoseObjects load_pose_objects(const std::string& root, const std::set<int>& ids) {
+  const bop::ModelsInfo info = bop::read_models_info(bop::models_info_path(root));
+  PoseObjects objects;
+  for (int obj_id : ids) {
+    auto it = info.find(obj_id);
+    if (it == info.end()) fail("bop pose: object {} is not in '{}'", obj_id, bop::models_info_path(root));
+    const Mesh mesh = load_mesh(bop::model_path(root, obj_id));
+    metrics::ObjectModel m;
+    m.obj_id = obj_id;
+    m.diameter_m = it->second.diameter_m;
+    const size_t stride = std::max<size_t>(1, mesh.vertex_count() / 1000);
+    for (size_t v = 0; v < mesh.vertex_count(); v += stride)  // the PLY is in mm
+      m.points_m.emplace_back(mesh.positions[3 * v] * 1e-3, mesh.positions[3 * v + 1] * 1e-3,
+                              mesh.positions[3 * v + 2] * 1e-3);
+    if (it->second.symmetric()) objects.config.symmetric_obj_ids.insert(obj_id);
+    objects.models.push_back(std::move(m));
+  }
+  return objects;
+}
+
+Eigen::Matrix3d chordal_mean(const Eigen::Matrix3d& sum) {
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(sum, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d U = svd.matrixU();
+  if ((U * svd.matrixV().transpose()).determinant() < 0) U.col(2) *= -1;
+  return U * svd.matrixV().transpose();
+}
+
+double median_of(std::vector<double> v) {
+  if (v.empty()) return std::nan("");
+  std::nth_element(v.begin(), v.begin() + ptrdiff_t(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+std::vector<double> add_s_in_diameters(const metrics::PoseEvaluator& evaluator, const PoseObjects& objects) {
+  std::map<int, double> diameter;
+  for (const auto& m : objects.models) diameter[m.obj_id] = m.diameter_m;
+  std::vector<double> out;
+  for (const metrics::FrameErrors& f : evaluator.frames())
+    out.push_back((evaluator.symmetric(f.obj_id) ? f.adds_m : f.add_m) / diameter.at(f.obj_id));
+  return out;
+}
+
+void MeanPoseBaseline::add(int obj_id, const metrics::Pose& pose) {
+  auto [pos, fresh] = sums_.try_emplace(obj_id, Eigen::Matrix3d::Zero(), Eigen::Vector3d::Zero());
+  pos->second.first += pose.R, pos->second.second += pose.t_m;
+  ++counts_[obj_id];
+  all_R_ += pose.R, all_t_ += pose.t_m;
+  ++all_;
+}
+
+metrics::Pose MeanPoseBaseline::predict(int obj_id) const {
+  if (all_ == 0) fail("mean-pose baseline: no training poses");
+  auto s = sums_.find(obj_id);
+  if (s == sums_.end()) return {chordal_mean(all_R_), all_t_ / double(all_)};
+  return {chordal_mean(s->second.first), s->second.second / double(counts_.at(obj_id))};
+}
+
+bop::PoseEstimate pose_estimate(int scene_id, int im_id, int obj_id, const metrics::Pose& pose) {
+  bop::PoseEstimate e;
+  e.scene_id = scene_id, e.im_id = im_id, e.obj_id = obj_id;
+  e.R = pose.R, e.t_m = pose.t_m;
+  return e;
+}
+
+Eigen::Matrix3d rotation_from_6d(const float* r6) {
+  Eigen::Vector3d a1(r6[0], r6[1], r6[2]), a2(r6[3], r6[4], r6[5]);
+  Eigen::Vector3d x = a1.norm() > 1e-12 ? Eigen::Vector3d(a1.normalized()) : Eigen::Vector3d::UnitX();
+  Eigen::Vector3d z = x.cross(a2);
+  z = z.norm() > 1e-12 ? Eigen::Vector3d(z.normalized()) : Eigen::Vector3d(x.unitOrthogonal());
+  Eigen::Matrix3d R;
+  R.col(0) = x;
+  R.col(1) = z.cross(x);
+  R.col(2) = z;
+  return R;
+}
+
+std::string pose_comparison_table(const metrics::PoseReport& model, const metrics::PoseReport& baseline,
+                                  const std::string& model_name) {
+  std::vector<std::pair<const metrics::ObjectReport*, const metrics::ObjectReport*>> rows;
+  for (size_t i = 0; i < model.objects.size(); ++i) {
+    const metrics::ObjectReport* b = nullptr;
+    for (const auto& o : baseline.objects)
+      if (o.obj_id == model.objects[i].obj_id) b = &o;
+    rows.push_back({&model.objects[i], b});
+  }
+  rows.push_back({&model.mean, &baseline.mean});
+  rows.push_back({&model.all, &baseline.all});
+  const std::string base = "mean pose";
+  const size_t w = std::max<size_t>({model_name.size(), base.size(), 7});
+  auto pct = [](const metrics::ObjectReport* r, double metrics::ObjectReport::*field) {
+    return !r || std::isnan(r->*field) ? std::string("-") : fmt::format("{:.1f}", 100 * (r->*field));
+  };
+  std::string out = fmt::format("{:<14} {:>6} |{:^{}}|{:^{}}|{:^{}}|\n", "", "", "ADD < 0.1d (table 1)", 2 * w + 3,
+                                "ADD-S < 0.1d (table 2)", 2 * w + 3, "ADD(-S) < 0.1d", 2 * w + 3);
+  out += fmt::format("{:<14} {:>6} |", "object", "frames");
+  for (int k = 0; k < 3; ++k) out += fmt::format(" {:>{}} {:>{}} |", model_name, w, base, w);
+  out += "\n";
+  for (const auto& [m, b] : rows) {
+    out += fmt::format("{:<14} {:>6} |", m->name + (m->symmetric ? " (s)" : ""), m->frames);
+    for (auto field : {&metrics::ObjectReport::add_accuracy, &metrics::ObjectReport::adds_accuracy,
+                       &metrics::ObjectReport::add_s_accuracy})
+      out += fmt::format(" {:>{}} {:>{}} |", pct(m, field), w, pct(b, field), w);
+    out += "\n";
+  }
+  out += "rates in %; (s): symmetric, ADD-S in ADD(-S); mean = mean of the object rows, all = every crop\n";
+  return out;
+}
+
+}  // namespace vkp

@@ -1,0 +1,79 @@
+#pragma once
+// What the BOP pose trainers (PoseLecTr, STPose) share: ImageNet-normalized planar resampling of BOP images, the
+// object models the metrics need, the mean-pose baseline, ADD(-S) in diameters, the paper-style comparison table
+// and the CPU 6-D rotation.
+#include <Eigen/Core>
+#include <functional>
+#include <map>
+#include <set>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "data/bop.h"
+#include "data/metrics.h"
+
+namespace vkp {
+
+// Bilinear resample of the image region starting at (x0, y0) px with `step_x`, `step_y` px between output pixels to
+// width x height, zero outside the image, ImageNet-normalized, planar [3, height, width].
+std::vector<float> resample_planar(const data::ImageU8& rgb, double x0, double y0, double step_x, double step_y,
+                                   int width, int height);
+
+// Model points (at most ~1000 mesh vertices, metres) and diameters of the objects `obj_ids`, for data/metrics.h.
+struct PoseObjects {
+  std::vector<metrics::ObjectModel> models;
+  metrics::EvalConfig config;  // ADD-S in ADD(-S) for the objects models_info declares symmetric
+};
+PoseObjects load_pose_objects(const std::string& bop_root, const std::set<int>& obj_ids);
+
+// The rotation nearest (Frobenius) to the mean of rotations whose sum is `sum`: the chordal L2 mean.
+Eigen::Matrix3d chordal_mean(const Eigen::Matrix3d& sum);
+double median_of(std::vector<double> v);  // NaN when empty
+// ADD(-S) errors in diameters of one evaluator's frames.
+std::vector<double> add_s_in_diameters(const metrics::PoseEvaluator& evaluator, const PoseObjects& objects);
+
+// The mean-pose baseline: every held-out instance gets the mean training pose of its object (chordal mean rotation,
+// mean translation), the best a model that ignores the image can do under these metrics; an object never seen in
+// training gets the mean over all objects.
+class MeanPoseBaseline {
+ public:
+  void add(int obj_id, const metrics::Pose& pose);
+  metrics::Pose predict(int obj_id) const;
+
+ private:
+  std::map<int, std::pair<Eigen::Matrix3d, Eigen::Vector3d>> sums_;
+  std::map<int, int> counts_;
+  Eigen::Matrix3d all_R_ = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d all_t_ = Eigen::Vector3d::Zero();
+  int all_ = 0;
+};
+
+// One epoch of a BOP pose trainer, scored on the held-out instances.
+struct BopPoseEpochReport {
+  int epoch = 0;
+  double train_loss = 0, lr = 0;
+  double add_accuracy = 0;        // ADD(-S) < 0.1 d over every held-out instance
+  double add_error_median_d = 0;  // median ADD(-S) error in diameters (early stopping watches it)
+  double rotation_error_deg_median = 0, translation_error_m_median = 0;
+  double seconds = 0;
+};
+
+struct BopPoseCallbacks {
+  std::function<void(int epoch, int step, int steps, float loss, double steps_per_s)> progress;
+  std::function<void(const BopPoseEpochReport&)> epoch;
+  std::function<void(const std::string&)> message;
+};
+
+bop::PoseEstimate pose_estimate(int scene_id, int im_id, int obj_id, const metrics::Pose& pose);
+
+// Paper-style tables (paper 003 tables 1-2, paper 002 table 1) side by side: per object (then mean of objects and
+// all instances) the accuracy below 0.1 d of ADD, ADD-S and ADD(-S) for the model (named `model_name`) and the
+// baseline, in %.
+std::string pose_comparison_table(const metrics::PoseReport& model, const metrics::PoseReport& baseline,
+                                  const std::string& model_name);
+
+// The rotation matrix of a 6D prediction (Gram-Schmidt: x = a1 / |a1|, z = x cross a2 normalized, y = z cross x).
+Eigen::Matrix3d rotation_from_6d(const float* r6);
+
+}  // namespace vkp

@@ -1,0 +1,426 @@
+#include "trainers/stpose_train.h"
+
+#include <algorithm>
+#include <cctype>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <numeric>
+#include <set>
+#include <sstream>
+
+#include "data/bop.h"
+#include "layers/ops/eltwise.h"
+#include "layers/ops/reduce.h"
+#include "layers/optimizers.h"
+#include "layers/pose_geometry.h"
+#include "layers/position_embedding.h"
+#include "runtime/device.h"
+#include "runtime/error.h"
+#include "runtime/graph.h"
+#include "runtime/random.h"
+#include "runtime/step.h"
+#include "trainers/rmtrack_data.h"
+#include "trainers/schedules.h"
+
+namespace vkp {
+
+// ---------------------------------------------------------------------------------------------------------------
+// The compiled step.
+
+STPosePipeline::STPosePipeline(std::shared_ptr<Device> device, std::shared_ptr<ParameterStore> store,
+                               const STPoseConfig& config, bool training)
+    : config_(config), training_(training) {
+  graph_ = std::make_unique<Graph>(std::move(device), Graph::Mode::Capture, std::move(store));
+  Graph& g = *graph_;
+  g.training = training;
+  const int64_t b = config.batch, q = config.queries;
+  inputs_.image = g.input("image", {b, 3, config.image_height, config.image_width});
+  inputs_.boxes = g.input("boxes", {b, q, 4});
+  inputs_.box_embedding = g.input("box_embedding", {b, q, 2 * config.hidden});
+  inputs_.query_mask = g.input("query_mask", {b, q});
+  if (config.class_specific) inputs_.class_onehot = g.input("class_onehot", {b, q, config.classes});
+  outputs_ = build_stpose(g, inputs_, config);
+  g.retain(outputs_.translation.back());
+  g.retain(outputs_.rotation.back());
+  if (training) {
+    target_t_ = g.input("target_translation", {b, q, 3});
+    target_R_ = g.input("target_rotation", {b, q, 3, 3});
+    weight_ = g.input("query_weight", {b, q});  // 1 / (real queries of the batch) on real queries, 0 on padding
+    // PoET's loss, summed over the decoder layers.
+    for (size_t l = 0; l < outputs_.translation.size(); ++l) {
+      Tensor t = sum(mul(euclidean_distance(outputs_.translation[l], target_t_), weight_));
+      Tensor r = sum(mul(geodesic_angle(outputs_.rotation[l], target_R_), weight_));
+      Tensor layer = add(scale(t, float(config.translation_loss_weight)), scale(r, float(config.rotation_loss_weight)));
+      loss_ = loss_.valid() ? add(loss_, layer) : layer;
+    }
+    g.backward(loss_);
+    optimizer_ = std::make_unique<Optimizer>(
+        g, OptimizerConfig{.kind = OptimizerKind::AdamW,
+                           .lr = config.lr,
+                           .weight_decay = config.weight_decay,
+                           .groups = {ParamGroup{.parameters = stpose_trainable_parameters(g, config)}},
+                           .clip_grad_norm = config.clip_grad_norm});
+  }
+  step_ = std::make_unique<CompiledStep>(g.compile(false));
+}
+
+STPosePipeline::~STPosePipeline() = default;
+
+float STPosePipeline::run(const std::vector<STPoseQueries>& batch) {
+  const size_t b = size_t(config_.batch), q = size_t(config_.queries), h = size_t(config_.hidden);
+  const size_t image_floats = size_t(3 * config_.image_height * config_.image_width);
+  if (batch.size() != b) fail("stpose: a step takes {} images, got {}", b, batch.size());
+  std::vector<float> image(b * image_floats), boxes(b * q * 4, 0.0f), mask(b * q, 0.0f), weight(b * q, 0.0f);
+  std::vector<float> onehot(config_.class_specific ? b * q * size_t(config_.classes) : 0, 0.0f);
+  std::vector<float> target_t(b * q * 3, 0.0f), target_R(b * q * 9, 0.0f);
+  size_t real = 0;
+  for (size_t i = 0; i < b; ++i) {
+    const STPoseImage& im = *batch[i].image;
+    if (im.image.size() != image_floats)
+      fail("stpose: image {}/{} has {} floats, the model takes 3 x {} x {}", im.scene_id, im.im_id, im.image.size(),
+           config_.image_height, config_.image_width);
+    std::copy(im.image.begin(), im.image.end(), image.begin() + ptrdiff_t(i * image_floats));
+    const size_t n = std::min(q, batch[i].boxes.size());
+    for (size_t j = 0; j < q; ++j) {
+      // Padded queries get a harmless box (the whole image) and no weight.
+      const std::array<float, 4> box = j < n ? batch[i].boxes[j] : std::array<float, 4>{0.5f, 0.5f, 1.0f, 1.0f};
+      std::copy(box.begin(), box.end(), boxes.begin() + ptrdiff_t((i * q + j) * 4));
+      if (j >= n) continue;
+      const STPoseInstance& inst = im.instances[j];
+      mask[i * q + j] = 1.0f;
+      ++real;
+      if (config_.class_specific) onehot[(i * q + j) * size_t(config_.classes) + size_t(inst.class_index)] = 1.0f;
+      for (int r = 0; r < 3; ++r) {
+        target_t[(i * q + j) * 3 + size_t(r)] = float(inst.gt.t_m[r]);
+        for (int c = 0; c < 3; ++c) target_R[(i * q + j) * 9 + size_t(3 * r + c)] = float(inst.gt.R(r, c));
+      }
+    }
+  }
+  if (real == 0) fail("stpose: a batch without a single object query");
+  for (size_t k = 0; k < b * q; ++k) weight[k] = mask[k] / float(real);
+  step_->upload(inputs_.image, image);
+  step_->upload(inputs_.boxes, boxes);
+  step_->upload(inputs_.box_embedding, sine_box_embedding(boxes, int64_t(h)));
+  step_->upload(inputs_.query_mask, mask);
+  if (config_.class_specific) step_->upload(inputs_.class_onehot, onehot);
+  if (training_) {
+    step_->upload(target_t_, target_t);
+    step_->upload(target_R_, target_R);
+    step_->upload(weight_, weight);
+  }
+  step_->run();
+  return training_ ? step_->read_scalar(loss_) : 0.0f;
+}
+
+std::vector<std::vector<metrics::Pose>> STPosePipeline::poses() const {
+  std::vector<float> t = step_->read(outputs_.translation.back()), R = step_->read(outputs_.rotation.back());
+  const size_t b = size_t(config_.batch), q = size_t(config_.queries);
+  std::vector<std::vector<metrics::Pose>> out(b, std::vector<metrics::Pose>(q));
+  for (size_t i = 0; i < b; ++i)
+    for (size_t j = 0; j < q; ++j) {
+      metrics::Pose& p = out[i][j];
+      for (int r = 0; r < 3; ++r) {
+        p.t_m[r] = t[(i * q + j) * 3 + size_t(r)];
+        for (int c = 0; c < 3; ++c) p.R(r, c) = R[(i * q + j) * 9 + size_t(3 * r + c)];
+      }
+    }
+  return out;
+}
+
+size_t STPosePipeline::nodes() const { return step_->stats().nodes; }
+
+const char* stpose_box_source_name(STPoseBoxSource s) {
+  switch (s) {
+    case STPoseBoxSource::GroundTruth: return "gt";
+    case STPoseBoxSource::Jittered: return "jitter";
+    case STPoseBoxSource::Detector: return "detector";
+  }
+  return "?";
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// BOP images.
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+std::vector<STPoseImage> load_images(const STPoseTrainOptions& o, const std::string& split, int max_instances) {
+  std::vector<STPoseImage> images;
+  for (int scene_id : list_scenes(o.data, split)) {
+    const std::string dir = bop::scene_dir(o.data, split, scene_id);
+    bop::Scene scene = bop::read_scene(dir);
+    if (scene.gt_info.empty()) fail("stpose: scene '{}' has no scene_gt_info.json (the queries need its boxes)", dir);
+    for (const auto& [im_id, instances] : scene.gt) {
+      const auto& infos = scene.gt_info.at(im_id);
+      STPoseImage im;
+      im.scene_id = scene_id;
+      im.im_id = im_id;
+      im.K = scene.camera.at(im_id).K;
+      for (size_t k = 0; k < instances.size() && int(im.instances.size()) < max_instances; ++k) {
+        const bop::GtInfo& info = infos[k];
+        if (info.visib_fract < o.min_visib_fract) continue;
+        std::array<int, 4> box = info.bbox_obj[2] > 0 ? info.bbox_obj : info.bbox_visib;
+        if (box[2] <= 0 || box[3] <= 0) continue;
+        im.instances.push_back({instances[k].obj_id, 0, {instances[k].R_m2c, instances[k].t_m2c_m},
+                                {double(box[0]), double(box[1]), double(box[2]), double(box[3])}});
+      }
+      if (im.instances.empty()) continue;
+      data::ImageU8 rgb = bop::read_rgb(bop::rgb_path(dir, im_id));
+      im.width_px = rgb.width, im.height_px = rgb.height;
+      im.image = resample_planar(rgb, 0, 0, double(rgb.width) / o.model.image_width,
+                                 double(rgb.height) / o.model.image_height, o.model.image_width, o.model.image_height);
+      images.push_back(std::move(im));
+    }
+  }
+  return images;
+}
+
+// The detector file: (scene, image, object) -> the highest-scoring box in pixels.
+std::map<std::array<int, 3>, std::array<double, 4>> read_detector_boxes(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) fail("stpose: cannot read the detector boxes '{}'", path);
+  std::map<std::array<int, 3>, std::pair<double, std::array<double, 4>>> best;
+  std::string line;
+  int line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (line.empty() || !(std::isdigit(static_cast<unsigned char>(line[0])))) continue;  // header, blank
+    std::replace(line.begin(), line.end(), ',', ' ');
+    std::istringstream fields(line);
+    std::array<int, 3> key{};
+    std::array<double, 4> box{};
+    double score = 1.0;
+    if (!(fields >> key[0] >> key[1] >> key[2] >> box[0] >> box[1] >> box[2] >> box[3]))
+      fail("stpose: '{}' line {}: expected scene_id,im_id,obj_id,x,y,w,h[,score]", path, line_no);
+    fields >> score;
+    auto it = best.find(key);
+    if (it == best.end() || score > it->second.first) best[key] = {score, box};
+  }
+  std::map<std::array<int, 3>, std::array<double, 4>> out;
+  for (const auto& [key, entry] : best) out[key] = entry.second;
+  return out;
+}
+
+std::array<float, 4> normalized_box(const std::array<double, 4>& px, const STPoseImage& im) {
+  return {float((px[0] + px[2] / 2) / im.width_px), float((px[1] + px[3] / 2) / im.height_px),
+          float(px[2] / im.width_px), float(px[3] / im.height_px)};
+}
+
+}  // namespace
+
+STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrainOptions& o,
+                               const BopPoseCallbacks& cb) {
+  auto say = [&](const std::string& m) {
+    if (cb.message) cb.message(m);
+  };
+  const auto run_start = Clock::now();
+  if (!o.out_dir.empty()) std::filesystem::create_directories(o.out_dir);
+  const int max_q = int(o.model.queries);
+  std::vector<STPoseImage> train = load_images(o, o.train_split, max_q), test;
+  if (train.empty()) fail("stpose: no usable images in '{}/{}'", o.data, o.train_split);
+  bool held_out_split = false;
+  if (o.test_split != o.train_split && std::filesystem::is_directory(std::filesystem::path(o.data) / o.test_split)) {
+    test = load_images(o, o.test_split, max_q);
+    held_out_split = true;
+  } else {  // every 5th training image held out
+    std::vector<STPoseImage> kept;
+    for (size_t i = 0; i < train.size(); ++i) (i % 5 == 4 ? test : kept).push_back(std::move(train[i]));
+    train = std::move(kept);
+  }
+  if (o.max_train_images > 0 && train.size() > size_t(o.max_train_images)) train.resize(size_t(o.max_train_images));
+  if (o.max_test_images > 0 && test.size() > size_t(o.max_test_images)) test.resize(size_t(o.max_test_images));
+  if (test.empty()) fail("stpose: no held-out images in '{}'", o.data);
+  const int batch = o.model.batch;
+  if (int(train.size()) < batch) fail("stpose: {} training images, fewer than the batch {}", train.size(), batch);
+
+  // Object classes: the ids of the training instances, ascending.
+  std::set<int> obj_ids;
+  for (const auto* set : {&train, &test})
+    for (const STPoseImage& im : *set)
+      for (const STPoseInstance& inst : im.instances) obj_ids.insert(inst.obj_id);
+  const PoseObjects objects = load_pose_objects(o.data, obj_ids);
+  std::map<int, int> class_of;
+  for (int id : obj_ids) class_of.emplace(id, int(class_of.size()));
+  STPoseConfig model = o.model;
+  model.classes = int64_t(class_of.size());
+  size_t test_instances = 0;
+  for (auto* set : {&train, &test})
+    for (STPoseImage& im : *set)
+      for (STPoseInstance& inst : im.instances) inst.class_index = class_of.at(inst.obj_id);
+  for (const STPoseImage& im : test) test_instances += im.instances.size();
+
+  // The translation head's standardization, from the training instances.
+  Eigen::Vector3d t_mean = Eigen::Vector3d::Zero(), t_var = Eigen::Vector3d::Zero();
+  size_t train_instances = 0;
+  MeanPoseBaseline mean_pose;
+  for (const STPoseImage& im : train)
+    for (const STPoseInstance& inst : im.instances) {
+      t_mean += inst.gt.t_m;
+      ++train_instances;
+      mean_pose.add(inst.obj_id, inst.gt);
+    }
+  t_mean /= double(train_instances);
+  for (const STPoseImage& im : train)
+    for (const STPoseInstance& inst : im.instances) t_var += (inst.gt.t_m - t_mean).cwiseAbs2();
+  const Eigen::Vector3d t_std = (t_var / double(train_instances)).cwiseSqrt().cwiseMax(1e-3);
+  for (int k = 0; k < 3; ++k) model.translation_mean[size_t(k)] = float(t_mean[k]), model.translation_std[size_t(k)] = float(t_std[k]);
+  say(fmt::format("stpose: {} training images ({} instances), {} held-out images ({} instances, {}) at {}x{} from {} "
+                  "({:.1f} s)",
+                  train.size(), train_instances, test.size(), test_instances,
+                  held_out_split ? "split " + o.test_split : "every 5th training image", model.image_width,
+                  model.image_height, o.data, seconds_since(run_start)));
+
+  STPoseTrainResult result;
+  result.train_images = train.size();
+  result.test_images = test.size();
+  result.test_instances = test_instances;
+
+  // The mean-pose baseline on the held-out instances.
+  std::vector<bop::PoseEstimate> baseline_estimates;
+  {
+    metrics::PoseEvaluator evaluator(objects.models, objects.config);
+    for (const STPoseImage& im : test)
+      for (const STPoseInstance& inst : im.instances) {
+        const metrics::Pose pose = mean_pose.predict(inst.obj_id);
+        evaluator.add(inst.obj_id, inst.gt, pose, im.K);
+        baseline_estimates.push_back(pose_estimate(im.scene_id, im.im_id, inst.obj_id, pose));
+      }
+    result.baseline_report = evaluator.report();
+    result.baseline_add_accuracy = metrics::accuracy_below(add_s_in_diameters(evaluator, objects), 0.1);
+  }
+
+  // Held-out query boxes: the ground truth, or the detector's box of the object (the ground truth where it has none).
+  std::vector<STPoseQueries> test_queries;
+  {
+    std::map<std::array<int, 3>, std::array<double, 4>> detected;
+    if (o.boxes == STPoseBoxSource::Detector) {
+      if (o.detector_boxes.empty()) fail("stpose: box source 'detector' needs a detector box file");
+      detected = read_detector_boxes(o.detector_boxes);
+    }
+    size_t missing = 0;
+    for (const STPoseImage& im : test) {
+      STPoseQueries q{&im, {}};
+      for (const STPoseInstance& inst : im.instances) {
+        auto it = detected.find({im.scene_id, im.im_id, inst.obj_id});
+        if (o.boxes == STPoseBoxSource::Detector && it == detected.end()) ++missing;
+        q.boxes.push_back(normalized_box(it == detected.end() ? inst.box_px : it->second, im));
+      }
+      test_queries.push_back(std::move(q));
+    }
+    if (missing) say(fmt::format("stpose: {} held-out instances have no detector box; they use the ground truth", missing));
+  }
+
+  auto store = std::make_shared<ParameterStore>(o.seed);
+  say("stpose: building and compiling the training and evaluation steps");
+  const auto compile_start = Clock::now();
+  STPosePipeline trainer(device, store, model, true);
+  STPosePipeline evaluator(device, store, model, false);
+  result.tokens = trainer.outputs().tokens;
+  result.kept_tokens = trainer.outputs().kept_tokens;
+  say(fmt::format("stpose: {} tokens per image over 4 levels, {} updated per encoder layer; {} nodes per training step, "
+                  "compiled in {:.1f} s",
+                  result.tokens, result.kept_tokens, trainer.nodes(), seconds_since(compile_start)));
+
+  auto evaluate = [&](BopPoseEpochReport& report, std::vector<bop::PoseEstimate>& estimates) {
+    metrics::PoseEvaluator scoring(objects.models, objects.config);
+    std::vector<double> rot_err, trans_err;
+    estimates.clear();
+    for (size_t first = 0; first < test_queries.size(); first += size_t(batch)) {
+      std::vector<STPoseQueries> b;  // the last batch repeats its last image
+      for (size_t i = 0; i < size_t(batch); ++i) b.push_back(test_queries[std::min(first + i, test_queries.size() - 1)]);
+      evaluator.run(b);
+      const auto poses = evaluator.poses();
+      for (size_t i = 0; i < size_t(batch) && first + i < test_queries.size(); ++i) {
+        const STPoseImage& im = *b[i].image;
+        for (size_t j = 0; j < im.instances.size(); ++j) {
+          const STPoseInstance& inst = im.instances[j];
+          const metrics::FrameErrors& f = scoring.add(inst.obj_id, inst.gt, poses[i][j], im.K);
+          rot_err.push_back(f.rotation_deg);
+          trans_err.push_back(f.translation_m);
+          estimates.push_back(pose_estimate(im.scene_id, im.im_id, inst.obj_id, poses[i][j]));
+        }
+      }
+    }
+    std::vector<double> normalized = add_s_in_diameters(scoring, objects);
+    report.add_accuracy = metrics::accuracy_below(normalized, 0.1);
+    report.add_error_median_d = median_of(normalized);
+    report.rotation_error_deg_median = median_of(rot_err);
+    report.translation_error_m_median = median_of(trans_err);
+    return scoring.report();
+  };
+
+  Rng rng(o.seed, "stpose.order");
+  std::vector<size_t> order(train.size());
+  std::iota(order.begin(), order.end(), size_t(0));
+  const int steps_per_epoch = o.steps_per_epoch > 0 ? o.steps_per_epoch : std::max(1, int(train.size()) / batch);
+  size_t cursor = order.size();
+  double train_seconds = 0, best_error = INFINITY;
+  int steps_done = 0;
+  for (int epoch = 0; epoch < model.epochs; ++epoch) {
+    const auto epoch_start = Clock::now();
+    double loss_sum = 0;
+    for (int s = 0; s < steps_per_epoch; ++s) {
+      std::vector<STPoseQueries> b;
+      for (int i = 0; i < batch; ++i) {
+        if (cursor == order.size()) {  // a fresh shuffle (Fisher-Yates) per pass
+          for (size_t j = order.size(); j-- > 1;) std::swap(order[j], order[rng.below(j + 1)]);
+          cursor = 0;
+        }
+        const STPoseImage& im = train[order[cursor++]];
+        STPoseQueries q{&im, {}};
+        for (const STPoseInstance& inst : im.instances) {
+          std::array<double, 4> box = inst.box_px;
+          if (o.boxes == STPoseBoxSource::Jittered) {  // PoET's noisy-box training: move and rescale the box
+            const double w = box[2], h = box[3];
+            box[2] = w * (1 + rng.uniform(-o.jitter, o.jitter));
+            box[3] = h * (1 + rng.uniform(-o.jitter, o.jitter));
+            box[0] += w / 2 - box[2] / 2 + w * rng.uniform(-o.jitter, o.jitter);
+            box[1] += h / 2 - box[3] / 2 + h * rng.uniform(-o.jitter, o.jitter);
+          }
+          q.boxes.push_back(normalized_box(box, im));
+        }
+        b.push_back(std::move(q));
+      }
+      float loss = trainer.run(b);
+      if (!std::isfinite(loss)) fail("stpose: loss became {} at epoch {} step {}", loss, epoch + 1, s + 1);
+      result.losses.push_back(loss);
+      loss_sum += loss;
+      ++steps_done;
+      if (cb.progress) cb.progress(epoch + 1, s + 1, steps_per_epoch, loss, (s + 1) / seconds_since(epoch_start));
+    }
+    train_seconds += seconds_since(epoch_start);
+    BopPoseEpochReport report;
+    report.epoch = epoch + 1;
+    report.train_loss = loss_sum / steps_per_epoch;
+    report.lr = model.lr;
+    std::vector<bop::PoseEstimate> estimates;
+    metrics::PoseReport full = evaluate(report, estimates);
+    report.seconds = seconds_since(epoch_start);
+    result.epochs.push_back(report);
+    if (cb.epoch) cb.epoch(report);
+    if (report.add_error_median_d < best_error || result.best_epoch < 0) {  // the best epoch by median ADD(-S) error
+      best_error = report.add_error_median_d;
+      result.best_epoch = epoch + 1;
+      result.best_add_accuracy = report.add_accuracy;
+      result.report = std::move(full);
+      result.estimates = std::move(estimates);
+    }
+  }
+  result.seconds_per_step = steps_done ? train_seconds / steps_done : 0;
+  if (!o.out_dir.empty()) {
+    const std::filesystem::path dir(o.out_dir);
+    bop::write_results_csv((dir / "stpose_results.csv").string(), result.estimates);
+    bop::write_results_csv((dir / "mean_pose_results.csv").string(), baseline_estimates);
+    result.report.write_json((dir / "report.json").string());
+    say(fmt::format("stpose: wrote stpose_results.csv, mean_pose_results.csv and report.json to {}", o.out_dir));
+  }
+  result.seconds = seconds_since(run_start);
+  return result;
+}
+
+}  // namespace vkp
