@@ -37,7 +37,7 @@ STPoseConfig STPoseConfig::demo() {
 
 STPoseConfig STPoseConfig::tiny() {
   STPoseConfig c = demo();
-  c.image_height = c.image_width = 64;
+  c.image_height = c.image_width = 32;
   c.hidden = 32;
   c.ffn = 48;
   c.heads = 2;
@@ -197,7 +197,8 @@ STPoseOutputs build_stpose(Graph& g, const STPoseInputs& in, const STPoseConfig&
 std::vector<std::string> stpose_trainable_parameters(const Graph& g, const STPoseConfig& c) {
   std::vector<std::string> names;
   for (const Tensor& t : g.parameter_tensors())
-    if (c.dcn || t.name().find("sampling_offsets") == std::string::npos) names.push_back(t.name());
+    if (g.grad(t).valid() && (c.dcn || t.name().find("sampling_offsets") == std::string::npos))
+      names.push_back(t.name());
   return names;
 }
 

@@ -57,7 +57,8 @@ struct STPoseConfig {
   // A size lavapipe trains in minutes: 96x96 images (12x12, 6x6, 3x3, 2x2 tokens), hidden 64, FFN 128, 4 heads,
   // 3 encoder layers (ECN needs three) and 2 decoder layers, 4 queries, no dropout.
   static STPoseConfig demo();
-  // The smallest for shape and gradient tests: 64x64 images, hidden 32, 2 heads, 2 points, 3 + 1 layers.
+  // The smallest for shape and training tests: 32x32 images (4x4, 2x2, 1x1, 1x1 tokens), hidden 32, 2 heads, 2 points,
+  // 3 + 1 layers.
   static STPoseConfig tiny();
 };
 
@@ -87,7 +88,8 @@ STPoseOutputs build_stpose(Graph& g, const STPoseInputs& in, const STPoseConfig&
 Tensor build_stpose_encoder(Graph& g, Tensor src, Tensor pos, const std::vector<SpatialShape>& shapes,
                             const STPoseConfig& config, int64_t* kept = nullptr);
 
-// Names of the parameters the optimizer updates: all, less the sampling offsets when dcn is off.
+// Names of the parameters the optimizer updates: those with a gradient (call after backward; BatchNorm running
+// statistics have none), less the sampling offsets when dcn is off.
 std::vector<std::string> stpose_trainable_parameters(const Graph& g, const STPoseConfig& config);
 
 }  // namespace vkp

@@ -103,7 +103,7 @@ float STPosePipeline::run(const std::vector<STPoseQueries>& batch) {
   for (size_t k = 0; k < b * q; ++k) weight[k] = mask[k] / float(real);
   step_->upload(inputs_.image, image);
   step_->upload(inputs_.boxes, boxes);
-  step_->upload(inputs_.box_embedding, sine_box_embedding(boxes, int64_t(h)));
+  step_->upload(inputs_.box_embedding, sine_box_embedding(boxes, int64_t(h) / 2));
   step_->upload(inputs_.query_mask, mask);
   if (config_.class_specific) step_->upload(inputs_.class_onehot, onehot);
   if (training_) {

@@ -67,10 +67,11 @@ TEST(STPose, SparseEncoderLayerPassesUntouchedTokensBitExactly) {
     // Eq. 3: a kept token's new value is the encoder layer's output for it.
     EXPECT_EQ(std::memcmp(&y[size_t(kept[j]) * kC], &u[j * kC], kC * sizeof(float)), 0) << "kept row " << kept[j];
   }
-  for (int64_t row = 0; row < kN * kS; ++row)
-    if (!is_kept[size_t(row)])
-      EXPECT_EQ(std::memcmp(&y[size_t(row * kC)], &xv[size_t(row * kC)], kC * sizeof(float)), 0)
-          << "untouched row " << row << " changed";
+  for (int64_t row = 0; row < kN * kS; ++row) {
+    if (is_kept[size_t(row)]) continue;
+    EXPECT_EQ(std::memcmp(&y[size_t(row * kC)], &xv[size_t(row * kC)], kC * sizeof(float)), 0)
+        << "untouched row " << row << " changed";
+  }
 }
 
 // ScoreGradient::None makes the backward the exact gradient of eq. 3 for a fixed selection, which central differences
@@ -123,7 +124,7 @@ STPoseInputs tiny_inputs(Graph& g, const STPoseConfig& c, int64_t b) {
   for (int64_t i = 0; i < b * q; ++i) onehot[size_t(i * c.classes + i % c.classes)] = 1.0f;
   g.write(in.image, test::random_floats(size_t(in.image.numel()), 7));
   g.write(in.boxes, boxes);
-  g.write(in.box_embedding, sine_box_embedding(boxes, c.hidden));
+  g.write(in.box_embedding, sine_box_embedding(boxes, c.hidden / 2));
   g.write(in.query_mask, std::vector<float>(size_t(b * q), 1.0f));
   g.write(in.class_onehot, onehot);
   return in;
@@ -134,23 +135,25 @@ TEST(STPose, TinyModelShapesAndTokens) {
   Graph g(test::device(), Graph::Mode::Eager);
   g.training = false;
   STPoseOutputs out = build_stpose(g, tiny_inputs(g, c, 2), c);
-  // 64x64: 8x8, 4x4, 2x2 and 1x1 tokens; TAS keeps floor(0.1 * 85).
-  EXPECT_EQ(out.tokens, 85);
-  EXPECT_EQ(out.kept_tokens, 8);
-  EXPECT_EQ(out.memory.shape(), (Shape{2, 85, c.hidden}));
+  // 32x32: 4x4, 2x2, 1x1 and 1x1 tokens; TAS keeps floor(0.1 * 22).
+  EXPECT_EQ(out.tokens, 22);
+  EXPECT_EQ(out.kept_tokens, 2);
+  EXPECT_EQ(out.memory.shape(), (Shape{2, 22, c.hidden}));
   ASSERT_EQ(out.translation.size(), size_t(c.decoder_layers));
   EXPECT_EQ(out.translation.back().shape(), (Shape{2, c.queries, 3}));
   EXPECT_EQ(out.rotation.back().shape(), (Shape{2, c.queries, 3, 3}));
   for (float v : g.read(out.rotation.back())) ASSERT_TRUE(std::isfinite(v));
   // Without DCN the optimizer leaves the sampling offsets alone.
+  g.backward(sum(out.translation.back()));
   std::vector<std::string> all = stpose_trainable_parameters(g, c);
+  EXPECT_GT(all.size(), 100u);
   c.dcn = false;
   std::vector<std::string> fixed = stpose_trainable_parameters(g, c);
   EXPECT_LT(fixed.size(), all.size());
   for (const std::string& n : fixed) EXPECT_EQ(n.find("sampling_offsets"), std::string::npos) << n;
 }
 
-// Two fixed images, two objects each; the loss after 24 steps must be well below the first.
+// Two fixed images, two objects each; the loss after 16 steps must be well below the first.
 TEST(STPose, ShortTrainingRunLossFalls) {
   STPoseConfig c = STPoseConfig::tiny();
   c.batch = 2;
@@ -163,14 +166,14 @@ TEST(STPose, ShortTrainingRunLossFalls) {
   std::vector<STPoseImage> images(2);
   for (int i = 0; i < 2; ++i) {
     STPoseImage& im = images[size_t(i)];
-    im.width_px = im.height_px = 64;
-    im.image = test::random_floats(size_t(3 * 64 * 64), 70 + uint64_t(i));
+    im.width_px = im.height_px = 32;
+    im.image = test::random_floats(size_t(3 * 32 * 32), 70 + uint64_t(i));
     for (int k = 0; k < 2; ++k) {
       STPoseInstance inst;
       inst.obj_id = k + 1, inst.class_index = k;
       inst.gt.R = Eigen::AngleAxisd(0.4 + 0.5 * i + 0.3 * k, Eigen::Vector3d(1, 2 - k, 0.5 * i).normalized()).toRotationMatrix();
       inst.gt.t_m = Eigen::Vector3d(0.05 * (k - 0.5), 0.03 * i, 0.55 + 0.1 * k);
-      inst.box_px = {8.0 + 28 * k, 10.0 + 20 * i, 20, 24};
+      inst.box_px = {4.0 + 14 * k, 5.0 + 10 * i, 10, 12};
       im.instances.push_back(inst);
     }
   }
@@ -178,16 +181,16 @@ TEST(STPose, ShortTrainingRunLossFalls) {
   for (const STPoseImage& im : images) {
     STPoseQueries q{&im, {}};
     for (const STPoseInstance& inst : im.instances)
-      q.boxes.push_back({float((inst.box_px[0] + inst.box_px[2] / 2) / 64), float((inst.box_px[1] + inst.box_px[3] / 2) / 64),
-                         float(inst.box_px[2] / 64), float(inst.box_px[3] / 64)});
+      q.boxes.push_back({float((inst.box_px[0] + inst.box_px[2] / 2) / 32), float((inst.box_px[1] + inst.box_px[3] / 2) / 32),
+                         float(inst.box_px[2] / 32), float(inst.box_px[3] / 32)});
     batch.push_back(q);
   }
   auto store = std::make_shared<ParameterStore>(3);
   STPosePipeline trainer(test::device(), store, c, true);
   std::vector<float> losses;
-  for (int s = 0; s < 24; ++s) losses.push_back(trainer.run(batch));
+  for (int s = 0; s < 16; ++s) losses.push_back(trainer.run(batch));
   for (float l : losses) ASSERT_TRUE(std::isfinite(l));
-  const double first = (losses[0] + losses[1]) / 2, last = (losses[22] + losses[23]) / 2;
+  const double first = (losses[0] + losses[1]) / 2, last = (losses[14] + losses[15]) / 2;
   EXPECT_LT(last, 0.7 * first) << "first " << first << " last " << last;
 }
 
