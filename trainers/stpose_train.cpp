@@ -292,6 +292,7 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
       }
     result.baseline_report = evaluator.report();
     result.baseline_add_accuracy = metrics::accuracy_below(add_s_in_diameters(evaluator, objects), 0.1);
+    say(fmt::format("stpose: mean-pose baseline, held-out ADD(-S) < 0.1 d: {:.1f}%", 100 * result.baseline_add_accuracy));
   }
 
   // Held-out query boxes: the ground truth, or the detector's box of the object (the ground truth where it has none).
