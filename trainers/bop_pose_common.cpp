@@ -3,7 +3,11 @@
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <memory>
+#include <numeric>
 #include <fmt/format.h>
 
 #include "data/image.h"
@@ -93,6 +97,44 @@ metrics::Pose MeanPoseBaseline::predict(int obj_id) const {
   auto s = sums_.find(obj_id);
   if (s == sums_.end()) return {chordal_mean(all_R_), all_t_ / double(all_)};
   return {chordal_mean(s->second.first), s->second.second / double(counts_.at(obj_id))};
+}
+
+BopPoseCallbacks printing_callbacks() {
+  BopPoseCallbacks cb;
+  cb.message = [](const std::string& m) {
+    fmt::print("{}\n", m);
+    std::fflush(stdout);
+  };
+  auto last_print = std::make_shared<std::chrono::steady_clock::time_point>(std::chrono::steady_clock::now());
+  cb.progress = [last_print](int epoch, int step, int steps, float loss, double rate) {
+    auto now = std::chrono::steady_clock::now();
+    if (step != steps && std::chrono::duration<double>(now - *last_print).count() < 5.0) return;
+    *last_print = now;
+    fmt::print("epoch {} step {:>5}/{}  loss {:.4f}  {:.2f} steps/s\n", epoch, step, steps, loss, rate);
+    std::fflush(stdout);
+  };
+  cb.epoch = [](const BopPoseEpochReport& r) {
+    fmt::print(
+        "epoch {}: mean loss {:.4f}, lr {:g}; held-out ADD(-S) < 0.1 d {:.1f}%, median rotation error "
+        "{:.1f} deg, median translation error {:.1f} mm ({:.1f} s)\n",
+        r.epoch, r.train_loss, r.lr, 100 * r.add_accuracy, r.rotation_error_deg_median,
+        1e3 * r.translation_error_m_median, r.seconds);
+    std::fflush(stdout);
+  };
+  return cb;
+}
+
+ShuffledOrder::ShuffledOrder(size_t n, uint64_t seed, const std::string& stream)
+    : rng_(seed, stream), order_(n), cursor_(n) {
+  std::iota(order_.begin(), order_.end(), size_t(0));
+}
+
+size_t ShuffledOrder::next() {
+  if (cursor_ == order_.size()) {
+    for (size_t j = order_.size(); j-- > 1;) std::swap(order_[j], order_[rng_.below(j + 1)]);
+    cursor_ = 0;
+  }
+  return order_[cursor_++];
 }
 
 bop::PoseEstimate pose_estimate(int scene_id, int im_id, int obj_id, const metrics::Pose& pose) {

@@ -3,6 +3,7 @@
 // object models the metrics need, the mean-pose baseline, ADD(-S) in diameters, the paper-style comparison table
 // and the CPU 6-D rotation.
 #include <Eigen/Core>
+#include <filesystem>
 #include <functional>
 #include <map>
 #include <set>
@@ -12,6 +13,7 @@
 
 #include "data/bop.h"
 #include "data/metrics.h"
+#include "runtime/random.h"
 
 namespace vkp {
 
@@ -63,6 +65,41 @@ struct BopPoseCallbacks {
   std::function<void(int epoch, int step, int steps, float loss, double steps_per_s)> progress;
   std::function<void(const BopPoseEpochReport&)> epoch;
   std::function<void(const std::string&)> message;
+};
+
+// Prints messages, progress (every 5 s and at the end of an epoch) and one line per epoch to stdout.
+BopPoseCallbacks printing_callbacks();
+
+// The training and held-out sets: the test split's items when that split exists under `root` (returns true), else
+// every 5th training item (false); then at most max_train and max_test items of each (0: all). load(split) reads one.
+template <typename Item, typename Load>
+bool split_train_held_out(const std::string& root, const std::string& train_split, const std::string& test_split,
+                          int max_train, int max_test, Load&& load, std::vector<Item>& train, std::vector<Item>& test) {
+  train = load(train_split);
+  bool held_out_split = false;
+  if (test_split != train_split && std::filesystem::is_directory(std::filesystem::path(root) / test_split)) {
+    test = load(test_split);
+    held_out_split = true;
+  } else {
+    std::vector<Item> kept;
+    for (size_t i = 0; i < train.size(); ++i) (i % 5 == 4 ? test : kept).push_back(std::move(train[i]));
+    train = std::move(kept);
+  }
+  if (max_train > 0 && train.size() > size_t(max_train)) train.resize(size_t(max_train));
+  if (max_test > 0 && test.size() > size_t(max_test)) test.resize(size_t(max_test));
+  return held_out_split;
+}
+
+// Indices 0 .. n-1, a fresh Fisher-Yates shuffle per pass.
+class ShuffledOrder {
+ public:
+  ShuffledOrder(size_t n, uint64_t seed, const std::string& stream);
+  size_t next();
+
+ private:
+  Rng rng_;
+  std::vector<size_t> order_;
+  size_t cursor_;
 };
 
 bop::PoseEstimate pose_estimate(int scene_id, int im_id, int obj_id, const metrics::Pose& pose);

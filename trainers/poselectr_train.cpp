@@ -180,19 +180,11 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
   if (!o.checkpoint.empty() && std::filesystem::path(o.checkpoint).has_parent_path())
     std::filesystem::create_directories(std::filesystem::path(o.checkpoint).parent_path());
   const bop::ModelsInfo models_info = bop::read_models_info(bop::models_info_path(o.data));
-  std::vector<PoseLecTrItem> train = load_items(o, o.train_split, models_info), test;
+  std::vector<PoseLecTrItem> train, test;
+  const bool held_out_split = split_train_held_out(
+      o.data, o.train_split, o.test_split, o.max_train_items, o.max_test_items,
+      [&](const std::string& split) { return load_items(o, split, models_info); }, train, test);
   if (train.empty()) fail("poselectr: no usable instances in '{}/{}'", o.data, o.train_split);
-  bool held_out_split = false;
-  if (o.test_split != o.train_split && std::filesystem::is_directory(std::filesystem::path(o.data) / o.test_split)) {
-    test = load_items(o, o.test_split, models_info);
-    held_out_split = true;
-  } else {  // every 5th training item held out
-    std::vector<PoseLecTrItem> kept;
-    for (size_t i = 0; i < train.size(); ++i) (i % 5 == 4 ? test : kept).push_back(std::move(train[i]));
-    train = std::move(kept);
-  }
-  if (o.max_train_items > 0 && train.size() > size_t(o.max_train_items)) train.resize(size_t(o.max_train_items));
-  if (o.max_test_items > 0 && test.size() > size_t(o.max_test_items)) test.resize(size_t(o.max_test_items));
   if (test.empty()) fail("poselectr: no held-out instances in '{}'", o.data);
   const int batch = o.model.batch;
   if (int(train.size()) < batch) fail("poselectr: {} training instances, fewer than the batch {}", train.size(), batch);
@@ -279,11 +271,8 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
   // progress before the accuracy at 0.1 d moves).
   MultiplicativeLR schedule(o.model.lr, o.model.lr_decay_per_epoch);
   EarlyStopping stopping(o.model.early_stopping_patience, 0.0, MetricMode::Min);
-  Rng rng(o.seed, "poselectr.order");
-  std::vector<size_t> order(train.size());
-  std::iota(order.begin(), order.end(), size_t(0));
+  ShuffledOrder order(train.size(), o.seed, "poselectr.order");
   const int steps_per_epoch = o.steps_per_epoch > 0 ? o.steps_per_epoch : std::max(1, int(train.size()) / batch);
-  size_t cursor = order.size();
   double train_seconds = 0;
   int steps_done = 0;
   for (int epoch = 0; epoch < o.model.epochs; ++epoch) {
@@ -292,13 +281,7 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
     double loss_sum = 0;
     for (int s = 0; s < steps_per_epoch; ++s) {
       std::vector<const PoseLecTrExample*> b;
-      for (int i = 0; i < batch; ++i) {
-        if (cursor == order.size()) {  // a fresh shuffle (Fisher-Yates) per pass
-          for (size_t j = order.size(); j-- > 1;) std::swap(order[j], order[rng.below(j + 1)]);
-          cursor = 0;
-        }
-        b.push_back(&train[order[cursor++]].example);
-      }
+      for (int i = 0; i < batch; ++i) b.push_back(&train[order.next()].example);
       float loss = trainer.run(b);
       if (!std::isfinite(loss)) fail("poselectr: loss became {} at epoch {} step {}", loss, epoch + 1, s + 1);
       result.losses.push_back(loss);

@@ -221,19 +221,11 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
   const auto run_start = Clock::now();
   if (!o.out_dir.empty()) std::filesystem::create_directories(o.out_dir);
   const int max_q = int(o.model.queries);
-  std::vector<STPoseImage> train = load_images(o, o.train_split, max_q), test;
+  std::vector<STPoseImage> train, test;
+  const bool held_out_split = split_train_held_out(
+      o.data, o.train_split, o.test_split, o.max_train_images, o.max_test_images,
+      [&](const std::string& split) { return load_images(o, split, max_q); }, train, test);
   if (train.empty()) fail("stpose: no usable images in '{}/{}'", o.data, o.train_split);
-  bool held_out_split = false;
-  if (o.test_split != o.train_split && std::filesystem::is_directory(std::filesystem::path(o.data) / o.test_split)) {
-    test = load_images(o, o.test_split, max_q);
-    held_out_split = true;
-  } else {  // every 5th training image held out
-    std::vector<STPoseImage> kept;
-    for (size_t i = 0; i < train.size(); ++i) (i % 5 == 4 ? test : kept).push_back(std::move(train[i]));
-    train = std::move(kept);
-  }
-  if (o.max_train_images > 0 && train.size() > size_t(o.max_train_images)) train.resize(size_t(o.max_train_images));
-  if (o.max_test_images > 0 && test.size() > size_t(o.max_test_images)) test.resize(size_t(o.max_test_images));
   if (test.empty()) fail("stpose: no held-out images in '{}'", o.data);
   const int batch = o.model.batch;
   if (int(train.size()) < batch) fail("stpose: {} training images, fewer than the batch {}", train.size(), batch);
@@ -355,11 +347,9 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
     return scoring.report();
   };
 
-  Rng rng(o.seed, "stpose.order");
-  std::vector<size_t> order(train.size());
-  std::iota(order.begin(), order.end(), size_t(0));
+  ShuffledOrder order(train.size(), o.seed, "stpose.order");
+  Rng rng(o.seed, "stpose.jitter");
   const int steps_per_epoch = o.steps_per_epoch > 0 ? o.steps_per_epoch : std::max(1, int(train.size()) / batch);
-  size_t cursor = order.size();
   double train_seconds = 0, best_error = INFINITY;
   int steps_done = 0;
   for (int epoch = 0; epoch < model.epochs; ++epoch) {
@@ -368,11 +358,7 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
     for (int s = 0; s < steps_per_epoch; ++s) {
       std::vector<STPoseQueries> b;
       for (int i = 0; i < batch; ++i) {
-        if (cursor == order.size()) {  // a fresh shuffle (Fisher-Yates) per pass
-          for (size_t j = order.size(); j-- > 1;) std::swap(order[j], order[rng.below(j + 1)]);
-          cursor = 0;
-        }
-        const STPoseImage& im = train[order[cursor++]];
+        const STPoseImage& im = train[order.next()];
         STPoseQueries q{&im, {}};
         for (const STPoseInstance& inst : im.instances) {
           std::array<double, 4> box = inst.box_px;

@@ -61,27 +61,7 @@ void register_train_poselectr(CLI::App& train) {
         model.spatial_attention ? ", sparsemax attention" : ", no attention",
         model.distillation_enabled ? ", distillation" : ", no distillation", model.bypass_dim, model.batch, model.lr,
         model.lr_decay_per_epoch, model.epochs, model.early_stopping_patience);
-    PoseLecTrCallbacks cb;
-    cb.message = [](const std::string& m) {
-      fmt::print("{}\n", m);
-      std::fflush(stdout);
-    };
-    auto last_print = std::make_shared<std::chrono::steady_clock::time_point>(std::chrono::steady_clock::now());
-    cb.progress = [last_print](int epoch, int step, int steps, float loss, double rate) {
-      auto now = std::chrono::steady_clock::now();
-      if (step != steps && std::chrono::duration<double>(now - *last_print).count() < 5.0) return;
-      *last_print = now;
-      fmt::print("epoch {} step {:>5}/{}  loss {:.4f}  {:.2f} steps/s\n", epoch, step, steps, loss, rate);
-      std::fflush(stdout);
-    };
-    cb.epoch = [](const PoseLecTrEpochReport& r) {
-      fmt::print(
-          "epoch {}: mean loss {:.4f}, lr {:g}; held-out ADD(-S) < 0.1 d {:.1f}%, median rotation error "
-          "{:.1f} deg, median translation error {:.1f} mm ({:.1f} s)\n",
-          r.epoch, r.train_loss, r.lr, 100 * r.add_accuracy, r.rotation_error_deg_median,
-          1e3 * r.translation_error_m_median, r.seconds);
-      std::fflush(stdout);
-    };
+    PoseLecTrCallbacks cb = printing_callbacks();
     PoseLecTrTrainResult r = train_poselectr(device, o, cb);
     fmt::print("\nheld-out crops, epoch {} (the best):\n{}", r.best_epoch,
                pose_comparison_table(r.report, r.baseline_report, poselectr_paper_name(*parsed)));

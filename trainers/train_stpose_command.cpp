@@ -1,7 +1,6 @@
 // `vkpose train stpose`: STPose (paper 002) on a BOP-layout dataset, held-out ADD(-S) next to the mean pose; and
 // `vkpose ablate stpose`: the paper's table 2 variants (a) none, (b) +DCN, (c) +TAS, (d) +ECN at the demo size.
 #include <CLI/CLI.hpp>
-#include <chrono>
 #include <memory>
 
 #include "runtime/device.h"
@@ -73,31 +72,6 @@ std::string describe(const STPoseConfig& m) {
       m.epochs);
 }
 
-BopPoseCallbacks print_callbacks() {
-  BopPoseCallbacks cb;
-  cb.message = [](const std::string& m) {
-    fmt::print("{}\n", m);
-    std::fflush(stdout);
-  };
-  auto last_print = std::make_shared<std::chrono::steady_clock::time_point>(std::chrono::steady_clock::now());
-  cb.progress = [last_print](int epoch, int step, int steps, float loss, double rate) {
-    auto now = std::chrono::steady_clock::now();
-    if (step != steps && step > 3 && std::chrono::duration<double>(now - *last_print).count() < 10.0) return;
-    *last_print = now;
-    fmt::print("epoch {} step {:>5}/{}  loss {:.4f}  {:.2f} steps/s\n", epoch, step, steps, loss, rate);
-    std::fflush(stdout);
-  };
-  cb.epoch = [](const BopPoseEpochReport& r) {
-    fmt::print(
-        "epoch {}: mean loss {:.4f}; held-out ADD(-S) < 0.1 d {:.1f}%, median ADD(-S) {:.3f} d, median rotation error "
-        "{:.1f} deg, median translation error {:.1f} mm ({:.1f} s)\n",
-        r.epoch, r.train_loss, 100 * r.add_accuracy, r.add_error_median_d, r.rotation_error_deg_median,
-        1e3 * r.translation_error_m_median, r.seconds);
-    std::fflush(stdout);
-  };
-  return cb;
-}
-
 }  // namespace
 
 void register_train_stpose(CLI::App& train) {
@@ -120,7 +94,7 @@ void register_train_stpose(CLI::App& train) {
     auto device = Device::open({.selector = f.device_selector});
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
     fmt::print("stpose: {}; boxes {}\n", describe(m), stpose_box_source_name(f.o.boxes));
-    STPoseTrainResult r = train_stpose(device, f.o, print_callbacks());
+    STPoseTrainResult r = train_stpose(device, f.o, printing_callbacks());
     fmt::print("\nheld-out instances, epoch {} (the best):\n{}", r.best_epoch,
                pose_comparison_table(r.report, r.baseline_report, "STPose"));
     fmt::print("held-out ADD(-S) accuracy at 0.1 d over {} instances: STPose {:.1f}%, mean-pose baseline {:.1f}%\n",
@@ -158,7 +132,7 @@ void register_ablate_stpose(CLI::App& ablate) {
       run.model.dcn = v.dcn, run.model.tas = v.tas, run.model.ecn = v.ecn;
       fmt::print("== {}: {}\n", v.name, describe(run.model));
       std::fflush(stdout);
-      BopPoseCallbacks cb = print_callbacks();
+      BopPoseCallbacks cb = printing_callbacks();
       cb.progress = nullptr;
       v.result = train_stpose(device, run, cb);
     }
