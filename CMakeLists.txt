@@ -24,7 +24,9 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(GTest REQUIRED)
 # Meshes (assimp) and PNG I/O (OpenCV) for the renderer; OpenCV stays inside .cpp files.
 find_package(assimp REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d aruco)
+# Pose-graph optimization and bundle adjustment of `vkpose label` (label/); Ceres stays inside label/*.cpp.
+find_package(Ceres REQUIRED)
 find_program(GLSLANG glslangValidator REQUIRED)
 
 # Every shaders/<family>/<name>.comp becomes the kernel "<family>/<name>", embedded in the library.
@@ -55,9 +57,14 @@ target_include_directories(vkpose PRIVATE ${vkpose_graphics_shaders_DIR})
 find_library(OPENBLAS_LIB openblas PATHS /usr/lib/x86_64-linux-gnu/openblas-pthread NO_DEFAULT_PATH)
 find_path(OPENBLAS_INCLUDE cblas.h PATHS /usr/include/x86_64-linux-gnu/openblas-pthread NO_DEFAULT_PATH)
 
+# The automatic labeler (label/): its own library so Ceres' and OpenCV's feature modules reach only these files.
+file(GLOB VKPOSE_LABEL_SOURCES CONFIGURE_DEPENDS label/*.cpp)
+add_library(vkpose_label STATIC ${VKPOSE_LABEL_SOURCES})
+target_link_libraries(vkpose_label PUBLIC vkpose PRIVATE Eigen3::Eigen Ceres::ceres ${OpenCV_LIBS} fmt::fmt)
+
 add_executable(vkpose_cli ${VKPOSE_CLI_SOURCES})
 set_target_properties(vkpose_cli PROPERTIES OUTPUT_NAME vkpose)
-target_link_libraries(vkpose_cli PRIVATE vkpose CLI11::CLI11 Eigen3::Eigen)
+target_link_libraries(vkpose_cli PRIVATE vkpose vkpose_label CLI11::CLI11 Eigen3::Eigen)
 if(OPENBLAS_LIB AND OPENBLAS_INCLUDE)
   target_compile_definitions(vkpose_cli PRIVATE VKPOSE_HAVE_OPENBLAS=1)
   target_include_directories(vkpose_cli PRIVATE ${OPENBLAS_INCLUDE})

@@ -1,10 +1,12 @@
 // BOP images through OpenCV: RGB (BGR at the OpenCV boundary), uint16 depth in depth_scale mm units, 0/255 masks.
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "data/bop.h"
+#include "data/text_io.h"
 #include "runtime/error.h"
 
 namespace vkp::bop {
@@ -21,13 +23,20 @@ cv::Mat read_image(const std::string& path, int flags) {
 void write_image(const std::string& path, const cv::Mat& m) {
   const auto parent = std::filesystem::path(path).parent_path();
   if (!parent.empty()) std::filesystem::create_directories(parent);
+  // Through a temp file and a rename: an interrupted writer never leaves a truncated PNG behind.
+  const std::string temp = data::temp_path_beside(path);
   bool ok = false;
   try {
-    ok = cv::imwrite(path, m);
+    ok = cv::imwrite(temp, m);
   } catch (const cv::Exception& e) {
+    std::remove(temp.c_str());
     vkp::fail("{}: cannot write the image: {}", path, e.what());
   }
-  if (!ok) vkp::fail("{}: cannot write the image", path);
+  if (!ok) {
+    std::remove(temp.c_str());
+    vkp::fail("{}: cannot write the image", path);
+  }
+  data::replace_with(temp, path);
 }
 
 data::ImageU8 from_mat_u8(const cv::Mat& m) {

@@ -8,6 +8,7 @@
 #include <iterator>
 #include <sstream>
 
+#include "data/text_io.h"
 #include "runtime/error.h"
 
 namespace vkp::data {
@@ -239,11 +240,8 @@ void write_json_lines(const std::string& path, const std::vector<std::pair<std::
     text += json(entries[i].first).dump() + ": " + entries[i].second.dump();
   }
   text += entries.empty() ? "}\n" : "\n}\n";
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) vkp::fail("{}: cannot create: {}", path, std::strerror(errno));
-  out.write(text.data(), std::streamsize(text.size()));
-  out.close();
-  if (!out) vkp::fail("{}: write failed", path);
+  // Atomically: an interrupted run (vkpose label over a long sequence) never leaves a truncated annotation file.
+  write_file_atomically(path, text);
 }
 
 json finite_json(double v, const std::string& what) {

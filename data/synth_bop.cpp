@@ -8,6 +8,7 @@
 
 #include "data/bop.h"
 #include "data/synth.h"
+#include "data/synth_gt_info.h"
 #include "data/synth_objects.h"
 #include "data/synth_textures.h"
 #include "render/renderer.h"
@@ -76,7 +77,8 @@ Eigen::Matrix3d matrix_K(const CameraIntrinsics& k) {
   return K;
 }
 
-// Unclipped 2-D box of the projected vertices, as BOP's bbox_obj (which renders into an enlarged canvas).
+}  // namespace
+
 std::array<int, 4> projected_box(const Mesh& mesh, const Eigen::Matrix3d& R, const Eigen::Vector3d& t_mm,
                                  const CameraIntrinsics& k) {
   double x0 = INFINITY, y0 = INFINITY, x1 = -INFINITY, y1 = -INFINITY;
@@ -92,6 +94,8 @@ std::array<int, 4> projected_box(const Mesh& mesh, const Eigen::Matrix3d& R, con
   const int ix1 = int(std::floor(x1 + 0.5)), iy1 = int(std::floor(y1 + 0.5));
   return {ix0, iy0, ix1 - ix0 + 1, iy1 - iy0 + 1};
 }
+
+namespace {
 
 std::array<int, 4> mask_box(const data::ImageU8& mask) {
   int x0 = mask.width, y0 = mask.height, x1 = -1, y1 = -1;
@@ -141,6 +145,8 @@ data::ImageU8 mask_where(int width, int height, const std::function<bool(size_t)
   return m;
 }
 
+}  // namespace
+
 bop::GtInfo gt_info_of(const data::ImageU8& mask_all, const data::ImageU8& mask_visib,
                        const std::array<int, 4>& bbox_obj) {
   bop::GtInfo info;
@@ -156,6 +162,8 @@ bop::GtInfo gt_info_of(const data::ImageU8& mask_all, const data::ImageU8& mask_
   info.visib_fract = info.px_count_all ? double(info.px_count_visib) / info.px_count_all : 0.0;
   return info;
 }
+
+namespace {
 
 Eigen::Vector3d back_project(const CameraIntrinsics& k, double u, double v, double z) {
   return {(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z};

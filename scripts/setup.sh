@@ -7,7 +7,8 @@ packages=(
   mesa-vulkan-drivers libvulkan-dev vulkan-validationlayers vulkan-tools  # lavapipe, loader, validation layer
   glslang-tools spirv-tools                                              # GLSL -> SPIR-V at build time
   libeigen3-dev libfmt-dev libcli11-dev nlohmann-json3-dev
-  libopencv-dev libassimp-dev libnanoflann-dev
+  libopencv-dev libopencv-contrib-dev libassimp-dev libnanoflann-dev  # contrib: ArUco (vkpose label)
+  libceres-dev                                                           # pose graph + bundle adjustment (vkpose label)
   libgtest-dev libgmock-dev
   libopenblas-dev libopenblas0-pthread                                   # the CPU yardstick of bench gemm
   python3-numpy python3-torch python3-torchvision                        # PyTorch agreement test, bench resnet50

@@ -2,7 +2,7 @@ include(GoogleTest)
 file(GLOB_RECURSE VKPOSE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 add_executable(vkpose_tests ${VKPOSE_TEST_SOURCES} test_main.cpp op_harness.cpp)
 target_include_directories(vkpose_tests PRIVATE ${CMAKE_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(vkpose_tests PRIVATE vkpose GTest::gtest Eigen3::Eigen)
+target_link_libraries(vkpose_tests PRIVATE vkpose vkpose_label GTest::gtest Eigen3::Eigen)
 
 # Every test runs with the Khronos validation layer; a validation error fails the test (see test_main.cpp).
 gtest_discover_tests(vkpose_tests PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1" DISCOVERY_TIMEOUT 60)
@@ -34,3 +34,8 @@ set_tests_properties(models.torch_agreement PROPERTIES ENVIRONMENT "VKPOSE_VALID
 add_test(NAME cli.sweep_mlp
          COMMAND sh -c "rm -rf sweep_mlp && $<TARGET_FILE:vkpose_cli> sweep --grid lr=0.01,0.001 --grid hidden=8,16 --metric final_loss --out sweep_mlp -- train mlp --steps 30 && $<TARGET_FILE:vkpose_cli> sweep --grid lr=0.01,0.001 --grid hidden=8,16 --metric final_loss --out sweep_mlp -- train mlp --steps 30 | grep -q '4 run(s), 4 reused, 0 failed'")
 set_tests_properties(cli.sweep_mlp PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1")
+# `vkpose synth rgbd-sequence` + `vkpose label` end to end: a small sequence labelled from its first frame and
+# scored against its ground truth (the table's last row is the bundle adjustment).
+add_test(NAME cli.label_sequence
+         COMMAND sh -c "rm -rf label_seq && $<TARGET_FILE:vkpose_cli> synth rgbd-sequence --out label_seq --frames 24 --size 320x240 && $<TARGET_FILE:vkpose_cli> label label_seq/test/000000 --first-frame label_seq/test/000000/scene_gt_0.json --gt label_seq/test/000000/scene_gt.json --out label_seq/labels --loop-min-gap 10 | tee label_seq/report.txt && grep -q '^+ bundle adjustment' label_seq/report.txt && test -f label_seq/labels/scene_gt_info.json")
+set_tests_properties(cli.label_sequence PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1")

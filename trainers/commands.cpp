@@ -21,6 +21,7 @@ void register_synth(CLI::App& app);
 void register_eval(CLI::App& app);
 void register_ablate(CLI::App& app);
 void register_sweep(CLI::App& app);
+void register_label(CLI::App& app);
 
 void register_commands(CLI::App& app) {
   register_devices(app);
@@ -32,6 +33,7 @@ void register_commands(CLI::App& app) {
   register_ablate(app);
   register_sweep(app);
   register_track(app);
+  register_label(app);
   auto* train = app.add_subcommand("train", "Train a model");
   train->require_subcommand(1);
   register_train_mlp(*train);

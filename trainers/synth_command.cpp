@@ -6,6 +6,7 @@
 
 #include "data/synth.h"
 #include "data/synth_objects.h"
+#include "label/synth_rgbd_sequence.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
 
@@ -54,7 +55,7 @@ void add_device(CLI::App* cmd, SynthOptions& o) {
 }  // namespace
 
 void register_synth(CLI::App& app) {
-  auto* synth = app.add_subcommand("synth", "Generate synthetic datasets (BOP, Event Camera Dataset, Cambridge)");
+  auto* synth = app.add_subcommand("synth", "Generate synthetic datasets (BOP, RGB-D labeling sequences, Event Camera Dataset, Cambridge)");
   synth->require_subcommand(1);
 
   {
@@ -124,6 +125,31 @@ void register_synth(CLI::App& app) {
       c.seed = o.seed;
       c.progress = print_progress();
       timed("sequence", o.out, [] { synth::generate_sequence(o.out, c, Device::open({.selector = o.device})); });
+    });
+  }
+  {
+    static SynthOptions o;
+    static label::RgbdSequenceConfig c;
+    auto* cmd = add_common(*synth, "rgbd-sequence",
+                           "RGB-D sequence for `vkpose label`: objects on an ArUco-marked table along a hand-held-like "
+                           "camera path with depth noise; BOP layout with the full scene_gt.json and the first frame "
+                           "alone in scene_gt_0.json",
+                           o);
+    add_device(cmd, o);
+    cmd->add_option("--objects", c.obj_ids, "Object ids on the table (at most 5)")->delimiter(',')->capture_default_str();
+    cmd->add_option("--frames", c.frames, "Frames")->capture_default_str();
+    cmd->add_option("--fps", c.fps, "Frame rate of the camera path")->capture_default_str();
+    cmd->add_option("--arc-deg", c.arc_deg, "The camera swings this far around the table and back")
+        ->capture_default_str();
+    cmd->add_option("--depth-noise-mm", c.depth_noise_mm_at_1m, "Depth noise sigma at 1 m (grows with depth^2)")
+        ->capture_default_str();
+    cmd->add_option("--split", c.split, "Split directory")->capture_default_str();
+    cmd->add_option("--size", o.size, "Image size WIDTHxHEIGHT (default 640x480; LINEMOD's K is scaled)");
+    cmd->callback([] {
+      parse_size(o.size, c.width, c.height);
+      c.seed = o.seed;
+      c.progress = print_progress();
+      timed("rgbd-sequence", o.out, [] { label::generate_rgbd_sequence(o.out, c, Device::open({.selector = o.device})); });
     });
   }
   {

@@ -1,0 +1,46 @@
+#pragma once
+// Point-to-plane ICP on the depth point clouds, coarse to fine: refines a frame-to-frame transform that the
+// feature RANSAC gave (or identity / the previous motion when a frame has too few features).
+#include <vector>
+
+#include "data/image.h"
+#include "label/geometry.h"
+
+namespace vkp::label {
+
+struct PointCloud {
+  std::vector<Eigen::Vector3d> points_m, normals;  // camera frame; normals unit, facing the camera
+};
+
+// Every `step_px`-th pixel with depth and a normal (from the neighbours `step_px` away; pixels across a depth
+// discontinuity of more than max_jump_fraction of their depth get none and are skipped).
+PointCloud cloud_from_depth(const data::ImageF32& depth_m, const Intrinsics& k, int step_px,
+                            double max_jump_fraction = 0.05);
+
+struct IcpLevel {
+  int step_px = 8;
+  double max_distance_m = 0.05;  // correspondences farther apart are not used
+  int iterations = 10;
+};
+struct IcpOptions {
+  // Coarse to fine: few points and a wide capture range first, then dense points and a tight one.
+  std::vector<IcpLevel> levels = {{8, 0.04, 10}, {4, 0.015, 10}, {2, 0.006, 8}};
+  int min_correspondences = 300;
+  double huber_m = 0.003;  // residuals beyond this are down-weighted (depth noise, small overlap changes)
+};
+struct IcpResult {
+  bool ok = false;  // enough correspondences at every level
+  Eigen::Isometry3d target_from_source = Eigen::Isometry3d::Identity();
+  double rms_m = 0;           // point-to-plane, at the finest level
+  int correspondences = 0;    // at the finest level
+  double overlap = 0;         // fraction of the finest source points that found a target point
+};
+
+// Aligns `source` to `target` (both full-resolution depth images of the same camera), starting at `initial`.
+IcpResult icp_point_to_plane(const data::ImageF32& source_depth_m, const data::ImageF32& target_depth_m,
+                             const Intrinsics& k, const Eigen::Isometry3d& initial, const IcpOptions& options = {});
+// One level on given clouds (the target needs normals); exposed for the tests.
+IcpResult icp_point_to_plane(const PointCloud& source, const PointCloud& target, const Eigen::Isometry3d& initial,
+                             const IcpLevel& level, const IcpOptions& options = {});
+
+}  // namespace vkp::label

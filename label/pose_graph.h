@@ -1,0 +1,35 @@
+#pragma once
+// Pose graph over the frames of a sequence: odometry edges between consecutive frames and loop-closure edges
+// between distant ones, each a measured relative pose; optimized with Ceres under a robust loss, the first frame
+// held fixed (it carries the given labels). Ceres stays inside the .cpp files.
+#include <vector>
+
+#include "label/geometry.h"
+
+namespace vkp::label {
+
+struct PoseEdge {
+  int from = 0, to = 0;
+  Eigen::Isometry3d from_T_to = Eigen::Isometry3d::Identity();  // measured pose of frame `to` in frame `from`
+  bool loop_closure = false;
+  double sigma_m = 0.001, sigma_deg = 0.1;  // measurement noise: the residual is divided by these
+};
+
+struct PoseGraphOptions {
+  // Cauchy loss scale on the whitened residual: a wrong loop closure (several sigmas off) loses its pull.
+  double robust_scale = 3.0;
+  int max_iterations = 100;
+};
+struct PoseGraphReport {
+  double initial_cost = 0, final_cost = 0;
+  int iterations = 0;
+};
+
+// world_from_frame: the initial poses (e.g. chained odometry), optimized in place; frame 0 stays fixed.
+PoseGraphReport optimize_pose_graph(std::vector<Eigen::Isometry3d>& world_from_frame, const std::vector<PoseEdge>& edges,
+                                    const PoseGraphOptions& options = {});
+
+// The poses of chaining the odometry edges (i-1 -> i) from frame 0 at the identity.
+std::vector<Eigen::Isometry3d> chain_odometry(const std::vector<PoseEdge>& edges, int frame_count);
+
+}  // namespace vkp::label

@@ -1,0 +1,68 @@
+#pragma once
+// Ceres pieces shared by the pose graph and the bundle adjustment: a frame pose as 6 parameters (axis-angle
+// rotation, then translation, of world_from_frame) and the relative-pose residual. Includes Ceres: only for
+// label/*.cpp.
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+
+#include <array>
+
+#include "label/geometry.h"
+
+namespace vkp::label {
+
+using PoseParameters = std::array<double, 6>;
+
+inline PoseParameters to_parameters(const Eigen::Isometry3d& pose) {
+  const Eigen::AngleAxisd aa(pose.linear());
+  const Eigen::Vector3d w = aa.angle() * aa.axis();
+  return {w.x(), w.y(), w.z(), pose.translation().x(), pose.translation().y(), pose.translation().z()};
+}
+
+inline Eigen::Isometry3d from_parameters(const PoseParameters& p) {
+  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+  const Eigen::Vector3d w(p[0], p[1], p[2]);
+  if (w.norm() > 0) pose.linear() = Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix();
+  pose.translation() = Eigen::Vector3d(p[3], p[4], p[5]);
+  return pose;
+}
+
+// r = whitened log(measured^-1 * (world_from_a^-1 * world_from_b)): rotation part (axis-angle, radians / sigma)
+// and translation part (metres / sigma).
+struct RelativePoseResidual {
+  Eigen::Matrix3d measured_R;
+  Eigen::Vector3d measured_t;
+  double inv_sigma_m, inv_sigma_rad;
+
+  RelativePoseResidual(const Eigen::Isometry3d& a_T_b, double sigma_m, double sigma_deg)
+      : measured_R(a_T_b.linear()),
+        measured_t(a_T_b.translation()),
+        inv_sigma_m(1.0 / sigma_m),
+        inv_sigma_rad(180.0 / (3.14159265358979323846 * sigma_deg)) {}
+
+  template <typename T>
+  bool operator()(const T* pose_a, const T* pose_b, T* residual) const {
+    using Mat3 = Eigen::Matrix<T, 3, 3>;
+    using Vec3 = Eigen::Matrix<T, 3, 1>;
+    Mat3 Ra, Rb;
+    ceres::AngleAxisToRotationMatrix(pose_a, ceres::ColumnMajorAdapter3x3(Ra.data()));
+    ceres::AngleAxisToRotationMatrix(pose_b, ceres::ColumnMajorAdapter3x3(Rb.data()));
+    const Vec3 ta(pose_a[3], pose_a[4], pose_a[5]), tb(pose_b[3], pose_b[4], pose_b[5]);
+    const Mat3 R_ab = Ra.transpose() * Rb;
+    const Vec3 t_ab = Ra.transpose() * (tb - ta);
+    const Mat3 mR = measured_R.cast<T>();
+    const Mat3 R_err = mR.transpose() * R_ab;
+    const Vec3 t_err = mR.transpose() * (t_ab - measured_t.cast<T>());
+    T w[3];
+    ceres::RotationMatrixToAngleAxis(ceres::ColumnMajorAdapter3x3(R_err.data()), w);
+    for (int i = 0; i < 3; ++i) residual[i] = w[i] * T(inv_sigma_rad), residual[3 + i] = t_err[i] * T(inv_sigma_m);
+    return true;
+  }
+
+  static ceres::CostFunction* create(const Eigen::Isometry3d& a_T_b, double sigma_m, double sigma_deg) {
+    return new ceres::AutoDiffCostFunction<RelativePoseResidual, 6, 6, 6>(
+        new RelativePoseResidual(a_T_b, sigma_m, sigma_deg));
+  }
+};
+
+}  // namespace vkp::label
