@@ -73,20 +73,19 @@ BundleReport bundle_adjust(BundleProblem& problem, const BundleOptions& options)
       fail("bundle_adjust: observation of point {} in frame {} is out of range", o.point, o.frame);
     double* pose = poses[size_t(o.frame)].data();
     double* X = points[size_t(o.point)].data();
-    ceres_problem.AddResidualBlock(
-        new ceres::AutoDiffCostFunction<ReprojectionResidual, 2, 6, 3>(
-            new ReprojectionResidual{problem.k, o.pixel, 1.0 / options.pixel_sigma}),
-        new ceres::HuberLoss(options.huber_sigmas), pose, X);
+    ceres_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionResidual, 2, 6, 3>(
+                                       new ReprojectionResidual{problem.k, o.pixel, 1.0 / options.pixel_sigma}),
+                                   new ceres::HuberLoss(options.huber_sigmas), pose, X);
     if (o.depth_m > 0)
       ceres_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<DepthResidual, 1, 6, 3>(new DepthResidual{
                                          o.depth_m, 1.0 / (options.depth_sigma_fraction * o.depth_m)}),
                                      new ceres::HuberLoss(options.huber_sigmas), pose, X);
   }
   for (const PoseEdge& e : problem.pose_priors)
-    ceres_problem.AddResidualBlock(RelativePoseResidual::create(e.from_T_to, e.sigma_m / options.prior_weight,
-                                                                e.sigma_deg / options.prior_weight),
-                                   e.loop_closure ? new ceres::CauchyLoss(3.0) : nullptr,
-                                   poses[size_t(e.from)].data(), poses[size_t(e.to)].data());
+    ceres_problem.AddResidualBlock(
+        RelativePoseResidual::create(e.from_T_to, e.sigma_m / options.prior_weight, e.sigma_deg / options.prior_weight),
+        e.loop_closure ? new ceres::CauchyLoss(3.0) : nullptr, poses[size_t(e.from)].data(),
+        poses[size_t(e.to)].data());
   if (ceres_problem.NumResidualBlocks() == 0) {
     report.rms_reprojection_after_px = report.rms_reprojection_before_px;
     return report;

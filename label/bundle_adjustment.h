@@ -25,7 +25,8 @@ struct BundleProblem {
 };
 
 struct BundleOptions {
-  double pixel_sigma = 0.5;
+  // Looser than SIFT's own precision: keypoints of a minified (aliased) texture move with the viewpoint.
+  double pixel_sigma = 2.0;
   double depth_sigma_fraction = 0.003;  // of the depth: RGB-D noise grows with distance
   double huber_sigmas = 2.0;            // on the whitened residual
   double prior_weight = 1.0;            // multiplies the priors' 1/sigma

@@ -3,6 +3,7 @@
 #include "label/icp.h"
 
 #include <Eigen/Cholesky>
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <nanoflann.hpp>
@@ -32,8 +33,7 @@ Eigen::Isometry3d exp_se3_small(const Eigen::Matrix<double, 6, 1>& x) {
 
 }  // namespace
 
-PointCloud cloud_from_depth(const data::ImageF32& depth_m, const Intrinsics& k, int step_px,
-                            double max_jump_fraction) {
+PointCloud cloud_from_depth(const data::ImageF32& depth_m, const Intrinsics& k, int step_px, double max_jump_fraction) {
   PointCloud cloud;
   const int s = step_px;
   auto point = [&](int x, int y) { return k.back_project(x, y, depth_m.at(x, y)); };
@@ -98,7 +98,7 @@ IcpResult icp_point_to_plane(const PointCloud& source, const PointCloud& target,
     if (count < options.min_correspondences || it == level.iterations) break;
     const Eigen::Matrix<double, 6, 1> dx = H.ldlt().solve(-g);
     T = exp_se3_small(dx) * T;
-    if (dx.head<3>().norm() < 1e-7 && dx.tail<3>().norm() < 1e-7) {
+    if (dx.head<3>().norm() < 1e-6 && dx.tail<3>().norm() < 1e-6) {
       // Converged: measure once more with the same transform.
       it = level.iterations - 1;
     }
@@ -113,9 +113,9 @@ IcpResult icp_point_to_plane(const data::ImageF32& source_depth_m, const data::I
   IcpResult result;
   result.target_from_source = initial;
   for (const IcpLevel& level : options.levels) {
-    // The source may be sparser than the target: every source point still finds its nearest target surface.
-    const PointCloud source = cloud_from_depth(source_depth_m, k, level.step_px * 2);
-    const PointCloud target = cloud_from_depth(target_depth_m, k, level.step_px);
+    const int step_px = std::max(1, int(std::lround(level.step_px * source_depth_m.width / 640.0)));
+    const PointCloud source = cloud_from_depth(source_depth_m, k, step_px);
+    const PointCloud target = cloud_from_depth(target_depth_m, k, step_px);
     result = icp_point_to_plane(source, target, result.target_from_source, level, options);
     if (!result.ok) return result;
   }

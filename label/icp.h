@@ -1,6 +1,7 @@
 #pragma once
 // Point-to-plane ICP on the depth point clouds, coarse to fine: refines a frame-to-frame transform that the
 // feature RANSAC gave (or identity / the previous motion when a frame has too few features).
+#include <cstddef>  // data/image.h uses size_t without including it
 #include <vector>
 
 #include "data/image.h"
@@ -23,17 +24,18 @@ struct IcpLevel {
   int iterations = 10;
 };
 struct IcpOptions {
-  // Coarse to fine: few points and a wide capture range first, then dense points and a tight one.
-  std::vector<IcpLevel> levels = {{8, 0.04, 10}, {4, 0.015, 10}, {2, 0.006, 8}};
-  int min_correspondences = 300;
+  // Coarse to fine: few points and a wide capture range first, then dense points and a tight one. Pixel steps are
+  // for 640-pixel-wide images and scale with the width (at least 1).
+  std::vector<IcpLevel> levels = {{16, 0.04, 10}, {8, 0.015, 10}, {4, 0.006, 8}};
+  int min_correspondences = 100;
   double huber_m = 0.003;  // residuals beyond this are down-weighted (depth noise, small overlap changes)
 };
 struct IcpResult {
   bool ok = false;  // enough correspondences at every level
   Eigen::Isometry3d target_from_source = Eigen::Isometry3d::Identity();
-  double rms_m = 0;           // point-to-plane, at the finest level
-  int correspondences = 0;    // at the finest level
-  double overlap = 0;         // fraction of the finest source points that found a target point
+  double rms_m = 0;         // point-to-plane, at the finest level
+  int correspondences = 0;  // at the finest level
+  double overlap = 0;       // fraction of the finest source points that found a target point
 };
 
 // Aligns `source` to `target` (both full-resolution depth images of the same camera), starting at `initial`.

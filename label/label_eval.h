@@ -14,8 +14,7 @@ namespace vkp::label {
 using ModelPoints = std::map<int, std::vector<Eigen::Vector3d>>;  // obj_id -> model points (metres)
 
 // Vertices of models_dir/obj_XXXXXX.ply, every n-th so at most max_points per object.
-ModelPoints load_model_points(const std::string& models_dir, const std::vector<int>& obj_ids,
-                              size_t max_points = 2000);
+ModelPoints load_model_points(const std::string& models_dir, const std::vector<int>& obj_ids, size_t max_points = 2000);
 
 // `labels` and `gt` by im_id; frames of `im_ids` missing from `gt` are an error naming the frame.
 StageErrors score_stage(const std::string& name, const std::vector<int>& im_ids,

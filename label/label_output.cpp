@@ -66,9 +66,9 @@ void write_labels(const std::string& out_dir, const bop::SceneGt& labels, const 
         bop::write_mask(bop::mask_path(out_dir, im_id, int(slot)), mask_all);
         bop::write_mask(bop::mask_visib_path(out_dir, im_id, int(slot)), mask_visib);
         const bop::GtInstance& g = instances[slot];
-        infos[im_id].push_back(synth::gt_info_of(
-            mask_all, mask_visib,
-            synth::projected_box(meshes[size_t(mesh_of.at(g.obj_id))], g.R_m2c, g.t_m2c_m * 1e3, k)));
+        infos[im_id].push_back(
+            synth::gt_info_of(mask_all, mask_visib,
+                              synth::projected_box(meshes[size_t(mesh_of.at(g.obj_id))], g.R_m2c, g.t_m2c_m * 1e3, k)));
       }
       if (progress && (++done % 50 == 0 || done == labels.size()))
         progress(fmt::format("label: masks {}/{} frames", done, labels.size()));

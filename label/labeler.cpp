@@ -137,9 +137,9 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
   if (first_it == first_file.end() || first_it->second.empty())
     fail("{}: no objects for the sequence's first frame {}", o.first_frame_path, report.im_ids[0]);
   const std::vector<bop::GtInstance> first = first_it->second;
-  const std::string models_dir =
-      o.models_dir.empty() ? (fs::path(o.scene_dir) / ".." / ".." / "models").lexically_normal().string()
-                           : o.models_dir;
+  const std::string models_dir = o.models_dir.empty()
+                                     ? (fs::path(o.scene_dir) / ".." / ".." / "models").lexically_normal().string()
+                                     : o.models_dir;
   const Intrinsics k = intrinsics_of(cameras.begin()->second);
   for (const auto& [im_id, camera] : cameras)
     if (!camera.K.isApprox(cameras.begin()->second.K))
@@ -174,20 +174,20 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
       // Odometry: previous <- this frame, features first, ICP from there (or alone from the last motion).
       const FrameMatch fm = match_frames(previous.features, frame.features, o.ransac);
       const bool icp_only = !fm.fit.ok;
-      const IcpResult icp = icp_point_to_plane(frame.depth_m, previous.depth_m, k,
-                                               icp_only ? last_motion : fm.fit.dst_from_src, o.icp);
+      const IcpResult icp =
+          icp_point_to_plane(frame.depth_m, previous.depth_m, k, icp_only ? last_motion : fm.fit.dst_from_src, o.icp);
       if (!icp.ok || icp.rms_m > kMaxIcpRmsM || icp.overlap < kMinIcpOverlap) {
         chain_break.frame = int(i);
-        chain_break.reason = fmt::format(
-            "{} feature inliers of {} matches, ICP {} ({} correspondences, overlap {:.2f}, rms {:.1f} mm)",
-            fm.fit.inliers.size(), fm.candidates, icp.ok ? "unreliable" : "failed", icp.correspondences, icp.overlap,
-            icp.rms_m * 1e3);
+        chain_break.reason =
+            fmt::format("{} feature inliers of {} matches, ICP {} ({} correspondences, overlap {:.2f}, rms {:.1f} mm)",
+                        fm.fit.inliers.size(), fm.candidates, icp.ok ? "unreliable" : "failed", icp.correspondences,
+                        icp.overlap, icp.rms_m * 1e3);
         break;
       }
       if (icp_only) report.icp_only_frames.push_back(im_id);
       report.edges.push_back({int(i) - 1, int(i), icp.target_from_source});
-      match_sets.push_back({int(i) - 1, int(i),
-                            consistent_matches(fm, previous.features, frame.features, icp.target_from_source)});
+      match_sets.push_back(
+          {int(i) - 1, int(i), consistent_matches(fm, previous.features, frame.features, icp.target_from_source)});
       odometry.push_back(odometry.back() * icp.target_from_source);
       last_motion = icp.target_from_source;
 
@@ -197,7 +197,8 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
         for (const auto& [j, key] : keyframes) {
           if (int(i) - j < o.loop_min_gap) continue;
           const Eigen::Isometry3d relative = odometry[size_t(j)].inverse() * odometry.back();
-          if (relative.translation().norm() > o.loop_max_distance_m || rotation_angle_deg(relative) > o.loop_max_angle_deg)
+          if (relative.translation().norm() > o.loop_max_distance_m ||
+              rotation_angle_deg(relative) > o.loop_max_angle_deg)
             continue;
           nearby.push_back({relative.translation().norm() + 0.01 * rotation_angle_deg(relative), j});
         }
@@ -215,8 +216,8 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
           PoseEdge edge{j, int(i), refined.target_from_source};
           edge.loop_closure = true;
           report.edges.push_back(edge);
-          match_sets.push_back({j, int(i), consistent_matches(loop, key.features, frame.features,
-                                                              refined.target_from_source)});
+          match_sets.push_back(
+              {j, int(i), consistent_matches(loop, key.features, frame.features, refined.target_from_source)});
           ++report.loop_closures;
         }
       }
@@ -257,8 +258,7 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
     const ModelPoints models = load_model_points(models_dir, obj_ids);
     for (const StagePoses& stage : report.stages)
       report.errors.push_back(score_stage(stage.name, report.im_ids, stage.world_from_frame,
-                                          propagate_labels(first, report.im_ids, stage.world_from_frame), gt,
-                                          models));
+                                          propagate_labels(first, report.im_ids, stage.world_from_frame), gt, models));
   }
 
   const auto output_start = Clock::now();
@@ -285,9 +285,8 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
 }
 
 std::string format_stage_table(const std::vector<StageErrors>& errors) {
-  std::string out = fmt::format("{:<22} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10}\n", "stage",
-                                "traj mm", "traj max", "traj deg", "traj max", "ADD mm", "ADD max", "label deg",
-                                "label max");
+  std::string out = fmt::format("{:<22} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10}\n", "stage", "traj mm",
+                                "traj max", "traj deg", "traj max", "ADD mm", "ADD max", "label deg", "label max");
   for (const StageErrors& e : errors)
     out += fmt::format("{:<22} {:>10.3f} {:>10.3f} {:>10.4f} {:>10.4f} {:>10.3f} {:>10.3f} {:>10.4f} {:>10.4f}\n",
                        e.name, e.trajectory_mean_mm, e.trajectory_max_mm, e.trajectory_mean_deg, e.trajectory_max_deg,

@@ -29,10 +29,10 @@ struct LabelOptions {
   std::string models_dir;        // obj_XXXXXX.ply (mm), for masks and ADD; empty: <scene_dir>/../../models
   std::string gt_path;           // optional full scene_gt.json: scores every stage
   bool masks = true;
-  int keyframe_stride = 10;     // frames kept for loop closure
-  int loop_check_stride = 5;    // every this many frames looks for loop closures
-  int loop_min_gap = 30;        // frames between the two ends of a loop closure
-  int max_loops_per_check = 3;  // nearest keyframes tried
+  int keyframe_stride = 10;                                    // frames kept for loop closure
+  int loop_check_stride = 5;                                   // every this many frames looks for loop closures
+  int loop_min_gap = 30;                                       // frames between the two ends of a loop closure
+  int max_loops_per_check = 3;                                 // nearest keyframes tried
   double loop_max_distance_m = 0.35, loop_max_angle_deg = 35;  // candidates by the current trajectory estimate
   int min_loop_inliers = 30;
   FeatureOptions features;
@@ -56,13 +56,13 @@ struct StageErrors {
 };
 
 struct LabelReport {
-  std::vector<int> im_ids;            // the frames, in order
-  std::vector<int> icp_only_frames;   // no feature fit: odometry by ICP alone (im_ids)
-  std::vector<int> few_marker_frames; // no marker seen (im_ids)
-  std::vector<PoseEdge> edges;        // odometry (frame indices) and loop closures
+  std::vector<int> im_ids;             // the frames, in order
+  std::vector<int> icp_only_frames;    // no feature fit: odometry by ICP alone (im_ids)
+  std::vector<int> few_marker_frames;  // no marker seen (im_ids)
+  std::vector<PoseEdge> edges;         // odometry (frame indices) and loop closures
   int loop_closures = 0;
-  std::vector<StagePoses> stages;     // odometry, + pose graph, + bundle adjustment
-  std::vector<StageErrors> errors;    // per stage, when a ground truth was given
+  std::vector<StagePoses> stages;   // odometry, + pose graph, + bundle adjustment
+  std::vector<StageErrors> errors;  // per stage, when a ground truth was given
   BundleReport bundle;
   double seconds_front_end = 0, seconds_output = 0, seconds_total = 0;
 };

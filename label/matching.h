@@ -23,10 +23,10 @@ struct RansacOptions {
   uint64_t seed = 0;
 };
 struct RigidFit {
-  bool ok = false;              // at least min_inliers inliers
+  bool ok = false;  // at least min_inliers inliers
   Eigen::Isometry3d dst_from_src = Eigen::Isometry3d::Identity();
-  std::vector<int> inliers;     // indices into src/dst
-  double rms_m = 0;             // over the inliers
+  std::vector<int> inliers;  // indices into src/dst
+  double rms_m = 0;          // over the inliers
 };
 // Minimal 3-point samples, the transform with the most inliers refitted on all of them (twice, so the inlier set
 // matches the refitted transform).
@@ -35,9 +35,9 @@ RigidFit ransac_rigid(const std::vector<Eigen::Vector3d>& src, const std::vector
 
 // match_features + ransac_rigid between two frames; fit.dst_from_src is a_from_b (frame b into frame a).
 struct FrameMatch {
-  RigidFit fit;                 // dst = frame a, src = frame b
-  std::vector<Match> inliers;   // the matches behind the fit's inliers
-  int candidates = 0;           // matches before RANSAC
+  RigidFit fit;                // dst = frame a, src = frame b
+  std::vector<Match> inliers;  // the matches behind the fit's inliers
+  int candidates = 0;          // matches before RANSAC
 };
 FrameMatch match_frames(const FrameFeatures& a, const FrameFeatures& b, const RansacOptions& options = {},
                         double ratio = 0.8);

@@ -21,8 +21,8 @@ std::vector<Eigen::Isometry3d> chain_odometry(const std::vector<PoseEdge>& edges
   return poses;
 }
 
-PoseGraphReport optimize_pose_graph(std::vector<Eigen::Isometry3d>& world_from_frame, const std::vector<PoseEdge>& edges,
-                                    const PoseGraphOptions& options) {
+PoseGraphReport optimize_pose_graph(std::vector<Eigen::Isometry3d>& world_from_frame,
+                                    const std::vector<PoseEdge>& edges, const PoseGraphOptions& options) {
   std::vector<PoseParameters> params;
   for (const Eigen::Isometry3d& pose : world_from_frame) params.push_back(to_parameters(pose));
   ceres::Problem problem;

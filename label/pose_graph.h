@@ -12,7 +12,10 @@ struct PoseEdge {
   int from = 0, to = 0;
   Eigen::Isometry3d from_T_to = Eigen::Isometry3d::Identity();  // measured pose of frame `to` in frame `from`
   bool loop_closure = false;
-  double sigma_m = 0.001, sigma_deg = 0.1;  // measurement noise: the residual is divided by these
+  // Measurement noise (the residual is divided by these): about what ICP reaches on RGB-D depth noise. Only the
+  // ratio between edges matters to the pose graph; against the reprojection errors of the bundle adjustment, the
+  // absolute value does.
+  double sigma_m = 0.0003, sigma_deg = 0.03;
 };
 
 struct PoseGraphOptions {
@@ -26,8 +29,8 @@ struct PoseGraphReport {
 };
 
 // world_from_frame: the initial poses (e.g. chained odometry), optimized in place; frame 0 stays fixed.
-PoseGraphReport optimize_pose_graph(std::vector<Eigen::Isometry3d>& world_from_frame, const std::vector<PoseEdge>& edges,
-                                    const PoseGraphOptions& options = {});
+PoseGraphReport optimize_pose_graph(std::vector<Eigen::Isometry3d>& world_from_frame,
+                                    const std::vector<PoseEdge>& edges, const PoseGraphOptions& options = {});
 
 // The poses of chaining the odometry edges (i-1 -> i) from frame 0 at the identity.
 std::vector<Eigen::Isometry3d> chain_odometry(const std::vector<PoseEdge>& edges, int frame_count);

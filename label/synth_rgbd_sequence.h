@@ -27,7 +27,7 @@ struct RgbdSequenceConfig {
   int frames = 300;
   double fps = 30;
   double orbit_radius_mm = 650, camera_height_mm = 520;
-  double arc_deg = 50;             // the camera swings +-arc_deg around the table and back (one period per sequence)
+  double arc_deg = 50;                // the camera swings +-arc_deg around the table and back (one period per sequence)
   double depth_noise_mm_at_1m = 1.0;  // Gaussian, growing with the square of the depth
   double depth_scale = 0.1;           // depth PNG unit in mm
   std::function<void(const std::string&)> progress;

@@ -37,5 +37,5 @@ set_tests_properties(cli.sweep_mlp PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1")
 # `vkpose synth rgbd-sequence` + `vkpose label` end to end: a small sequence labelled from its first frame and
 # scored against its ground truth (the table's last row is the bundle adjustment).
 add_test(NAME cli.label_sequence
-         COMMAND sh -c "rm -rf label_seq && $<TARGET_FILE:vkpose_cli> synth rgbd-sequence --out label_seq --frames 24 --size 320x240 && $<TARGET_FILE:vkpose_cli> label label_seq/test/000000 --first-frame label_seq/test/000000/scene_gt_0.json --gt label_seq/test/000000/scene_gt.json --out label_seq/labels --loop-min-gap 10 | tee label_seq/report.txt && grep -q '^+ bundle adjustment' label_seq/report.txt && test -f label_seq/labels/scene_gt_info.json")
+         COMMAND sh -c "rm -rf label_seq && $<TARGET_FILE:vkpose_cli> synth rgbd-sequence --out label_seq --frames 24 --size 320x240 --arc-deg 10 && $<TARGET_FILE:vkpose_cli> label label_seq/test/000000 --first-frame label_seq/test/000000/scene_gt_0.json --gt label_seq/test/000000/scene_gt.json --out label_seq/labels --loop-min-gap 10 | tee label_seq/report.txt && grep -q '^+ bundle adjustment' label_seq/report.txt && test -f label_seq/labels/scene_gt_info.json")
 set_tests_properties(cli.label_sequence PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1")

@@ -55,7 +55,8 @@ void add_device(CLI::App* cmd, SynthOptions& o) {
 }  // namespace
 
 void register_synth(CLI::App& app) {
-  auto* synth = app.add_subcommand("synth", "Generate synthetic datasets (BOP, RGB-D labeling sequences, Event Camera Dataset, Cambridge)");
+  auto* synth = app.add_subcommand(
+      "synth", "Generate synthetic datasets (BOP, RGB-D labeling sequences, Event Camera Dataset, Cambridge)");
   synth->require_subcommand(1);
 
   {
@@ -136,7 +137,9 @@ void register_synth(CLI::App& app) {
                            "alone in scene_gt_0.json",
                            o);
     add_device(cmd, o);
-    cmd->add_option("--objects", c.obj_ids, "Object ids on the table (at most 5)")->delimiter(',')->capture_default_str();
+    cmd->add_option("--objects", c.obj_ids, "Object ids on the table (at most 5)")
+        ->delimiter(',')
+        ->capture_default_str();
     cmd->add_option("--frames", c.frames, "Frames")->capture_default_str();
     cmd->add_option("--fps", c.fps, "Frame rate of the camera path")->capture_default_str();
     cmd->add_option("--arc-deg", c.arc_deg, "The camera swings this far around the table and back")
@@ -149,7 +152,8 @@ void register_synth(CLI::App& app) {
       parse_size(o.size, c.width, c.height);
       c.seed = o.seed;
       c.progress = print_progress();
-      timed("rgbd-sequence", o.out, [] { label::generate_rgbd_sequence(o.out, c, Device::open({.selector = o.device})); });
+      timed("rgbd-sequence", o.out,
+            [] { label::generate_rgbd_sequence(o.out, c, Device::open({.selector = o.device})); });
     });
   }
   {

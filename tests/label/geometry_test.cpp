@@ -16,7 +16,8 @@ constexpr double kPi = 3.14159265358979323846;
 
 Eigen::Isometry3d pose(const Eigen::Vector3d& axis_angle, const Eigen::Vector3d& t) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  if (axis_angle.norm() > 0) T.linear() = Eigen::AngleAxisd(axis_angle.norm(), axis_angle.normalized()).toRotationMatrix();
+  if (axis_angle.norm() > 0)
+    T.linear() = Eigen::AngleAxisd(axis_angle.norm(), axis_angle.normalized()).toRotationMatrix();
   T.translation() = t;
   return T;
 }
@@ -121,8 +122,9 @@ TEST(LabelPoseGraph, LoopClosureReducesOdometryDrift) {
                      false, 0.003, 0.3});
   const std::vector<Eigen::Isometry3d> odometry = chain_odometry(edges, n);
   for (int j : {0, 2, 4}) {
-    PoseEdge loop{j, n - 1 - j, truth[size_t(j)].inverse() * truth[size_t(n - 1 - j)] * random_perturbation(rng, 0.001, 0.1),
-                  true, 0.001, 0.1};
+    PoseEdge loop{
+        j,    n - 1 - j, truth[size_t(j)].inverse() * truth[size_t(n - 1 - j)] * random_perturbation(rng, 0.001, 0.1),
+        true, 0.001,     0.1};
     edges.push_back(loop);
   }
   // A wrong loop closure (20 cm off): the robust loss must keep it from bending the trajectory.
@@ -154,7 +156,8 @@ TEST(LabelBundleAdjustment, ReducesReprojectionAndPoseError) {
           {f, j, uv + Eigen::Vector2d(rng.normal(), rng.normal()) * 0.3, p.z() * (1 + 0.001 * rng.normal())});
     }
   problem.world_from_frame = truth;
-  for (size_t f = 1; f < truth.size(); ++f) problem.world_from_frame[f] = truth[f] * random_perturbation(rng, 0.004, 0.3);
+  for (size_t f = 1; f < truth.size(); ++f)
+    problem.world_from_frame[f] = truth[f] * random_perturbation(rng, 0.004, 0.3);
   for (const Eigen::Vector3d& X : points)
     problem.points_world_m.push_back(X + Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()) * 0.003);
   const double pose_error_before = mean_error_mm(truth, problem.world_from_frame);

@@ -24,6 +24,7 @@ class LabelSequence : public testing::Test {
     fs::remove_all(root_);
     RgbdSequenceConfig c;
     c.width = 320, c.height = 240, c.frames = 36, c.seed = 11;
+    c.arc_deg = 12;  // the camera speed of the 300-frame default, about: 36 frames swing less far
     generate_rgbd_sequence(root_, c, test::device());
     scene_ = rgbd_sequence_scene_dir(root_, c);
   }
