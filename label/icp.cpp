@@ -23,6 +23,8 @@ struct CloudAdaptor {
 };
 using KdTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, CloudAdaptor>, CloudAdaptor, 3>;
 
+constexpr double kMinNormalCosine = 0.866;  // 30 degrees
+
 Eigen::Isometry3d exp_se3_small(const Eigen::Matrix<double, 6, 1>& x) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   const Eigen::Vector3d w = x.head<3>();
@@ -33,17 +35,20 @@ Eigen::Isometry3d exp_se3_small(const Eigen::Matrix<double, 6, 1>& x) {
 
 }  // namespace
 
-PointCloud cloud_from_depth(const data::ImageF32& depth_m, const Intrinsics& k, int step_px, double max_jump_fraction) {
+PointCloud cloud_from_depth(const data::ImageF32& depth_m, const Intrinsics& k, int step_px, double max_edge_fraction) {
   PointCloud cloud;
   const int s = step_px;
   auto point = [&](int x, int y) { return k.back_project(x, y, depth_m.at(x, y)); };
-  auto close = [&](float a, float b) { return a > 0 && b > 0 && std::abs(a - b) < max_jump_fraction * a; };
+  // A depth edge shows as a second difference far from zero; a tilted plane or a gentle curve does not.
+  auto smooth = [&](float before, float centre, float after) {
+    return before > 0 && after > 0 && std::abs(before + after - 2 * centre) < max_edge_fraction * centre;
+  };
   for (int y = s; y + s < depth_m.height; y += s)
     for (int x = s; x + s < depth_m.width; x += s) {
       const float d = depth_m.at(x, y);
       if (!(d > 0)) continue;
-      if (!close(d, depth_m.at(x + s, y)) || !close(d, depth_m.at(x - s, y)) || !close(d, depth_m.at(x, y + s)) ||
-          !close(d, depth_m.at(x, y - s)))
+      if (!smooth(depth_m.at(x - s, y), d, depth_m.at(x + s, y)) ||
+          !smooth(depth_m.at(x, y - s), d, depth_m.at(x, y + s)))
         continue;
       // Central differences: less sensitive to the depth noise than one-sided ones.
       Eigen::Vector3d n = (point(x + s, y) - point(x - s, y)).cross(point(x, y + s) - point(x, y - s));
@@ -73,8 +78,8 @@ IcpResult icp_point_to_plane(const PointCloud& source, const PointCloud& target,
     Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
     double sum2 = 0;
     int count = 0;
-    for (const Eigen::Vector3d& p : source.points_m) {
-      const Eigen::Vector3d q = T * p;
+    for (size_t i = 0; i < source.points_m.size(); ++i) {
+      const Eigen::Vector3d q = T * source.points_m[i];
       size_t index = 0;
       double dist2 = 0;
       nanoflann::KNNResultSet<double> found(1);
@@ -82,6 +87,8 @@ IcpResult icp_point_to_plane(const PointCloud& source, const PointCloud& target,
       tree.findNeighbors(found, q.data(), nanoflann::SearchParams());
       if (dist2 > max2) continue;
       const Eigen::Vector3d& n = target.normals[index];
+      // Surfaces facing other ways are not the same surface (an edge, the other side of a thin object).
+      if (n.dot(T.linear() * source.normals[i]) < kMinNormalCosine) continue;
       const double r = n.dot(q - target.points_m[index]);
       const double w = std::abs(r) <= options.huber_m ? 1.0 : options.huber_m / std::abs(r);
       Eigen::Matrix<double, 6, 1> J;

@@ -13,10 +13,11 @@ struct PointCloud {
   std::vector<Eigen::Vector3d> points_m, normals;  // camera frame; normals unit, facing the camera
 };
 
-// Every `step_px`-th pixel with depth and a normal (from the neighbours `step_px` away; pixels across a depth
-// discontinuity of more than max_jump_fraction of their depth get none and are skipped).
+// Every `step_px`-th pixel with depth and a normal (from the neighbours `step_px` away). Pixels next to a depth
+// edge (second difference of the depth over +-step_px above max_edge_fraction of the depth) are skipped: their
+// normals mix two surfaces.
 PointCloud cloud_from_depth(const data::ImageF32& depth_m, const Intrinsics& k, int step_px,
-                            double max_jump_fraction = 0.05);
+                            double max_edge_fraction = 0.015);
 
 struct IcpLevel {
   int step_px = 8;

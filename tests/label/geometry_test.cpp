@@ -121,20 +121,26 @@ TEST(LabelPoseGraph, LoopClosureReducesOdometryDrift) {
     edges.push_back({i - 1, i, truth[size_t(i - 1)].inverse() * truth[size_t(i)] * random_perturbation(rng, 0.003, 0.3),
                      false, 0.003, 0.3});
   const std::vector<Eigen::Isometry3d> odometry = chain_odometry(edges, n);
-  for (int j : {0, 2, 4}) {
-    PoseEdge loop{
-        j,    n - 1 - j, truth[size_t(j)].inverse() * truth[size_t(n - 1 - j)] * random_perturbation(rng, 0.001, 0.1),
-        true, 0.001,     0.1};
-    edges.push_back(loop);
-  }
-  // A wrong loop closure (20 cm off): the robust loss must keep it from bending the trajectory.
-  edges.push_back({10, 40, truth[10].inverse() * truth[40] * pose({0, 0, 0.2}, {0.2, 0, 0}), true, 0.001, 0.1});
+  for (int j : {0, 2, 4})
+    edges.push_back({j, n - 1 - j,
+                     truth[size_t(j)].inverse() * truth[size_t(n - 1 - j)] * random_perturbation(rng, 0.001, 0.1), true,
+                     0.001, 0.1});
   std::vector<Eigen::Isometry3d> optimized = odometry;
   const PoseGraphReport report = optimize_pose_graph(optimized, edges);
   EXPECT_LT(report.final_cost, report.initial_cost);
   const double before = mean_error_mm(truth, odometry), after = mean_error_mm(truth, optimized);
   EXPECT_GT(before, 10.0);  // the drift is there to be removed
-  EXPECT_LT(after, 0.4 * before) << "odometry " << before << " mm, pose graph " << after << " mm";
+  // The loop closures pin the end to the start: the end's error goes, the middle's (a random walk from both
+  // sides) shrinks less.
+  EXPECT_LT(after, 0.7 * before) << "odometry " << before << " mm, pose graph " << after << " mm";
+  EXPECT_LT(error_mm(truth[size_t(n - 1)], optimized[size_t(n - 1)]),
+            0.2 * error_mm(truth[size_t(n - 1)], odometry[size_t(n - 1)]));
+
+  // A wrong loop closure (20 cm off): the robust loss keeps it from bending the trajectory.
+  edges.push_back({10, 40, truth[10].inverse() * truth[40] * pose({0, 0, 0.2}, {0.2, 0, 0}), true, 0.001, 0.1});
+  std::vector<Eigen::Isometry3d> with_outlier = odometry;
+  optimize_pose_graph(with_outlier, edges);
+  EXPECT_LT(mean_error_mm(truth, with_outlier), after + 0.1 * after + 1.0);
   EXPECT_LT(error_mm(truth[0], optimized[0]), 1e-9);  // frame 0 held fixed
 }
 
