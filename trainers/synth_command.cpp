@@ -52,6 +52,15 @@ void add_device(CLI::App* cmd, SynthOptions& o) {
   cmd->add_option("--device", o.device, "Device index or name substring");
 }
 
+// The common tail of a generator's callback: --size, --seed and progress into its config, then the timed run.
+template <typename Config, typename Generate>
+void run_generator(const std::string& what, const SynthOptions& o, Config& c, Generate generate) {
+  parse_size(o.size, c.width, c.height);
+  c.seed = o.seed;
+  c.progress = print_progress();
+  timed(what, o.out, [&] { generate(o.out, c, Device::open({.selector = o.device})); });
+}
+
 }  // namespace
 
 void register_synth(CLI::App& app) {
@@ -121,12 +130,7 @@ void register_synth(CLI::App& app) {
     cmd->add_option("--fps", c.fps, "Frame rate of the trajectory")->capture_default_str();
     cmd->add_option("--split", c.split, "Split directory")->capture_default_str();
     cmd->add_option("--size", o.size, "Image size WIDTHxHEIGHT (default 640x480)");
-    cmd->callback([] {
-      parse_size(o.size, c.width, c.height);
-      c.seed = o.seed;
-      c.progress = print_progress();
-      timed("sequence", o.out, [] { synth::generate_sequence(o.out, c, Device::open({.selector = o.device})); });
-    });
+    cmd->callback([] { run_generator("sequence", o, c, synth::generate_sequence); });
   }
   {
     static SynthOptions o;
@@ -148,13 +152,7 @@ void register_synth(CLI::App& app) {
         ->capture_default_str();
     cmd->add_option("--split", c.split, "Split directory")->capture_default_str();
     cmd->add_option("--size", o.size, "Image size WIDTHxHEIGHT (default 640x480; LINEMOD's K is scaled)");
-    cmd->callback([] {
-      parse_size(o.size, c.width, c.height);
-      c.seed = o.seed;
-      c.progress = print_progress();
-      timed("rgbd-sequence", o.out,
-            [] { label::generate_rgbd_sequence(o.out, c, Device::open({.selector = o.device})); });
-    });
+    cmd->callback([] { run_generator("rgbd-sequence", o, c, label::generate_rgbd_sequence); });
   }
   {
     static SynthOptions o;
@@ -197,12 +195,7 @@ void register_synth(CLI::App& app) {
     cmd->add_option("--test-sequences", c.test_sequences, "Sequences in dataset_test.txt")->capture_default_str();
     cmd->add_option("--buildings", c.buildings, "Buildings around the square")->capture_default_str();
     cmd->add_option("--size", o.size, "Image size WIDTHxHEIGHT (default 455x256)");
-    cmd->callback([] {
-      parse_size(o.size, c.width, c.height);
-      c.seed = o.seed;
-      c.progress = print_progress();
-      timed("landmarks", o.out, [] { synth::generate_landmarks(o.out, c, Device::open({.selector = o.device})); });
-    });
+    cmd->callback([] { run_generator("landmarks", o, c, synth::generate_landmarks); });
   }
 }
 
