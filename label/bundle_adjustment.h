@@ -29,7 +29,7 @@ struct BundleOptions {
   double pixel_sigma = 2.0;
   double depth_sigma_fraction = 0.003;  // of the depth: RGB-D noise grows with distance
   double huber_sigmas = 2.0;            // on the whitened residual
-  double prior_weight = 1.0;            // multiplies the priors' 1/sigma
+  double prior_weight = 2.0;            // multiplies the priors' 1/sigma
   int max_iterations = 30;
 };
 struct BundleReport {

@@ -24,6 +24,13 @@ struct CloudAdaptor {
 using KdTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, CloudAdaptor>, CloudAdaptor, 3>;
 
 constexpr double kMinNormalCosine = 0.866;  // 30 degrees
+constexpr double kFeatureHuberM = 0.005;
+
+Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d m;
+  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return m;
+}
 
 Eigen::Isometry3d exp_se3_small(const Eigen::Matrix<double, 6, 1>& x) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
@@ -63,7 +70,7 @@ PointCloud cloud_from_depth(const data::ImageF32& depth_m, const Intrinsics& k, 
 }
 
 IcpResult icp_point_to_plane(const PointCloud& source, const PointCloud& target, const Eigen::Isometry3d& initial,
-                             const IcpLevel& level, const IcpOptions& options) {
+                             const IcpLevel& level, const IcpOptions& options, const FeatureAnchors& anchors) {
   IcpResult result;
   result.target_from_source = initial;
   if (int(source.points_m.size()) < options.min_correspondences ||
@@ -98,6 +105,15 @@ IcpResult icp_point_to_plane(const PointCloud& source, const PointCloud& target,
       sum2 += r * r;
       ++count;
     }
+    for (size_t f = 0; f < anchors.source_m.size(); ++f) {
+      const Eigen::Vector3d q = T * anchors.source_m[f];
+      const Eigen::Vector3d r = q - anchors.target_m[f];
+      const double w = options.feature_weight * (r.norm() <= kFeatureHuberM ? 1.0 : kFeatureHuberM / r.norm());
+      Eigen::Matrix<double, 3, 6> J;
+      J << -skew(q), Eigen::Matrix3d::Identity();
+      H += w * J.transpose() * J;
+      g += w * J.transpose() * r;
+    }
     result.correspondences = count;
     result.rms_m = count ? std::sqrt(sum2 / count) : 0;
     result.overlap = double(count) / double(source.points_m.size());
@@ -116,14 +132,15 @@ IcpResult icp_point_to_plane(const PointCloud& source, const PointCloud& target,
 }
 
 IcpResult icp_point_to_plane(const data::ImageF32& source_depth_m, const data::ImageF32& target_depth_m,
-                             const Intrinsics& k, const Eigen::Isometry3d& initial, const IcpOptions& options) {
+                             const Intrinsics& k, const Eigen::Isometry3d& initial, const IcpOptions& options,
+                             const FeatureAnchors& anchors) {
   IcpResult result;
   result.target_from_source = initial;
   for (const IcpLevel& level : options.levels) {
     const int step_px = std::max(1, int(std::lround(level.step_px * source_depth_m.width / 640.0)));
     const PointCloud source = cloud_from_depth(source_depth_m, k, step_px);
     const PointCloud target = cloud_from_depth(target_depth_m, k, step_px);
-    result = icp_point_to_plane(source, target, result.target_from_source, level, options);
+    result = icp_point_to_plane(source, target, result.target_from_source, level, options, anchors);
     if (!result.ok) return result;
   }
   return result;

@@ -30,6 +30,15 @@ struct IcpOptions {
   std::vector<IcpLevel> levels = {{16, 0.04, 10}, {8, 0.015, 10}, {4, 0.006, 8}};
   int min_correspondences = 100;
   double huber_m = 0.003;  // residuals beyond this are down-weighted (depth noise, small overlap changes)
+  // Weight of one matched feature (point to point) against one point-to-plane residual: (plane sigma / feature
+  // sigma)^2, about (0.6 mm / 3 mm)^2. The features hold the motion along a plane (the table) that the depth alone
+  // leaves free.
+  double feature_weight = 0.04;
+};
+
+// Matched feature points (source and target frames, pairwise) that join the depth residuals.
+struct FeatureAnchors {
+  std::vector<Eigen::Vector3d> source_m, target_m;
 };
 struct IcpResult {
   bool ok = false;  // enough correspondences at every level
@@ -41,9 +50,10 @@ struct IcpResult {
 
 // Aligns `source` to `target` (both full-resolution depth images of the same camera), starting at `initial`.
 IcpResult icp_point_to_plane(const data::ImageF32& source_depth_m, const data::ImageF32& target_depth_m,
-                             const Intrinsics& k, const Eigen::Isometry3d& initial, const IcpOptions& options = {});
+                             const Intrinsics& k, const Eigen::Isometry3d& initial, const IcpOptions& options = {},
+                             const FeatureAnchors& anchors = {});
 // One level on given clouds (the target needs normals); exposed for the tests.
 IcpResult icp_point_to_plane(const PointCloud& source, const PointCloud& target, const Eigen::Isometry3d& initial,
-                             const IcpLevel& level, const IcpOptions& options = {});
+                             const IcpLevel& level, const IcpOptions& options = {}, const FeatureAnchors& anchors = {});
 
 }  // namespace vkp::label

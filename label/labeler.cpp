@@ -45,6 +45,17 @@ struct ChainBreak {
   std::string reason;
 };
 
+// The 3-D points behind the feature fit's inliers (source = frame b, target = frame a).
+FeatureAnchors anchors_of(const FrameMatch& fm, const FrameFeatures& a, const FrameFeatures& b) {
+  FeatureAnchors anchors;
+  if (!fm.fit.ok) return anchors;
+  for (const Match& m : fm.inliers) {
+    anchors.source_m.push_back(b.features[size_t(m.b)].point_m);
+    anchors.target_m.push_back(a.features[size_t(m.a)].point_m);
+  }
+  return anchors;
+}
+
 // The matches of `fm` whose 3-D points agree with a_from_b (the ICP result).
 std::vector<Match> consistent_matches(const FrameMatch& fm, const FrameFeatures& a, const FrameFeatures& b,
                                       const Eigen::Isometry3d& a_from_b) {
@@ -175,7 +186,8 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
       const FrameMatch fm = match_frames(previous.features, frame.features, o.ransac);
       const bool icp_only = !fm.fit.ok;
       const IcpResult icp =
-          icp_point_to_plane(frame.depth_m, previous.depth_m, k, icp_only ? last_motion : fm.fit.dst_from_src, o.icp);
+          icp_point_to_plane(frame.depth_m, previous.depth_m, k, icp_only ? last_motion : fm.fit.dst_from_src, o.icp,
+                             anchors_of(fm, previous.features, frame.features));
       if (!icp.ok || icp.rms_m > kMaxIcpRmsM || icp.overlap < kMinIcpOverlap) {
         chain_break.frame = int(i);
         chain_break.reason =
@@ -208,7 +220,8 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
           const FrameData& key = keyframes.at(j);
           const FrameMatch loop = match_frames(key.features, frame.features, o.ransac);
           if (!loop.fit.ok || int(loop.fit.inliers.size()) < o.min_loop_inliers) continue;
-          const IcpResult refined = icp_point_to_plane(frame.depth_m, key.depth_m, k, loop.fit.dst_from_src, o.icp);
+          const IcpResult refined = icp_point_to_plane(frame.depth_m, key.depth_m, k, loop.fit.dst_from_src, o.icp,
+                                                       anchors_of(loop, key.features, frame.features));
           const Eigen::Isometry3d change = loop.fit.dst_from_src.inverse() * refined.target_from_source;
           if (!refined.ok || refined.rms_m > kMaxIcpRmsM || refined.overlap < kMinIcpOverlap ||
               change.translation().norm() > kLoopAgreementM || rotation_angle_deg(change) > kLoopAgreementDeg)
