@@ -74,7 +74,7 @@ BundleReport bundle_adjust(BundleProblem& problem, const BundleOptions& options)
     double* pose = poses[size_t(o.frame)].data();
     double* X = points[size_t(o.point)].data();
     ceres_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionResidual, 2, 6, 3>(
-                                       new ReprojectionResidual{problem.k, o.pixel, 1.0 / options.pixel_sigma}),
+                                       new ReprojectionResidual{problem.k, o.pixel, 1.0 / (o.marker_corner ? options.marker_pixel_sigma : options.pixel_sigma)}),
                                    new ceres::HuberLoss(options.huber_sigmas), pose, X);
     if (o.depth_m > 0)
       ceres_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<DepthResidual, 1, 6, 3>(new DepthResidual{
@@ -84,7 +84,8 @@ BundleReport bundle_adjust(BundleProblem& problem, const BundleOptions& options)
   for (const PoseEdge& e : problem.pose_priors)
     ceres_problem.AddResidualBlock(
         RelativePoseResidual::create(e.from_T_to, e.sigma_m / options.prior_weight, e.sigma_deg / options.prior_weight),
-        e.loop_closure ? new ceres::CauchyLoss(3.0) : nullptr, poses[size_t(e.from)].data(),
+        e.loop_closure ? new ceres::CauchyLoss(options.loop_robust_scale * options.prior_weight) : nullptr,
+        poses[size_t(e.from)].data(),
         poses[size_t(e.to)].data());
   if (ceres_problem.NumResidualBlocks() == 0) {
     report.rms_reprojection_after_px = report.rms_reprojection_before_px;
@@ -97,6 +98,7 @@ BundleReport bundle_adjust(BundleProblem& problem, const BundleOptions& options)
   solver.linear_solver_type = ceres::SPARSE_SCHUR;
   solver.max_num_iterations = options.max_iterations;
   solver.num_threads = 2;
+  solver.function_tolerance = 1e-10;  // as the pose graph: its solution is the start, small gains count
   ceres::Solver::Summary summary;
   ceres::Solve(solver, &ceres_problem, &summary);
   report.iterations = int(summary.iterations.size());

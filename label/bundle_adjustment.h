@@ -14,6 +14,7 @@ struct Observation {
   int frame = 0, point = 0;
   Eigen::Vector2d pixel;  // measured
   double depth_m = 0;     // measured camera z, 0 = none
+  bool marker_corner = false;  // an ArUco corner (sub-pixel, stable across views) rather than a SIFT keypoint
 };
 
 struct BundleProblem {
@@ -27,10 +28,14 @@ struct BundleProblem {
 struct BundleOptions {
   // Looser than SIFT's own precision: keypoints of a minified (aliased) texture move with the viewpoint.
   double pixel_sigma = 2.0;
+  double marker_pixel_sigma = 2.0;  // of ArUco corners
   double depth_sigma_fraction = 0.003;  // of the depth: RGB-D noise grows with distance
   double huber_sigmas = 2.0;            // on the whitened residual
   double prior_weight = 2.0;            // multiplies the priors' 1/sigma
-  int max_iterations = 30;
+  // Cauchy scale of the loop-closure priors before the weight, the pose graph's (PoseGraphOptions::robust_scale):
+  // the prior term is then prior_weight^2 times the pose graph's own objective.
+  double loop_robust_scale = 3.0;
+  int max_iterations = 50;
 };
 struct BundleReport {
   double rms_reprojection_before_px = 0, rms_reprojection_after_px = 0;

@@ -103,7 +103,7 @@ BundleProblem build_bundle_problem(const std::vector<FrameFeatures>& features, c
     for (const auto& [frame, feature] : seen) {
       const Feature& f = features[size_t(frame)].features[size_t(feature)];
       mean += world_from_frame[size_t(frame)] * f.point_m;
-      problem.observations.push_back({frame, point, f.pixel, f.point_m.z()});
+      problem.observations.push_back({frame, point, f.pixel, f.point_m.z(), f.marker_corner >= 0});
     }
     problem.points_world_m.push_back(mean / double(seen.size()));
   }

@@ -67,7 +67,10 @@ void register_label(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--sift-features", o.label.features.max_sift_features, "SIFT keypoints per frame")
       ->capture_default_str();
-  cmd->add_option("--ba-pixel-sigma", o.label.bundle.pixel_sigma, "Bundle adjustment: feature position noise (px)")
+  cmd->add_option("--ba-pixel-sigma", o.label.bundle.pixel_sigma, "Bundle adjustment: SIFT keypoint position noise (px)")
+      ->capture_default_str();
+  cmd->add_option("--ba-marker-pixel-sigma", o.label.bundle.marker_pixel_sigma,
+                  "Bundle adjustment: ArUco corner position noise (px)")
       ->capture_default_str();
   cmd->add_option("--ba-prior-weight", o.label.bundle.prior_weight,
                   "Bundle adjustment: weight of the pose-graph edges against the reprojection errors")
