@@ -1,6 +1,7 @@
 // Bundle adjustment with Ceres (bundle_adjustment.h).
 #include "label/bundle_adjustment.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "label/pose_residuals.h"
@@ -44,6 +45,12 @@ struct DepthResidual {
   }
 };
 
+double observation_sigma_px(const Observation& o, const BundleOptions& options) {
+  if (o.marker_corner) return options.marker_pixel_sigma;
+  if (options.sift_reference_size_px <= 0) return options.pixel_sigma;
+  return options.pixel_sigma * std::max(1.0, o.size_px / options.sift_reference_size_px);
+}
+
 }  // namespace
 
 double rms_reprojection_px(const BundleProblem& problem) {
@@ -74,7 +81,7 @@ BundleReport bundle_adjust(BundleProblem& problem, const BundleOptions& options)
     double* pose = poses[size_t(o.frame)].data();
     double* X = points[size_t(o.point)].data();
     ceres_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionResidual, 2, 6, 3>(
-                                       new ReprojectionResidual{problem.k, o.pixel, 1.0 / (o.marker_corner ? options.marker_pixel_sigma : options.pixel_sigma)}),
+                                       new ReprojectionResidual{problem.k, o.pixel, 1.0 / observation_sigma_px(o, options)}),
                                    new ceres::HuberLoss(options.huber_sigmas), pose, X);
     if (o.depth_m > 0)
       ceres_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<DepthResidual, 1, 6, 3>(new DepthResidual{
@@ -83,7 +90,7 @@ BundleReport bundle_adjust(BundleProblem& problem, const BundleOptions& options)
   }
   for (const PoseEdge& e : problem.pose_priors)
     ceres_problem.AddResidualBlock(
-        RelativePoseResidual::create(e.from_T_to, e.sigma_m / options.prior_weight, e.sigma_deg / options.prior_weight),
+        RelativePoseResidual::create(e.from_T_to, information_of(e) * (options.prior_weight * options.prior_weight)),
         e.loop_closure ? new ceres::CauchyLoss(options.loop_robust_scale * options.prior_weight) : nullptr,
         poses[size_t(e.from)].data(),
         poses[size_t(e.to)].data());

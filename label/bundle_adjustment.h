@@ -15,6 +15,7 @@ struct Observation {
   Eigen::Vector2d pixel;  // measured
   double depth_m = 0;     // measured camera z, 0 = none
   bool marker_corner = false;  // an ArUco corner (sub-pixel, stable across views) rather than a SIFT keypoint
+  double size_px = 0;          // of a SIFT keypoint: its position noise is taken proportional to it
 };
 
 struct BundleProblem {
@@ -28,7 +29,10 @@ struct BundleProblem {
 struct BundleOptions {
   // Looser than SIFT's own precision: keypoints of a minified (aliased) texture move with the viewpoint.
   double pixel_sigma = 2.0;
-  double marker_pixel_sigma = 2.0;  // of ArUco corners
+  // SIFT keypoints' sigma grows with their size, pixel_sigma * max(1, size / sift_reference_size_px) (0 turns it
+  // off): a large keypoint is a blob whose DoG extremum slides over the surface as the view changes.
+  double sift_reference_size_px = 4.0;
+  double marker_pixel_sigma = 0.5;  // of ArUco corners (border lines intersected: sub-pixel, stable across views)
   double depth_sigma_fraction = 0.003;  // of the depth: RGB-D noise grows with distance
   double huber_sigmas = 2.0;            // on the whitened residual
   double prior_weight = 2.0;            // multiplies the priors' 1/sigma

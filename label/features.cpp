@@ -61,10 +61,10 @@ FrameFeatures extract_features(const data::ImageU8& rgb, const data::ImageF32& d
     fail("extract_features: rgb {}x{} and depth {}x{} differ", rgb.width, rgb.height, depth_m.width, depth_m.height);
   const cv::Mat grey = grey_of(rgb);
   FrameFeatures out;
-  auto add = [&](const Eigen::Vector2d& pixel, int marker_corner, const float* descriptor) {
+  auto add = [&](const Eigen::Vector2d& pixel, int marker_corner, const float* descriptor, double size_px = 0) {
     const double z = surface_depth_m(depth_m, pixel.x(), pixel.y(), options);
     if (z <= 0) return false;
-    out.features.push_back({pixel, k.back_project(pixel.x(), pixel.y(), z), marker_corner});
+    out.features.push_back({pixel, k.back_project(pixel.x(), pixel.y(), z), marker_corner, size_px});
     const size_t at = out.descriptors.size();
     out.descriptors.resize(at + FrameFeatures::kDescriptorSize, 0.0f);
     if (descriptor) std::copy_n(descriptor, FrameFeatures::kDescriptorSize, out.descriptors.begin() + long(at));
@@ -75,7 +75,8 @@ FrameFeatures extract_features(const data::ImageU8& rgb, const data::ImageF32& d
     std::vector<std::vector<cv::Point2f>> corners;
     std::vector<int> ids;
     cv::Ptr<cv::aruco::DetectorParameters> parameters = cv::aruco::DetectorParameters::create();
-    parameters->cornerRefinementMethod = cv::aruco::CORNER_REFINE_SUBPIX;
+    parameters->cornerRefinementMethod =
+        options.marker_contour_refinement ? cv::aruco::CORNER_REFINE_CONTOUR : cv::aruco::CORNER_REFINE_SUBPIX;
     cv::aruco::detectMarkers(grey, marker_dictionary(), corners, ids, parameters);
     out.marker_count = int(ids.size());
     for (size_t m = 0; m < ids.size(); ++m)
@@ -83,12 +84,18 @@ FrameFeatures extract_features(const data::ImageU8& rgb, const data::ImageF32& d
         add(Eigen::Vector2d(corners[m][size_t(c)].x, corners[m][size_t(c)].y), ids[m] * 4 + c, nullptr);
   }
 
+  // OpenCV doubles the image first with bilinear interpolation that aligns pixel centres, then reports keypoints
+  // of the doubled grid halved: every keypoint sits a quarter pixel right of and below its feature (opencv/opencv
+  // issue 23123; measured by LabelFeatures.SiftKeypointsSitOnTheBlobCentre). Reprojection errors in the bundle
+  // adjustment would otherwise carry that bias.
+  constexpr double kSiftBiasPx = 0.25;
   cv::Ptr<cv::SIFT> sift = cv::SIFT::create(options.max_sift_features);
   std::vector<cv::KeyPoint> keypoints;
   cv::Mat descriptors;
   sift->detectAndCompute(grey, cv::noArray(), keypoints, descriptors);
   for (size_t i = 0; i < keypoints.size(); ++i)
-    if (add(Eigen::Vector2d(keypoints[i].pt.x, keypoints[i].pt.y), -1, descriptors.ptr<float>(int(i))))
+    if (add(Eigen::Vector2d(keypoints[i].pt.x - kSiftBiasPx, keypoints[i].pt.y - kSiftBiasPx), -1,
+            descriptors.ptr<float>(int(i)), keypoints[i].size))
       ++out.sift_count;
   return out;
 }

@@ -15,6 +15,7 @@ struct Feature {
   Eigen::Vector2d pixel;    // sub-pixel image position
   Eigen::Vector3d point_m;  // camera frame
   int marker_corner = -1;   // marker id * 4 + corner index for ArUco corners, -1 for SIFT keypoints
+  double size_px = 0;       // SIFT keypoint diameter (its localization noise grows with it); 0 for marker corners
 };
 
 struct FrameFeatures {
@@ -33,6 +34,11 @@ struct FeatureOptions {
   int depth_window_radius_px = 2;
   double max_depth_spread_fraction = 0.02;
   bool aruco = true;
+  // ArUco corner refinement: the lines of the marker's border fitted and intersected (contour), or OpenCV's
+  // corner-point search (subpix), which is made for saddle points and is pulled off a square's outer corner by
+  // an amount that changes with the view; on the 300-frame synthetic sequence the bundle adjustment with subpix
+  // corners was worse than the pose graph, with contour corners it is better.
+  bool marker_contour_refinement = true;
 };
 
 // rgb: 3-channel RGB; depth: metres, 0 = no depth.

@@ -9,6 +9,8 @@
 
 namespace vkp::label {
 
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+
 struct Intrinsics {
   double fx = 0, fy = 0, cx = 0, cy = 0;
   Eigen::Vector3d back_project(double u_px, double v_px, double z_m) const {

@@ -117,6 +117,7 @@ IcpResult icp_point_to_plane(const PointCloud& source, const PointCloud& target,
     result.correspondences = count;
     result.rms_m = count ? std::sqrt(sum2 / count) : 0;
     result.overlap = double(count) / double(source.points_m.size());
+    result.information = H / std::max(result.rms_m * result.rms_m, 1e-12);
     // The last pass only measures the final transform.
     if (count < options.min_correspondences || it == level.iterations) break;
     const Eigen::Matrix<double, 6, 1> dx = H.ldlt().solve(-g);

@@ -46,6 +46,9 @@ struct IcpResult {
   double rms_m = 0;         // point-to-plane, at the finest level
   int correspondences = 0;  // at the finest level
   double overlap = 0;       // fraction of the finest source points that found a target point
+  // Gauss-Newton information of target_from_source at the finest level, J^T W J / rms^2, for a left perturbation
+  // (T' = exp(d) T, d = rotation then translation, in the target frame); counts the feature anchors too.
+  Matrix6d information = Matrix6d::Zero();
 };
 
 // Aligns `source` to `target` (both full-resolution depth images of the same camera), starting at `initial`.

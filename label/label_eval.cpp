@@ -69,6 +69,8 @@ StageErrors score_stage(const std::string& name, const std::vector<int>& im_ids,
     const Eigen::Isometry3d error = gt_world_from_frame.inverse() * world_from_frame[i];
     traj_mm.add(error.translation().norm() * 1e3);
     traj_deg.add(rotation_angle_deg(error));
+    e.frame_translation_error_m.push_back(error.translation());
+    e.frame_rotation_error_deg.push_back(rotation_angle_deg(error));
     const auto label = labels.find(im_ids[i]);
     if (label == labels.end()) continue;
     for (const bop::GtInstance& estimate : label->second) {

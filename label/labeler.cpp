@@ -103,11 +103,20 @@ BundleProblem build_bundle_problem(const std::vector<FrameFeatures>& features, c
     for (const auto& [frame, feature] : seen) {
       const Feature& f = features[size_t(frame)].features[size_t(feature)];
       mean += world_from_frame[size_t(frame)] * f.point_m;
-      problem.observations.push_back({frame, point, f.pixel, f.point_m.z(), f.marker_corner >= 0});
+      problem.observations.push_back({frame, point, f.pixel, f.point_m.z(), f.marker_corner >= 0, f.size_px});
     }
     problem.points_world_m.push_back(mean / double(seen.size()));
   }
   return problem;
+}
+
+// The edge from -> to that ICP measured, with ICP's information when asked for.
+PoseEdge odometry_edge(int from, int to, const IcpResult& icp, bool icp_information) {
+  PoseEdge edge{from, to, icp.target_from_source};
+  if (icp_information)
+    edge.information =
+        edge_information_from_icp(icp.information, icp.target_from_source, edge.sigma_m, edge.sigma_deg);
+  return edge;
 }
 
 Intrinsics intrinsics_of(const bop::CameraInfo& camera) {
@@ -197,7 +206,7 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
         break;
       }
       if (icp_only) report.icp_only_frames.push_back(im_id);
-      report.edges.push_back({int(i) - 1, int(i), icp.target_from_source});
+      report.edges.push_back(odometry_edge(int(i) - 1, int(i), icp, o.icp_edge_information));
       match_sets.push_back(
           {int(i) - 1, int(i), consistent_matches(fm, previous.features, frame.features, icp.target_from_source)});
       odometry.push_back(odometry.back() * icp.target_from_source);
@@ -226,7 +235,7 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
           if (!refined.ok || refined.rms_m > kMaxIcpRmsM || refined.overlap < kMinIcpOverlap ||
               change.translation().norm() > kLoopAgreementM || rotation_angle_deg(change) > kLoopAgreementDeg)
             continue;
-          PoseEdge edge{j, int(i), refined.target_from_source};
+          PoseEdge edge = odometry_edge(j, int(i), refined, o.icp_edge_information);
           edge.loop_closure = true;
           report.edges.push_back(edge);
           match_sets.push_back(

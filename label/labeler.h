@@ -35,6 +35,9 @@ struct LabelOptions {
   int max_loops_per_check = 3;                                 // nearest keyframes tried
   double loop_max_distance_m = 0.35, loop_max_angle_deg = 35;  // candidates by the current trajectory estimate
   int min_loop_inliers = 30;
+  // Edge information for the pose graph and the bundle adjustment's priors: ICP's Hessian rescaled to the
+  // sigmas of PoseEdge (edge_information_from_icp), or those sigmas alone (isotropic).
+  bool icp_edge_information = true;
   FeatureOptions features;
   RansacOptions ransac;
   IcpOptions icp;
@@ -53,6 +56,9 @@ struct StageErrors {
   std::string name;
   double trajectory_mean_mm = 0, trajectory_max_mm = 0, trajectory_mean_deg = 0, trajectory_max_deg = 0;
   double label_add_mean_mm = 0, label_add_max_mm = 0, label_rotation_mean_deg = 0, label_rotation_max_deg = 0;
+  // Per frame: the camera pose error gt^-1 * estimate (translation in the frame's camera axes, metres; angle).
+  std::vector<Eigen::Vector3d> frame_translation_error_m;
+  std::vector<double> frame_rotation_error_deg;
 };
 
 struct LabelReport {

@@ -2,6 +2,7 @@
 // Pose graph over the frames of a sequence: odometry edges between consecutive frames and loop-closure edges
 // between distant ones, each a measured relative pose; optimized with Ceres under a robust loss, the first frame
 // held fixed (it carries the given labels). Ceres stays inside the .cpp files.
+#include <optional>
 #include <vector>
 
 #include "label/geometry.h"
@@ -16,7 +17,21 @@ struct PoseEdge {
   // ratio between edges matters to the pose graph; against the reprojection errors of the bundle adjustment, the
   // absolute value does.
   double sigma_m = 0.0003, sigma_deg = 0.03;
+  // The full information of the residual (rotation in radians, then translation in metres, both in frame `to`),
+  // e.g. from ICP's Gauss-Newton Hessian (edge_information_from_icp); when set it replaces the sigmas.
+  std::optional<Matrix6d> information;
 };
+
+// The edge's information: `information` when set, else diag(1/sigma_rad^2 x3, 1/sigma_m^2 x3).
+Matrix6d information_of(const PoseEdge& edge);
+
+// ICP's information of a left perturbation of target_from_source (T' = exp(d) T, IcpResult::information) as the
+// information of an edge measuring target_from_source (a right perturbation, T' = T exp(d'), d' = Ad(T^-1) d),
+// rescaled to the determinant of the isotropic sigmas: ICP's Hessian says which directions the depth pins and
+// which it leaves to the features (its shape), but treats neighbouring depth pixels as independent and so is
+// far too confident (its scale).
+Matrix6d edge_information_from_icp(const Matrix6d& icp_information, const Eigen::Isometry3d& target_from_source,
+                                   double sigma_m, double sigma_deg);
 
 struct PoseGraphOptions {
   // Cauchy loss scale on the whitened residual: a wrong loop closure (several sigmas off) loses its pull.

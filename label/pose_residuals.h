@@ -5,7 +5,9 @@
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
 
+#include <Eigen/Cholesky>
 #include <array>
+#include <stdexcept>
 
 #include "label/geometry.h"
 
@@ -27,18 +29,20 @@ inline Eigen::Isometry3d from_parameters(const PoseParameters& p) {
   return pose;
 }
 
-// r = whitened log(measured^-1 * (world_from_a^-1 * world_from_b)): rotation part (axis-angle, radians / sigma)
-// and translation part (metres / sigma).
+// r = S log(measured^-1 * (world_from_a^-1 * world_from_b)): the rotation part (axis-angle, radians), then the
+// translation part (metres), both in frame b, whitened by an upper-triangular square root S of the edge's
+// information (S^T S = information).
 struct RelativePoseResidual {
   Eigen::Matrix3d measured_R;
   Eigen::Vector3d measured_t;
-  double inv_sigma_m, inv_sigma_rad;
+  Eigen::Matrix<double, 6, 6> sqrt_information;
 
-  RelativePoseResidual(const Eigen::Isometry3d& a_T_b, double sigma_m, double sigma_deg)
-      : measured_R(a_T_b.linear()),
-        measured_t(a_T_b.translation()),
-        inv_sigma_m(1.0 / sigma_m),
-        inv_sigma_rad(180.0 / (3.14159265358979323846 * sigma_deg)) {}
+  RelativePoseResidual(const Eigen::Isometry3d& a_T_b, const Eigen::Matrix<double, 6, 6>& information)
+      : measured_R(a_T_b.linear()), measured_t(a_T_b.translation()) {
+    const Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(information);
+    if (llt.info() != Eigen::Success) throw std::invalid_argument("RelativePoseResidual: information is not positive definite");
+    sqrt_information = llt.matrixU();
+  }
 
   template <typename T>
   bool operator()(const T* pose_a, const T* pose_b, T* residual) const {
@@ -52,16 +56,18 @@ struct RelativePoseResidual {
     const Vec3 t_ab = Ra.transpose() * (tb - ta);
     const Mat3 mR = measured_R.cast<T>();
     const Mat3 R_err = mR.transpose() * R_ab;
-    const Vec3 t_err = mR.transpose() * (t_ab - measured_t.cast<T>());
+    Eigen::Matrix<T, 6, 1> e;
+    e.template tail<3>() = mR.transpose() * (t_ab - measured_t.cast<T>());
     T w[3];
     ceres::RotationMatrixToAngleAxis(ceres::ColumnMajorAdapter3x3(R_err.data()), w);
-    for (int i = 0; i < 3; ++i) residual[i] = w[i] * T(inv_sigma_rad), residual[3 + i] = t_err[i] * T(inv_sigma_m);
+    for (int i = 0; i < 3; ++i) e[i] = w[i];
+    Eigen::Map<Eigen::Matrix<T, 6, 1>> r(residual);
+    r = sqrt_information.cast<T>() * e;
     return true;
   }
 
-  static ceres::CostFunction* create(const Eigen::Isometry3d& a_T_b, double sigma_m, double sigma_deg) {
-    return new ceres::AutoDiffCostFunction<RelativePoseResidual, 6, 6, 6>(
-        new RelativePoseResidual(a_T_b, sigma_m, sigma_deg));
+  static ceres::CostFunction* create(const Eigen::Isometry3d& a_T_b, const Eigen::Matrix<double, 6, 6>& information) {
+    return new ceres::AutoDiffCostFunction<RelativePoseResidual, 6, 6, 6>(new RelativePoseResidual(a_T_b, information));
   }
 };
 

@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 
+#include "data/text_io.h"
 #include "label/labeler.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
@@ -16,6 +17,8 @@ struct LabelCommandOptions {
   label::LabelOptions label;
   std::string device;
   bool no_masks = false;
+  bool isotropic_edges = false;
+  std::string errors_csv;
 };
 
 std::string id_list(const std::vector<int>& ids) {
@@ -26,6 +29,7 @@ std::string id_list(const std::vector<int>& ids) {
 
 void run_label(LabelCommandOptions& o) {
   o.label.masks = !o.no_masks;
+  o.label.icp_edge_information = !o.isotropic_edges;
   o.label.progress = [](const std::string& line) {
     fmt::print("{}\n", line);
     std::fflush(stdout);
@@ -37,6 +41,16 @@ void run_label(LabelCommandOptions& o) {
   fmt::print("label: frames without a marker: {}\n", id_list(r.few_marker_frames));
   for (const label::StagePoses& s : r.stages) fmt::print("label: stage '{}' {:.1f} s\n", s.name, s.seconds);
   if (!r.errors.empty()) fmt::print("\n{}\n", label::format_stage_table(r.errors));
+  if (!o.errors_csv.empty()) {
+    std::string csv = "stage,im_id,error_mm,error_deg,dx_mm,dy_mm,dz_mm\n";
+    for (const label::StageErrors& e : r.errors)
+      for (size_t i = 0; i < e.frame_translation_error_m.size(); ++i) {
+        const Eigen::Vector3d d = e.frame_translation_error_m[i] * 1e3;
+        csv += fmt::format("{},{},{:.4f},{:.5f},{:.4f},{:.4f},{:.4f}\n", e.name, r.im_ids[i], d.norm(),
+                           e.frame_rotation_error_deg[i], d.x(), d.y(), d.z());
+      }
+    data::write_file_atomically(o.errors_csv, csv);
+  }
   fmt::print("label: wrote {} in {:.1f} s (front end {:.1f} s, output {:.1f} s)\n", o.label.out_dir, r.seconds_total,
              r.seconds_front_end, r.seconds_output);
 }
@@ -67,8 +81,19 @@ void register_label(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--sift-features", o.label.features.max_sift_features, "SIFT keypoints per frame")
       ->capture_default_str();
+  cmd->add_option("--errors-csv", o.errors_csv, "With --gt: write every frame's camera pose error per stage here");
+  cmd->add_flag("--isotropic-edges", o.isotropic_edges,
+                "Pose-graph edges and bundle-adjustment priors with fixed sigmas instead of ICP's information shape");
   cmd->add_option("--ba-pixel-sigma", o.label.bundle.pixel_sigma, "Bundle adjustment: SIFT keypoint position noise (px)")
       ->capture_default_str();
+  cmd->add_option("--ba-sift-reference-size", o.label.bundle.sift_reference_size_px,
+                  "Bundle adjustment: SIFT keypoints larger than this (px) get a proportionally larger sigma (0: off)")
+      ->capture_default_str();
+  cmd->add_option("--ba-depth-sigma", o.label.bundle.depth_sigma_fraction,
+                  "Bundle adjustment: feature depth noise as a fraction of the depth")
+      ->capture_default_str();
+  cmd->add_flag("--marker-contour-refinement", o.label.features.marker_contour_refinement,
+                "ArUco corners by intersecting the fitted border lines instead of OpenCV's corner search");
   cmd->add_option("--ba-marker-pixel-sigma", o.label.bundle.marker_pixel_sigma,
                   "Bundle adjustment: ArUco corner position noise (px)")
       ->capture_default_str();

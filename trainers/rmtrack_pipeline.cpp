@@ -12,6 +12,17 @@
 
 namespace vkp {
 
+namespace {
+
+// The label as the network outputs it: the translation part times translation_output_scale.
+rmtrack::Label network_label(const RmtrackItem& item, double translation_output_scale) {
+  rmtrack::Label label = rmtrack::relative_pose_label(item.source, *item.target);
+  for (size_t k = 3; k < 6; ++k) label[k] *= translation_output_scale;
+  return label;
+}
+
+}  // namespace
+
 RmtrackPipeline::RmtrackPipeline(std::shared_ptr<Device> device, std::shared_ptr<ParameterStore> store,
                                  const MeshLibrary& meshes, const RmtrackConfig& model, const RmtrackPipelineOptions& o)
     : options_(o), model_config_(model) {
@@ -126,9 +137,8 @@ float RmtrackPipeline::run(const std::vector<RmtrackItem>& items) {
     }
     if (options_.training) {
       if (!it.target) fail("rmtrack: training item {} has no target pose", b);
-      const rmtrack::Label label = rmtrack::relative_pose_label(it.source, *it.target);
-      for (size_t k = 0; k < 6; ++k)
-        labels[b * 6 + k] = float(k < 3 ? label[k] : label[k] * model_config_.translation_output_scale);
+      const rmtrack::Label label = network_label(it, model_config_.translation_output_scale);
+      for (size_t k = 0; k < 6; ++k) labels[b * 6 + k] = float(label[k]);
       if (P > 0) {
         if (it.mesh < 0 || size_t(it.mesh) >= model_points_m_.size()) fail("rmtrack: item {} has mesh {}", b, it.mesh);
         if (!(it.diameter_m > 0)) fail("rmtrack: item {} has diameter {} m", b, it.diameter_m);
@@ -170,11 +180,8 @@ double RmtrackPipeline::zero_prediction_loss(const std::vector<RmtrackItem>& ite
   for (const RmtrackItem& it : items) {
     if (!it.target) fail("rmtrack: zero_prediction_loss needs items with a target pose");
     if (options_.loss != RmtrackLoss::PointMatching) {
-      const rmtrack::Label label = rmtrack::relative_pose_label(it.source, *it.target);
-      for (size_t k = 0; k < 6; ++k) {
-        const double v = k < 3 ? label[k] : label[k] * model_config_.translation_output_scale;
-        loss += v * v / double(6 * items.size());
-      }
+      const rmtrack::Label label = network_label(it, model_config_.translation_output_scale);
+      for (size_t k = 0; k < 6; ++k) loss += label[k] * label[k] / double(6 * items.size());
     }
     if (options_.loss != RmtrackLoss::Label)
       loss += point_matching_error(it.source, rmtrack::Label{}, *it.target, model_points_m_.at(size_t(it.mesh)),

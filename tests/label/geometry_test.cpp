@@ -144,6 +144,56 @@ TEST(LabelPoseGraph, LoopClosureReducesOdometryDrift) {
   EXPECT_LT(error_mm(truth[0], optimized[0]), 1e-9);  // frame 0 held fixed
 }
 
+// ICP's information of a left perturbation, moved to the edge's right perturbation: d'^T I' d' = c d^T H d for
+// T exp(d') = exp(d) T, with one scale c for every direction, and I' rescaled to the isotropic sigmas' determinant.
+TEST(LabelPoseGraph, IcpInformationKeepsItsShapeInTheEdgeFrame) {
+  Rng rng(3, "icp_information");
+  Eigen::Matrix<double, 6, 6> M;
+  for (int r = 0; r < 6; ++r)
+    for (int c = 0; c < 6; ++c) M(r, c) = rng.normal();
+  const Matrix6d H = M * M.transpose() * 1e8 + Matrix6d::Identity() * 1e6;
+  const Eigen::Isometry3d T = pose({0.3, -0.5, 0.2}, {0.12, -0.05, 0.4});
+  const double sigma_m = 0.0003, sigma_deg = 0.03;
+  const Matrix6d I = edge_information_from_icp(H, T, sigma_m, sigma_deg);
+  const double sigma_rad = sigma_deg * kPi / 180;
+  EXPECT_NEAR(std::log(I.determinant()), -6 * std::log(sigma_rad) - 6 * std::log(sigma_m), 1e-6);
+  std::vector<double> ratios;
+  for (int trial = 0; trial < 6; ++trial) {
+    Eigen::Matrix<double, 6, 1> d;
+    for (int i = 0; i < 6; ++i) d[i] = rng.normal() * 1e-6;
+    // exp(d) T to first order: rotate by w, then add v (as ICP's update).
+    Eigen::Isometry3d left = Eigen::Isometry3d::Identity();
+    left.linear() = pose(d.head<3>(), Eigen::Vector3d::Zero()).linear();
+    left.translation() = d.tail<3>();
+    const Eigen::Isometry3d relative = T.inverse() * (left * T);
+    const Eigen::AngleAxisd aa(relative.linear());
+    Eigen::Matrix<double, 6, 1> d_edge;
+    d_edge << aa.angle() * aa.axis(), relative.translation();
+    ratios.push_back(double(d_edge.transpose() * I * d_edge) / double(d.transpose() * H * d));
+  }
+  for (double r : ratios) EXPECT_NEAR(r / ratios[0], 1.0, 1e-4);
+}
+
+// Two measurements of the same edge, each precise in one direction only: the pose graph follows each along the
+// direction it pins (whitening by the full information), where isotropic edges would average them.
+TEST(LabelPoseGraph, AnisotropicEdgesPullAlongTheirPreciseDirections) {
+  Matrix6d precise_x = Matrix6d::Identity() * 1e4, precise_y = precise_x;
+  precise_x(3, 3) = 1e8;
+  precise_y(4, 4) = 1e8;
+  std::vector<PoseEdge> edges = {{0, 1, pose({0, 0, 0}, {0.01, 0, 0})}, {0, 1, pose({0, 0, 0}, {0, 0.02, 0})}};
+  edges[0].information = precise_x;
+  edges[1].information = precise_y;
+  std::vector<Eigen::Isometry3d> poses(2, Eigen::Isometry3d::Identity());
+  optimize_pose_graph(poses, edges);
+  EXPECT_NEAR(poses[1].translation().x(), 0.01, 1e-5);
+  EXPECT_NEAR(poses[1].translation().y(), 0.02, 1e-5);
+  EXPECT_NEAR(poses[1].translation().z(), 0.0, 1e-6);
+  for (PoseEdge& e : edges) e.information.reset();
+  optimize_pose_graph(poses, edges);
+  EXPECT_NEAR(poses[1].translation().x(), 0.005, 1e-5);
+  EXPECT_NEAR(poses[1].translation().y(), 0.01, 1e-5);
+}
+
 TEST(LabelBundleAdjustment, ReducesReprojectionAndPoseError) {
   Rng rng(7, "bundle");
   BundleProblem problem;

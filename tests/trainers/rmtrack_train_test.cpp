@@ -81,6 +81,22 @@ void write_tiny_dataset(const std::string& root, int frames) {
 
 class RmtrackTrain : public TempDirTest {
  protected:
+  // One item per sample of `data`, the frame's object at its ground-truth pose (the training target too).
+  static std::vector<RmtrackItem> items_at_ground_truth(const RmtrackDataset& data) {
+    std::vector<RmtrackItem> items;
+    for (const RmtrackSample& s : data.samples()) {
+      RmtrackItem it;
+      it.mesh = data.object(s.obj_id).mesh;
+      it.source = s.gt;
+      it.K = s.K;
+      it.diameter_m = data.object(s.obj_id).diameter_m;
+      it.frame = data.frame(s.rgb_path);
+      it.target = s.gt;
+      items.push_back(it);
+    }
+    return items;
+  }
+
   RmtrackTrainConfig config() {
     RmtrackTrainConfig c;
     c.dataset = path("bop");
@@ -111,16 +127,7 @@ TEST_F(RmtrackTrain, PipelineCropsTheFrameWhereItRendersTheObject) {
   o.frame_width = data.width();
   o.frame_height = data.height();
   RmtrackPipeline pipeline(device(), std::make_shared<ParameterStore>(1), data.meshes(), model, o);
-  std::vector<RmtrackItem> items;
-  for (const RmtrackSample& s : data.samples()) {
-    RmtrackItem it;
-    it.mesh = data.object(s.obj_id).mesh;
-    it.source = s.gt;
-    it.K = s.K;
-    it.diameter_m = data.object(s.obj_id).diameter_m;
-    it.frame = data.frame(s.rgb_path);
-    items.push_back(it);
-  }
+  const std::vector<RmtrackItem> items = items_at_ground_truth(data);
   ASSERT_EQ(items.size(), 4u);
   pipeline.run(items);
   const std::vector<float> rendered = pipeline.step().read(pipeline.rendered());
@@ -179,17 +186,8 @@ TEST_F(RmtrackTrain, PointMatchingLossOnTheDeviceMatchesTheHostFormula) {
     o.loss = kind;
     o.loss_points = 17;
     RmtrackPipeline pipeline(device(), std::make_shared<ParameterStore>(1), data.meshes(), config().model, o);
-    std::vector<RmtrackItem> items;
-    for (const RmtrackSample& s : data.samples()) {
-      RmtrackItem it;
-      it.mesh = data.object(s.obj_id).mesh;
-      it.source = rmtrack::perturb_pose(s.gt, {}, rng);
-      it.K = s.K;
-      it.diameter_m = data.object(s.obj_id).diameter_m;
-      it.frame = data.frame(s.rgb_path);
-      it.target = s.gt;
-      items.push_back(it);
-    }
+    std::vector<RmtrackItem> items = items_at_ground_truth(data);
+    for (RmtrackItem& it : items) it.source = rmtrack::perturb_pose(*it.target, {}, rng);
     const double device_loss = pipeline.run(items);
     const std::vector<rmtrack::Label> predicted = pipeline.predictions();
     const std::vector<Eigen::Vector3d> points = sample_model_points(data.meshes().mesh(0), 17);
@@ -228,17 +226,7 @@ TEST_F(RmtrackTrain, SyntheticFramesRenderTheTargetOverTheBackgroundCrop) {
   o.synthetic_frames = true;
   const RmtrackConfig model = config().model;
   RmtrackPipeline pipeline(device(), std::make_shared<ParameterStore>(1), data.meshes(), model, o);
-  std::vector<RmtrackItem> items;
-  for (const RmtrackSample& s : data.samples()) {
-    RmtrackItem it;
-    it.mesh = data.object(s.obj_id).mesh;
-    it.source = s.gt;
-    it.K = s.K;
-    it.diameter_m = data.object(s.obj_id).diameter_m;
-    it.frame = data.frame(s.rgb_path);
-    it.target = s.gt;
-    items.push_back(it);
-  }
+  std::vector<RmtrackItem> items = items_at_ground_truth(data);
   ASSERT_EQ(items.size(), 4u);
   const std::array<double, 3> light = {0.6, 1.0, 1.8};
   for (size_t b : {1u, 3u}) {
