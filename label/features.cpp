@@ -1,7 +1,9 @@
 // ArUco + SIFT features lifted to 3-D (features.h).
 #include "label/features.h"
 
+#include <Eigen/LU>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <opencv2/aruco.hpp>
 #include <opencv2/features2d.hpp>
@@ -23,6 +25,30 @@ cv::Mat grey_of(const data::ImageU8& rgb) {
   cv::Mat grey;
   cv::cvtColor(colour, grey, cv::COLOR_RGB2GRAY);
   return grey;
+}
+
+// The contour refinement fits the border lines through the centres of the marker's outermost dark pixels, half a
+// pixel inside its true edges: each line moved out by half a pixel, the corners re-intersected.
+std::array<Eigen::Vector2d, 4> grown_by_half_a_pixel(const std::array<Eigen::Vector2d, 4>& quad) {
+  const Eigen::Vector2d centre = (quad[0] + quad[1] + quad[2] + quad[3]) / 4;
+  std::array<Eigen::Vector2d, 4> normal;  // outward unit normal of edge i -> i + 1
+  std::array<double, 4> offset;           // the moved line: normal . x = offset
+  for (size_t i = 0; i < 4; ++i) {
+    const Eigen::Vector2d a = quad[i], d = (quad[(i + 1) % 4] - a).normalized();
+    normal[i] = Eigen::Vector2d(d.y(), -d.x());
+    if (normal[i].dot(a - centre) < 0) normal[i] = -normal[i];
+    offset[i] = normal[i].dot(a) + 0.5;
+  }
+  std::array<Eigen::Vector2d, 4> grown;
+  for (size_t i = 0; i < 4; ++i) {
+    const size_t before = (i + 3) % 4;  // corner i joins edges i - 1 and i
+    Eigen::Matrix2d A;
+    A.row(0) = normal[before].transpose();
+    A.row(1) = normal[i].transpose();
+    const double det = A.determinant();
+    grown[i] = std::abs(det) < 1e-9 ? quad[i] : Eigen::Vector2d(A.inverse() * Eigen::Vector2d(offset[before], offset[i]));
+  }
+  return grown;
 }
 
 }  // namespace
@@ -79,9 +105,12 @@ FrameFeatures extract_features(const data::ImageU8& rgb, const data::ImageF32& d
         options.marker_contour_refinement ? cv::aruco::CORNER_REFINE_CONTOUR : cv::aruco::CORNER_REFINE_SUBPIX;
     cv::aruco::detectMarkers(grey, marker_dictionary(), corners, ids, parameters);
     out.marker_count = int(ids.size());
-    for (size_t m = 0; m < ids.size(); ++m)
-      for (int c = 0; c < 4; ++c)
-        add(Eigen::Vector2d(corners[m][size_t(c)].x, corners[m][size_t(c)].y), ids[m] * 4 + c, nullptr);
+    for (size_t m = 0; m < ids.size(); ++m) {
+      std::array<Eigen::Vector2d, 4> quad;
+      for (int c = 0; c < 4; ++c) quad[size_t(c)] = Eigen::Vector2d(corners[m][size_t(c)].x, corners[m][size_t(c)].y);
+      if (options.marker_contour_refinement) quad = grown_by_half_a_pixel(quad);
+      for (int c = 0; c < 4; ++c) add(quad[size_t(c)], ids[m] * 4 + c, nullptr);
+    }
   }
 
   // OpenCV doubles the image first with bilinear interpolation that aligns pixel centres, then reports keypoints

@@ -34,7 +34,8 @@ struct FeatureOptions {
   int depth_window_radius_px = 2;
   double max_depth_spread_fraction = 0.02;
   bool aruco = true;
-  // ArUco corner refinement: the lines of the marker's border fitted and intersected (contour), or OpenCV's
+  // ArUco corner refinement: the lines of the marker's border fitted, moved out by the half pixel between the
+  // dark pixels' centres and the edge, and intersected (contour), or OpenCV's
   // corner-point search (subpix), which is made for saddle points and is pulled off a square's outer corner by
   // an amount that changes with the view; on the 300-frame synthetic sequence the bundle adjustment with subpix
   // corners was worse than the pose graph, with contour corners it is better.

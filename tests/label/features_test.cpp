@@ -2,6 +2,7 @@
 // lifted to 3-D with the depth.
 #include <gtest/gtest.h>
 
+#include <Eigen/Dense>
 #include <cmath>
 
 #include "label/features.h"
@@ -41,6 +42,55 @@ TEST(LabelFeatures, SiftKeypointsSitOnTheBlobCentre) {
     }
     EXPECT_GT(near, 0) << "no keypoint at the blob " << x0 << ", " << y0;
   }
+}
+
+// Marker `id` seen through the homography H (marker-image pixels to output pixels, both with integer pixel centres),
+// 4x4 supersampled per pixel as a camera integrates light, on a 320x240 image.
+data::ImageU8 warped_marker(int id, int side_px, const Eigen::Matrix3d& H) {
+  const data::ImageU8 marker = marker_image(id, side_px);
+  const Eigen::Matrix3d H_inv = H.inverse();
+  data::ImageU8 rgb(320, 240, 3, 255);
+  for (int y = 0; y < rgb.height; ++y)
+    for (int x = 0; x < rgb.width; ++x) {
+      double sum = 0;
+      for (int sy = 0; sy < 4; ++sy)
+        for (int sx = 0; sx < 4; ++sx) {
+          const Eigen::Vector3d m = H_inv * Eigen::Vector3d(x - 0.375 + 0.25 * sx, y - 0.375 + 0.25 * sy, 1);
+          const int u = int(std::lround(m.x() / m.z())), v = int(std::lround(m.y() / m.z()));
+          sum += (u >= 0 && v >= 0 && u < side_px && v < side_px) ? marker.at(u, v) : 255;
+        }
+      for (int c = 0; c < 3; ++c) rgb.at(x, y, c) = uint8_t(std::lround(sum / 16));
+    }
+  return rgb;
+}
+
+// The corners of a marker under perspective: where the fitted border lines, moved out by half a pixel, meet. Within
+// 0.2 px of the true corners (the lines through the dark pixels' centres alone meet 0.62-0.66 px inside them; the
+// 4x4 supersampling of the rendering leaves about a tenth of a pixel).
+TEST(LabelFeatures, MarkerCornersSitOnTheTrueCornersUnderPerspective) {
+  const int id = 17, side = 64;
+  Eigen::Matrix3d H;  // 2.2x scale, a rotation of ~20 degrees, a perspective foreshortening
+  H << 2.0, -0.8, 95.3, 0.7, 1.9, 38.6, 0.0011, -0.0007, 1.0;
+  const data::ImageU8 rgb = warped_marker(id, side, H);
+  data::ImageF32 depth(rgb.width, rgb.height, 1);
+  for (float& d : depth.pixels) d = 1.0f;
+  const FrameFeatures f = extract_features(rgb, depth, {300, 300, 159.5, 119.5});
+  ASSERT_EQ(f.marker_count, 1);
+  // The marker's black square spans pixels offset .. offset + inner - 1: its corners lie half a pixel outside.
+  const int inner = side * 6 / 8, offset = (side - inner) / 2;
+  const double lo = offset - 0.5, hi = offset + inner - 0.5;
+  const Eigen::Vector2d square[4] = {{lo, lo}, {hi, lo}, {hi, hi}, {lo, hi}};  // ArUco's order: clockwise from top-left
+  int corners = 0;
+  for (const Feature& feature : f.features) {
+    if (feature.marker_corner < 0) continue;
+    ASSERT_EQ(feature.marker_corner / 4, id);
+    const Eigen::Vector3d t = H * square[feature.marker_corner % 4].homogeneous();
+    const Eigen::Vector2d truth = t.hnormalized();
+    EXPECT_LT((feature.pixel - truth).norm(), 0.2) << "corner " << feature.marker_corner % 4 << " at "
+                                                   << feature.pixel.transpose() << ", truth " << truth.transpose();
+    ++corners;
+  }
+  EXPECT_EQ(corners, 4);
 }
 
 }  // namespace

@@ -82,7 +82,7 @@ void write_tiny_dataset(const std::string& root, int frames) {
 class RmtrackTrain : public TempDirTest {
  protected:
   // One item per sample of `data`, the frame's object at its ground-truth pose (the training target too).
-  static std::vector<RmtrackItem> items_at_ground_truth(const RmtrackDataset& data) {
+  static std::vector<RmtrackItem> items_at_ground_truth(RmtrackDataset& data) {
     std::vector<RmtrackItem> items;
     for (const RmtrackSample& s : data.samples()) {
       RmtrackItem it;
