@@ -39,3 +39,7 @@ set_tests_properties(cli.sweep_mlp PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1")
 add_test(NAME cli.label_sequence
          COMMAND sh -c "rm -rf label_seq && $<TARGET_FILE:vkpose_cli> synth rgbd-sequence --out label_seq --frames 24 --size 320x240 --arc-deg 10 && $<TARGET_FILE:vkpose_cli> label label_seq/test/000000 --first-frame label_seq/test/000000/scene_gt_0.json --gt label_seq/test/000000/scene_gt.json --out label_seq/labels --loop-min-gap 10 --errors-csv label_seq/errors.csv | tee label_seq/report.txt && grep -q '^+ bundle adjustment' label_seq/report.txt && test -f label_seq/labels/scene_gt_info.json && test $(grep -c '^+ bundle adjustment,' label_seq/errors.csv) -eq 24 && test $(wc -l < label_seq/errors.csv) -eq 73")
 set_tests_properties(cli.label_sequence PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1")
+# Per-frame errors need the ground truth: asking for them without --gt is an error that says so.
+add_test(NAME cli.label_errors_csv_needs_gt
+         COMMAND $<TARGET_FILE:vkpose_cli> label no_scene --first-frame no_gt.json --out no_out --errors-csv e.csv)
+set_tests_properties(cli.label_errors_csv_needs_gt PROPERTIES PASS_REGULAR_EXPRESSION "--errors-csv e.csv needs --gt")

@@ -18,6 +18,7 @@ struct LabelCommandOptions {
   std::string device;
   bool no_masks = false;
   bool isotropic_edges = false;
+  bool marker_subpix = false;
   std::string errors_csv;
 };
 
@@ -30,6 +31,9 @@ std::string id_list(const std::vector<int>& ids) {
 void run_label(LabelCommandOptions& o) {
   o.label.masks = !o.no_masks;
   o.label.icp_edge_information = !o.isotropic_edges;
+  o.label.features.marker_contour_refinement = !o.marker_subpix;
+  if (!o.errors_csv.empty() && o.label.gt_path.empty())
+    fail("label: --errors-csv {} needs --gt (the errors are against the ground truth)", o.errors_csv);
   o.label.progress = [](const std::string& line) {
     fmt::print("{}\n", line);
     std::fflush(stdout);
@@ -92,8 +96,8 @@ void register_label(CLI::App& app) {
   cmd->add_option("--ba-depth-sigma", o.label.bundle.depth_sigma_fraction,
                   "Bundle adjustment: feature depth noise as a fraction of the depth")
       ->capture_default_str();
-  cmd->add_flag("--marker-contour-refinement", o.label.features.marker_contour_refinement,
-                "ArUco corners by intersecting the fitted border lines instead of OpenCV's corner search");
+  cmd->add_flag("--marker-subpix", o.marker_subpix,
+                "ArUco corners by OpenCV's corner search (CORNER_REFINE_SUBPIX) instead of the fitted border lines");
   cmd->add_option("--ba-marker-pixel-sigma", o.label.bundle.marker_pixel_sigma,
                   "Bundle adjustment: ArUco corner position noise (px)")
       ->capture_default_str();
