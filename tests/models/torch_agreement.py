@@ -17,7 +17,8 @@ tensor: rel(vkpose, torch) = max|vkpose - torch| / max|torch|.
          392 MiB, exceeds lavapipe's 128 MiB storage binding, so vkpose runs it in row blocks; the adaptive pool
          runs 2x2 -> 7x7, replicating as PyTorch does)
     eval: features, fc6, fc7, logits                                                                rel < 1e-4
-      d sum(logits) / d every parameter and the input                                               rel < 1e-3
+      d sum(logits) / d every classifier parameter                                                  rel < 1e-3
+      (the feature layers' and the input's gradients are printed, not asserted: max-pool near-ties, see check_vgg19)
     (VGG19 has no BN; its one train-mode difference, dropout, draws random masks no two frameworks share, so
     this is a training step's gradient with dropout off)
 
@@ -374,9 +375,21 @@ def check_vgg19(export, export_path, vkpose, work, check):
     want["logits"].sum().backward()
     for name, t in want.items():
         check.compare("vgg19 eval forward", name, got.get(name), t.detach().numpy(), FORWARD_TOLERANCE)
-    check.compare("vgg19 gradients", "input", got.get("grad/input"), xg.grad.numpy(), GRADIENT_TOLERANCE)
+    # Gradients: the classifier's only. Below it, this random VGG19 has dozens of max-pool windows whose two largest
+    # values lie within 1e-5 of the maximum, and ReLU inputs as close to 0 (float64 count: 24 pool near-ties, 109
+    # ReLU near-zeros at 1e-5). Unlike ResNet50's stem pool and BN-fed ReLUs, a pool window cannot be separated by a
+    # bias shift, so which of two near-equal pixels receives the gradient depends on float32 rounding, and that
+    # changes with the CPU's kernels (it did: the same seeds agreed on one machine and not on another). The
+    # convolution and pooling gradients are checked against float64 finite differences in the op harness and on
+    # the margin-certified ResNet50 above; their disagreement here is printed, not asserted.
     for name, p in model.named_parameters():
-        check.compare("vgg19 gradients", name, got.get("grad/" + name), p.grad.numpy(), GRADIENT_TOLERANCE)
+        if name.startswith("classifier."):
+            check.compare("vgg19 gradients", name, got.get("grad/" + name), p.grad.numpy(), GRADIENT_TOLERANCE)
+    unchecked = [("input", got.get("grad/input"), xg.grad.numpy())]
+    unchecked += [(n, got.get("grad/" + n), p.grad.numpy()) for n, p in model.named_parameters()
+                  if not n.startswith("classifier.")]
+    worst = max((relative_error(g, w), n) for n, g, w in unchecked if g is not None)
+    print(f"  vgg19 feature gradients   worst rel {worst[0]:.2e} ('{worst[1]}', not asserted: max-pool ties)")
 
 
 def main():
