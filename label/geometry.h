@@ -19,6 +19,13 @@ struct Intrinsics {
   Eigen::Vector2d project(const Eigen::Vector3d& p) const { return {fx * p.x() / p.z() + cx, fy * p.y() / p.z() + cy}; }
 };
 
+// The cross-product matrix: skew(v) * x = v x x.
+inline Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d m;
+  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return m;
+}
+
 // Angle of the rotation of `pose`, degrees.
 inline double rotation_angle_deg(const Eigen::Isometry3d& pose) {
   const double c = std::clamp((pose.linear().trace() - 1.0) / 2.0, -1.0, 1.0);

@@ -26,12 +26,6 @@ using KdTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<
 constexpr double kMinNormalCosine = 0.866;  // 30 degrees
 constexpr double kFeatureHuberM = 0.005;
 
-Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d m;
-  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return m;
-}
-
 Eigen::Isometry3d exp_se3_small(const Eigen::Matrix<double, 6, 1>& x) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   const Eigen::Vector3d w = x.head<3>();

@@ -67,10 +67,11 @@ StageErrors score_stage(const std::string& name, const std::vector<int>& im_ids,
     if (!same) fail("score: frame {} has no ground truth of object {}", im_ids[i], reference.obj_id);
     const Eigen::Isometry3d gt_world_from_frame = pose_of(reference) * pose_of(*same).inverse();
     const Eigen::Isometry3d error = gt_world_from_frame.inverse() * world_from_frame[i];
+    const double error_deg = rotation_angle_deg(error);
     traj_mm.add(error.translation().norm() * 1e3);
-    traj_deg.add(rotation_angle_deg(error));
+    traj_deg.add(error_deg);
     e.frame_translation_error_m.push_back(error.translation());
-    e.frame_rotation_error_deg.push_back(rotation_angle_deg(error));
+    e.frame_rotation_error_deg.push_back(error_deg);
     const auto label = labels.find(im_ids[i]);
     if (label == labels.end()) continue;
     for (const bop::GtInstance& estimate : label->second) {

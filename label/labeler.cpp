@@ -110,8 +110,8 @@ BundleProblem build_bundle_problem(const std::vector<FrameFeatures>& features, c
   return problem;
 }
 
-// The edge from -> to that ICP measured, with ICP's information when asked for.
-PoseEdge odometry_edge(int from, int to, const IcpResult& icp, bool icp_information) {
+// The edge from -> to that ICP measured (odometry or loop closure), with ICP's information when asked for.
+PoseEdge icp_edge(int from, int to, const IcpResult& icp, bool icp_information) {
   PoseEdge edge{from, to, icp.target_from_source};
   if (icp_information)
     edge.information =
@@ -206,7 +206,7 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
         break;
       }
       if (icp_only) report.icp_only_frames.push_back(im_id);
-      report.edges.push_back(odometry_edge(int(i) - 1, int(i), icp, o.icp_edge_information));
+      report.edges.push_back(icp_edge(int(i) - 1, int(i), icp, o.icp_edge_information));
       match_sets.push_back(
           {int(i) - 1, int(i), consistent_matches(fm, previous.features, frame.features, icp.target_from_source)});
       odometry.push_back(odometry.back() * icp.target_from_source);
@@ -235,7 +235,7 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
           if (!refined.ok || refined.rms_m > kMaxIcpRmsM || refined.overlap < kMinIcpOverlap ||
               change.translation().norm() > kLoopAgreementM || rotation_angle_deg(change) > kLoopAgreementDeg)
             continue;
-          PoseEdge edge = odometry_edge(j, int(i), refined, o.icp_edge_information);
+          PoseEdge edge = icp_edge(j, int(i), refined, o.icp_edge_information);
           edge.loop_closure = true;
           report.edges.push_back(edge);
           match_sets.push_back(

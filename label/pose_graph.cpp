@@ -11,12 +11,6 @@ namespace vkp::label {
 
 namespace {
 
-Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d m;
-  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return m;
-}
-
 Matrix6d isotropic_information(double sigma_m, double sigma_deg) {
   const double sigma_rad = sigma_deg * 3.14159265358979323846 / 180.0;
   Matrix6d information = Matrix6d::Zero();

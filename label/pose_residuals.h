@@ -7,9 +7,9 @@
 
 #include <Eigen/Cholesky>
 #include <array>
-#include <stdexcept>
 
 #include "label/geometry.h"
+#include "runtime/error.h"
 
 namespace vkp::label {
 
@@ -35,12 +35,12 @@ inline Eigen::Isometry3d from_parameters(const PoseParameters& p) {
 struct RelativePoseResidual {
   Eigen::Matrix3d measured_R;
   Eigen::Vector3d measured_t;
-  Eigen::Matrix<double, 6, 6> sqrt_information;
+  Matrix6d sqrt_information;
 
-  RelativePoseResidual(const Eigen::Isometry3d& a_T_b, const Eigen::Matrix<double, 6, 6>& information)
+  RelativePoseResidual(const Eigen::Isometry3d& a_T_b, const Matrix6d& information)
       : measured_R(a_T_b.linear()), measured_t(a_T_b.translation()) {
-    const Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(information);
-    if (llt.info() != Eigen::Success) throw std::invalid_argument("RelativePoseResidual: information is not positive definite");
+    const Eigen::LLT<Matrix6d> llt(information);
+    if (llt.info() != Eigen::Success) fail("RelativePoseResidual: the edge's information is not positive definite");
     sqrt_information = llt.matrixU();
   }
 
@@ -66,7 +66,7 @@ struct RelativePoseResidual {
     return true;
   }
 
-  static ceres::CostFunction* create(const Eigen::Isometry3d& a_T_b, const Eigen::Matrix<double, 6, 6>& information) {
+  static ceres::CostFunction* create(const Eigen::Isometry3d& a_T_b, const Matrix6d& information) {
     return new ceres::AutoDiffCostFunction<RelativePoseResidual, 6, 6, 6>(new RelativePoseResidual(a_T_b, information));
   }
 };
