@@ -1,6 +1,7 @@
 // A synthetic Cambridge Landmarks scene (see synth.h): a paved square ringed by textured buildings, seen from
-// camera paths that walk around it. World frame: z up, metres in the files, millimetres for the renderer.
+// camera paths that walk one route around it. World frame: z up, metres in the files, millimetres for the renderer.
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 
@@ -130,17 +131,33 @@ void generate_landmarks(const std::string& out_dir, const LandmarksSynthConfig& 
   for (Mesh& m : meshes) renderer.add_mesh(std::move(m));
   const CameraIntrinsics k{c.fx, c.fy, (c.width - 1) / 2.0, (c.height - 1) / 2.0};
 
+  // The scene's route: an arc around the square. Like Cambridge Landmarks, where the train and test sequences are
+  // separate walks over the same area, every sequence walks this route with its own distance from the centre,
+  // start, length, look direction and wobble, so a held-out walk passes places the training walks saw.
+  Rng route(c.seed, "landmarks_route");
+  const double route_radius = route.uniform(11000, 19000), route_start = route.uniform(0, 2 * kPi);
+  const double route_sweep = route.uniform(1.2, 1.6);
   auto write_split = [&](const std::string& file, int first_sequence, int sequences) {
     std::vector<cambridge::Frame> frames;
     for (int s = first_sequence; s < first_sequence + sequences; ++s) {
-      // A walk along an arc around the square at eye height, looking outwards at the buildings with a wobble.
+      // A walk along the route at eye height, looking outwards at the buildings with a wobble. Training walks weave
+      // across a band of +-3 m about the route, each in its own phase; held-out walks keep a distance inside it.
       Rng path(c.seed, "landmarks_path_" + std::to_string(s));
-      const double radius = path.uniform(8000, 22000), start = path.uniform(0, 2 * kPi), sweep = path.uniform(0.8, 1.6);
-      const double look_offset = path.uniform(-0.6, 0.6), wobble = path.uniform(0.05, 0.15);
+      const bool training = s < c.train_sequences;
+      const double phase = 2 * kPi * (s + path.uniform(0, 0.3)) / std::max(1, c.train_sequences);
+      const double held_out_offset = path.uniform(-2500, 2500);
+      auto radius = [&](double u) {
+        return route_radius + (training ? 3000 * std::sin(2 * kPi * 1.5 * u + phase) : held_out_offset);
+      };
+      const double start_offset = training ? path.uniform(-0.1, 0) : path.uniform(0.05, 0.1);
+      const double start = route_start + start_offset;
+      const double sweep = training ? route_sweep * path.uniform(1.0, 1.05)
+                                    : (route_sweep - 0.15 - start_offset) * path.uniform(0.95, 1.0);
+      const double look_offset = path.uniform(-0.4, 0.4), wobble = path.uniform(0.05, 0.15);
       for (int f = 0; f < c.frames_per_sequence; ++f) {
         const double u = c.frames_per_sequence > 1 ? double(f) / (c.frames_per_sequence - 1) : 0.0;
         const double a = start + sweep * u;
-        const Eigen::Vector3d eye(radius * std::cos(a), radius * std::sin(a), 1700 + 150 * std::sin(9 * u));
+        const Eigen::Vector3d eye(radius(u) * std::cos(a), radius(u) * std::sin(a), 1700 + 150 * std::sin(9 * u));
         const double heading = a + look_offset + wobble * std::sin(7 * u + s);
         const Eigen::Vector3d forward(std::cos(heading), std::sin(heading), 0.08 + 0.05 * std::sin(5 * u));
         const Eigen::Matrix3d R_cw = look_rotation(forward);

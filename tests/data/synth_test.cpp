@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -407,6 +408,32 @@ TEST_F(SynthTest, LandmarksRoundTripsWithUprightWorldToCameraQuaternions) {
       const Eigen::Vector3d up_in_camera = f.q.toRotationMatrix() * Eigen::Vector3d::UnitZ();
       EXPECT_LT(up_in_camera.y(), -0.95);
     }
+}
+
+// Cambridge Landmarks' held-out sequences are other walks over the area the training walks cover; a relocalizer can
+// only be judged on places it was shown. Every held-out camera lies within 2 m of a training camera (the walks are
+// about 20 m long and 5-25 m apart at their ends).
+TEST_F(SynthTest, LandmarksHeldOutWalksPassPlacesTheTrainingWalksSaw) {
+  synth::LandmarksSynthConfig c;
+  c.seed = 3;
+  c.width = 32, c.height = 18;
+  c.fx = c.fy = 28;
+  c.train_sequences = 3, c.test_sequences = 2, c.frames_per_sequence = 40;
+  c.buildings = 4;
+  const std::string dir = path("landmarks_coverage");
+  synth::generate_landmarks(dir, c, test::device());
+  const auto train = cambridge::read_frames(dir + "/dataset_train.txt");
+  const auto held_out = cambridge::read_frames(dir + "/dataset_test.txt");
+  ASSERT_EQ(held_out.size(), 80u);
+  double worst = 0, walk_length = 0;
+  for (const auto& f : held_out) {
+    double nearest = 1e9;
+    for (const auto& t : train) nearest = std::min(nearest, (t.position_m - f.position_m).head<2>().norm());
+    worst = std::max(worst, nearest);
+  }
+  for (size_t i = 1; i < 40; ++i) walk_length += (held_out[i].position_m - held_out[i - 1].position_m).norm();
+  EXPECT_LT(worst, 2.0) << "a held-out camera is " << worst << " m from every training camera";
+  EXPECT_GT(walk_length, 10.0) << "the held-out walk should cover the route, not stand still";
 }
 
 }  // namespace
