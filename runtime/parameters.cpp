@@ -137,6 +137,18 @@ void ParameterStore::write_values(int index, const std::vector<float>& data) {
   values().write(e.offset * 4, data.data(), data.size() * 4);
 }
 
+std::vector<float> ParameterStore::snapshot() const {
+  std::vector<float> v(static_cast<size_t>(total_floats_));
+  if (!v.empty()) values().read(0, v.data(), v.size() * 4);
+  return v;
+}
+
+void ParameterStore::restore(const std::vector<float>& snapshot) {
+  if (snapshot.size() != size_t(total_floats_))
+    fail("parameters: a snapshot of {} values restored into a store of {}", snapshot.size(), total_floats_);
+  if (!snapshot.empty()) values().write(0, snapshot.data(), snapshot.size() * 4);
+}
+
 std::vector<float> ParameterStore::read_grads(int index) const {
   const Entry& e = entry(index);
   std::vector<float> v(size_t(e.numel));

@@ -65,6 +65,10 @@ class ParameterStore {
   std::vector<float> read_values(int index) const;
   void write_values(int index, const std::vector<float>& data);
   std::vector<float> read_grads(int index) const;
+  // Every parameter's values in the store's layout (BatchNorm statistics included): keep the best epoch's weights
+  // and put them back with restore().
+  std::vector<float> snapshot() const;
+  void restore(const std::vector<float>& snapshot);
   // One parameter's slice of a state buffer: checkpoints store state per parameter, independent of the layout.
   std::vector<float> read_state(const std::string& name, int index) const;
   void write_state(const std::string& name, int index, const std::vector<float>& data);

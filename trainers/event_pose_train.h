@@ -36,6 +36,7 @@ struct EventPoseTrainResult {
   int steps_per_epoch = 0, batch = 0;
   size_t train_samples = 0, val_samples = 0;
   double train_seconds = 0;
+  int best_epoch = 0;  // the epoch of lowest validation loss, whose weights predict the test set
 };
 
 // Euler angles (x, y, z) of R = Rz(z) Ry(y) Rx(x), radians, and back.

@@ -64,8 +64,9 @@ void run(const EventPoseOptions& o) {
                e.seconds);
     std::fflush(stdout);
   });
-  fmt::print("{} train / {} validation samples, {} steps/epoch of batch {}, training {:.1f} s\n", r.train_samples,
-             r.val_samples, r.steps_per_epoch, r.batch, r.train_seconds);
+  fmt::print("{} train / {} validation samples, {} steps/epoch of batch {}, training {:.1f} s; test with the weights of "
+             "epoch {} (lowest validation loss)\n",
+             r.train_samples, r.val_samples, r.steps_per_epoch, r.batch, r.train_seconds, r.best_epoch);
 
   std::vector<CameraPoseLabel> truth, train_labels;
   for (size_t i : split.test) truth.push_back(samples.labels[i]);

@@ -90,6 +90,11 @@ TEST(EventPoseTransformer, ShortTrainingRunLossFalls) {
   double last = first;
   for (size_t e = r.epochs.size() - 3; e < r.epochs.size(); ++e) last = std::min(last, r.epochs[e].train_loss);
   EXPECT_LT(last, 0.3 * first) << "first epoch " << first << ", best of the last three " << last;
+  // The test set is predicted with the weights of the epoch of lowest validation loss.
+  size_t best = 0;
+  for (size_t e = 1; e < r.epochs.size(); ++e)
+    if (r.epochs[e].val_loss < r.epochs[best].val_loss) best = e;
+  EXPECT_EQ(r.best_epoch, r.epochs[best].epoch);
   ASSERT_EQ(r.predictions.size(), 1u);
   EXPECT_TRUE(std::isfinite(r.predictions[0].position_m.norm()));
 }

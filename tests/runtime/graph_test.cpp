@@ -4,6 +4,7 @@
 #include <filesystem>
 
 #include "layers/ops/eltwise.h"
+#include "layers/optimizers.h"
 #include "layers/ops/reduce.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
@@ -194,6 +195,28 @@ TEST(Graph, ParametersSharedByNameAcrossGraphs) {
   for (float v : values) expected += v;
   EXPECT_NEAR(eval_step.read_scalar(y), expected, 1e-5);
   EXPECT_THROW(eval.parameter("w", {6}, Init::zeros()), Error);
+}
+
+// Keeping the best epoch: a snapshot taken before training steps puts back exactly those values; one of another
+// store's size is refused.
+TEST(Graph, ParameterSnapshotRestoresTheValuesItTook) {
+  auto store = std::make_shared<ParameterStore>(5);
+  Graph g(test::device(), Graph::Mode::Capture, store);
+  Tensor a = g.parameter("a", {7}, Init::uniform(-1, 1));
+  Tensor b = g.parameter("b", {3, 2}, Init::uniform(-1, 1));
+  g.backward(add(sum(mul(a, a)), sum(mul(b, b))));
+  SGD sgd(g, {.lr = 0.1});
+  CompiledStep step = g.compile();
+  step.run();  // materializes and takes one step
+  const std::vector<float> a0 = store->read_values(0), b0 = store->read_values(1);
+  const std::vector<float> saved = store->snapshot();
+  EXPECT_EQ(saved.size(), size_t(store->total_floats()));
+  step.run();
+  ASSERT_NE(store->read_values(0), a0) << "the second step should change the values";
+  store->restore(saved);
+  EXPECT_EQ(store->read_values(0), a0);
+  EXPECT_EQ(store->read_values(1), b0);
+  EXPECT_THROW(store->restore(std::vector<float>(3)), Error);
 }
 
 // A tensor used by many ops gets one gradient contribution per use, summed as they arrive; each sum is a new
