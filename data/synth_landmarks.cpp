@@ -131,9 +131,9 @@ void generate_landmarks(const std::string& out_dir, const LandmarksSynthConfig& 
   for (Mesh& m : meshes) renderer.add_mesh(std::move(m));
   const CameraIntrinsics k{c.fx, c.fy, (c.width - 1) / 2.0, (c.height - 1) / 2.0};
 
-  // The scene's route: an arc around the square. Like Cambridge Landmarks, where the train and test sequences are
-  // separate walks over the same area, every sequence walks this route with its own distance from the centre,
-  // start, length, look direction and wobble, so a held-out walk passes places the training walks saw.
+  // The scene's route: an arc around the square. As in Cambridge Landmarks, whose train and test sequences are
+  // separate walks over one area, every sequence walks this route, so a held-out walk passes places the training
+  // walks saw.
   Rng route(c.seed, "landmarks_route");
   const double route_radius = route.uniform(11000, 19000), route_start = route.uniform(0, 2 * kPi);
   const double route_sweep = route.uniform(1.2, 1.6);

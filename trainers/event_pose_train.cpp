@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
-#include <limits>
 
 #include "data/event_camera.h"
 #include "data/event_image.h"
@@ -145,8 +144,8 @@ EventPoseTrainResult train_event_pose(const std::shared_ptr<Device>& device, con
   Rng rng(c.seed, "event_pose.order");
   std::vector<float> images(size_t(batch) * 3 * pixels), targets(size_t(batch * outputs));
   auto start = Clock::now();
-  double best_val_loss = std::numeric_limits<double>::infinity();
-  std::vector<float> best_values;  // the parameters after the epoch of lowest validation loss
+  EarlyStopping best(c.epochs);    // tracks the lowest validation loss; never stops the run
+  std::vector<float> best_values;  // the parameters after that epoch
   for (int epoch = 1; epoch <= c.epochs; ++epoch) {
     for (size_t i = train.size(); i-- > 1;) std::swap(train[i], train[rng.below(i + 1)]);
     double sum = 0;
@@ -168,16 +167,14 @@ EventPoseTrainResult train_event_pose(const std::shared_ptr<Device>& device, con
     }
     val_loss /= double(val.size() * size_t(outputs));
     EventPoseEpoch e{epoch, sum / result.steps_per_epoch, val_loss, adam.lr(), seconds_since(start)};
-    if (val_loss < best_val_loss) {
-      best_val_loss = val_loss;
-      result.best_epoch = epoch;
-      best_values = store->snapshot();
-    }
+    best.update(val_loss);
+    if (best.improved()) best_values = store->snapshot();
     adam.set_lr(plateau.step(val_loss));
     result.epochs.push_back(e);
     if (progress) progress(e);
   }
   result.train_seconds = seconds_since(start);
+  result.best_epoch = best.best_epoch() + 1;
   // The test set sees the weights of the best validation epoch, not of the last one.
   if (!best_values.empty()) store->restore(best_values);
 

@@ -59,7 +59,23 @@ std::array<int, 4> box_of(const data::ImageU8& m) {
   return {x0, y0, x1 - x0 + 1, y1 - y0 + 1};
 }
 
-class SynthTest : public test::TempDirTest {};
+class SynthTest : public test::TempDirTest {
+ protected:
+  struct Landmarks {
+    std::string dir;
+    std::vector<cambridge::Frame> train, test;
+  };
+  // A small Cambridge scene (4 buildings, focal length 7/8 of the width) written under `name` and read back.
+  Landmarks landmarks(const std::string& name, synth::LandmarksSynthConfig c) {
+    c.fx = c.fy = 7.0 * c.width / 8.0;
+    c.buildings = 4;
+    Landmarks l{path(name), {}, {}};
+    synth::generate_landmarks(l.dir, c, test::device());
+    l.train = cambridge::read_frames(l.dir + "/dataset_train.txt");
+    l.test = cambridge::read_frames(l.dir + "/dataset_test.txt");
+    return l;
+  }
+};
 
 TEST_F(SynthTest, BopRoundTripsThroughTheReaders) {
   const synth::BopSynthConfig c = tiny_bop(11);
@@ -386,13 +402,8 @@ TEST_F(SynthTest, LandmarksRoundTripsWithUprightWorldToCameraQuaternions) {
   synth::LandmarksSynthConfig c;
   c.seed = 1;
   c.width = 64, c.height = 36;
-  c.fx = c.fy = 56;
   c.train_sequences = 1, c.test_sequences = 1, c.frames_per_sequence = 3;
-  c.buildings = 4;
-  const std::string dir = path("landmarks");
-  synth::generate_landmarks(dir, c, test::device());
-  const auto train = cambridge::read_frames(dir + "/dataset_train.txt");
-  const auto test_frames = cambridge::read_frames(dir + "/dataset_test.txt");
+  const auto [dir, train, test_frames] = landmarks("landmarks", c);
   ASSERT_EQ(train.size(), 3u);
   ASSERT_EQ(test_frames.size(), 3u);
   EXPECT_EQ(train[0].image, "seq1/frame00001.png");
@@ -412,18 +423,13 @@ TEST_F(SynthTest, LandmarksRoundTripsWithUprightWorldToCameraQuaternions) {
 
 // Cambridge Landmarks' held-out sequences are other walks over the area the training walks cover; a relocalizer can
 // only be judged on places it was shown. Every held-out camera lies within 2 m of a training camera (the walks are
-// about 20 m long and 5-25 m apart at their ends).
+// about 20 m long).
 TEST_F(SynthTest, LandmarksHeldOutWalksPassPlacesTheTrainingWalksSaw) {
   synth::LandmarksSynthConfig c;
   c.seed = 3;
   c.width = 32, c.height = 18;
-  c.fx = c.fy = 28;
   c.train_sequences = 3, c.test_sequences = 2, c.frames_per_sequence = 40;
-  c.buildings = 4;
-  const std::string dir = path("landmarks_coverage");
-  synth::generate_landmarks(dir, c, test::device());
-  const auto train = cambridge::read_frames(dir + "/dataset_train.txt");
-  const auto held_out = cambridge::read_frames(dir + "/dataset_test.txt");
+  const auto [dir, train, held_out] = landmarks("landmarks_coverage", c);
   ASSERT_EQ(held_out.size(), 80u);
   double worst = 0, walk_length = 0;
   for (const auto& f : held_out) {
