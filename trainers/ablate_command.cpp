@@ -66,6 +66,9 @@ void register_ablate(CLI::App& app) {
                  1e3 * best.translation_error_m_median, r.result.seconds_per_step);
     }
     fmt::print("| mean pose (baseline) | {:.1f}% | | | | |\n", 100 * rows.front().result.baseline_add_accuracy);
+    const PoseLecTrEpochReport& prior = rows.front().result.box_prior;
+    fmt::print("| box prior (mean rotation and translation code in the crop's box) | {:.1f}% | | {:.1f} | {:.1f} | |\n",
+               100 * prior.add_accuracy, prior.rotation_error_deg_median, 1e3 * prior.translation_error_m_median);
   });
 }
 

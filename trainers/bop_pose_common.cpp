@@ -69,11 +69,7 @@ Eigen::Matrix3d chordal_mean(const Eigen::Matrix3d& sum) {
   return U * svd.matrixV().transpose();
 }
 
-double median_of(std::vector<double> v) {
-  if (v.empty()) return std::nan("");
-  std::nth_element(v.begin(), v.begin() + ptrdiff_t(v.size() / 2), v.end());
-  return v[v.size() / 2];
-}
+double median_of(std::vector<double> v) { return metrics::error_stats(std::move(v)).median; }
 
 std::vector<double> add_s_in_diameters(const metrics::PoseEvaluator& evaluator, const PoseObjects& objects) {
   std::map<int, double> diameter;

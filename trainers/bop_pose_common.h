@@ -31,7 +31,7 @@ PoseObjects load_pose_objects(const std::string& bop_root, const std::set<int>& 
 
 // The rotation nearest (Frobenius) to the mean of rotations whose sum is `sum`: the chordal L2 mean.
 Eigen::Matrix3d chordal_mean(const Eigen::Matrix3d& sum);
-double median_of(std::vector<double> v);  // NaN when empty
+double median_of(std::vector<double> v);  // metrics::error_stats' median (mean of the middle two); NaN when empty
 // ADD(-S) errors in diameters of one evaluator's frames.
 std::vector<double> add_s_in_diameters(const metrics::PoseEvaluator& evaluator, const PoseObjects& objects);
 

@@ -152,10 +152,6 @@ std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std:
         item.translation_code =
             translation_code(item.gt.t_m, item.K, item.crop_centre_px, item.crop_side_px, item.diameter_m);
         item.example.image = crop_planar(rgb, item.crop_centre_px, item.crop_side_px, size);
-        for (int r = 0; r < 3; ++r) {
-          item.example.target[size_t(r)] = float(item.gt.R(r, 0));
-          item.example.target[size_t(3 + r)] = float(item.gt.R(r, 1));
-        }
         items.push_back(std::move(item));
       }
     }
@@ -196,16 +192,23 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
                   test.size(), held_out_split ? "split " + o.test_split : "every 5th training crop",
                   o.model.image_width, o.model.image_height, o.data, seconds_since(run_start)));
 
-  // Standardize the translation code by the training set's statistics.
-  Eigen::Vector3d code_mean = Eigen::Vector3d::Zero(), code_std = Eigen::Vector3d::Zero();
-  for (const auto& it : train) code_mean += it.translation_code;
-  code_mean /= double(train.size());
-  for (const auto& it : train) code_std += (it.translation_code - code_mean).cwiseAbs2();
-  code_std = (code_std / double(train.size())).cwiseSqrt().cwiseMax(1e-6);
+  // Standardize all nine targets (6D rotation, translation code) by the training set's mean and spread, so the
+  // rotation's entries (spread ~0.1-0.4 for modest rotation ranges) weigh in the loss as much as the translation's.
+  Eigen::Matrix<double, 9, 1> target_mean = Eigen::Matrix<double, 9, 1>::Zero(),
+                              target_std = Eigen::Matrix<double, 9, 1>::Zero();
+  auto raw_target = [](const PoseLecTrItem& it) {
+    Eigen::Matrix<double, 9, 1> v;
+    v << it.gt.R.col(0), it.gt.R.col(1), it.translation_code;
+    return v;
+  };
+  for (const auto& it : train) target_mean += raw_target(it);
+  target_mean /= double(train.size());
+  for (const auto& it : train) target_std += (raw_target(it) - target_mean).cwiseAbs2();
+  target_std = (target_std / double(train.size())).cwiseSqrt().cwiseMax(1e-6);
   for (auto* set : {&train, &test})
     for (auto& it : *set) {
-      Eigen::Vector3d z = (it.translation_code - code_mean).cwiseQuotient(code_std);
-      for (int k = 0; k < 3; ++k) it.example.target[size_t(6 + k)] = float(z[k]);
+      const Eigen::Matrix<double, 9, 1> z = (raw_target(it) - target_mean).cwiseQuotient(target_std);
+      for (int k = 0; k < 9; ++k) it.example.target[size_t(k)] = float(z[k]);
     }
 
   PoseLecTrTrainResult result;
@@ -228,6 +231,34 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
     }
     result.baseline_report = evaluator.report();
     result.baseline_add_accuracy = metrics::accuracy_below(add_s_in_diameters(evaluator, objects), 0.1);
+
+    // The box prior: the object's mean rotation and its mean translation code placed in each crop's own box, what
+    // the model outputs when it ignores the crop's content. It already uses the box the model is given, so it is
+    // the figure a model must beat to show it has learned anything from the pixels.
+    std::map<int, std::pair<Eigen::Vector3d, int>> code_sums;
+    for (const auto& it : train) {
+      auto& [sum, n] = code_sums[it.obj_id];
+      if (n == 0) sum.setZero();
+      sum += it.translation_code;
+      ++n;
+    }
+    metrics::PoseEvaluator box_prior(objects.models, objects.config);
+    std::vector<double> rot_err, trans_err;
+    for (const auto& it : test) {
+      auto found = code_sums.find(it.obj_id);
+      const Eigen::Vector3d code =
+          found != code_sums.end() ? Eigen::Vector3d(found->second.first / found->second.second)
+                                   : Eigen::Vector3d(target_mean.tail<3>());
+      const metrics::Pose pose{mean_pose.predict(it.obj_id).R,
+                               translation_from_code(code, it.K, it.crop_centre_px, it.crop_side_px, it.diameter_m)};
+      const metrics::FrameErrors& f = box_prior.add(it.obj_id, it.gt, pose, it.K);
+      rot_err.push_back(f.rotation_deg);
+      trans_err.push_back(f.translation_m);
+    }
+    result.box_prior.add_accuracy = metrics::accuracy_below(add_s_in_diameters(box_prior, objects), 0.1);
+    result.box_prior.add_error_median_d = median_of(add_s_in_diameters(box_prior, objects));
+    result.box_prior.rotation_error_deg_median = median_of(rot_err);
+    result.box_prior.translation_error_m_median = median_of(trans_err);
   }
 
   auto store = std::make_shared<ParameterStore>(o.seed);
@@ -250,9 +281,13 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
       std::vector<float> pred = evaluator.predictions();
       for (size_t i = 0; i < size_t(batch) && first + i < test.size(); ++i) {
         const PoseLecTrItem& it = test[first + i];
-        const float* p = &pred[9 * i];
-        Eigen::Vector3d code = Eigen::Vector3d(p[6], p[7], p[8]).cwiseProduct(code_std) + code_mean;
-        metrics::Pose est{rotation_from_6d(p), translation_from_code(code, it.K, it.crop_centre_px, it.crop_side_px, it.diameter_m)};
+        Eigen::Matrix<double, 9, 1> raw;
+        for (int k = 0; k < 9; ++k) raw[k] = pred[9 * i + size_t(k)];
+        raw = raw.cwiseProduct(target_std) + target_mean;
+        const std::array<float, 6> r6{float(raw[0]), float(raw[1]), float(raw[2]),
+                                      float(raw[3]), float(raw[4]), float(raw[5])};
+        metrics::Pose est{rotation_from_6d(r6.data()), translation_from_code(raw.tail<3>(), it.K, it.crop_centre_px,
+                                                                             it.crop_side_px, it.diameter_m)};
         const metrics::FrameErrors& f = scoring.add(it.obj_id, it.gt, est, it.K);
         rot_err.push_back(f.rotation_deg);
         trans_err.push_back(f.translation_m);

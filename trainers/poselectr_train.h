@@ -6,12 +6,15 @@
 // paper's pipeline takes the object's image region, and a full-image input could not tell which of several objects
 // to estimate. Rotation target: R's first two columns (6D, Zhou et al.); translation target, relative to the crop
 // (so it is predictable from the crop alone): (o - c) / s for the projected centre o, the crop centre c and side s
-// in pixels, and tz s / (fx d) for the object's diameter d (the class is known, as from a detector). Both are standardized by the training set's mean and spread; the loss is the MSE of
-// the 6D rotation plus the MSE of the standardized translation code.
+// in pixels, and tz s / (fx d) for the object's diameter d (the class is known, as from a detector). All nine
+// targets are standardized by the training set's mean and spread, so the rotation's entries weigh in the loss as much
+// as the translation's; the loss is the MSE of the standardized 6D rotation plus that of the translation code.
 //
 // Evaluation scores the held-out crops with data/metrics.h (ADD, ADD-S, ADD(-S) per object, paper 003 tables 1-2)
 // next to the mean-pose baseline: every held-out instance gets the mean training pose of its object (chordal mean
-// rotation, mean translation), the best a model that ignores the image can do under these metrics.
+// rotation, mean translation), the best a model that ignores the image can do under these metrics; and next to the
+// box prior (the mean rotation and translation code in each crop's own box), what the model gives if it uses the box
+// it is given and nothing of the pixels.
 #include <Eigen/Core>
 #include <array>
 #include <functional>
@@ -99,6 +102,9 @@ struct PoseLecTrTrainResult {
   int best_epoch = -1;
   double best_add_accuracy = 0;
   double baseline_add_accuracy = 0;  // the mean training pose of the object for every held-out item
+  // The box prior (scored like an epoch): the object's mean rotation and mean translation code in each crop's own
+  // box, what the model gives if it ignores the pixels. The mean-pose baseline does not know the box; this does.
+  PoseLecTrEpochReport box_prior;
   metrics::PoseReport report;           // held-out crops at the best epoch
   metrics::PoseReport baseline_report;  // the same crops, the mean-pose baseline
   std::vector<bop::PoseEstimate> estimates;  // of the best epoch
