@@ -95,6 +95,61 @@ metrics::Pose MeanPoseBaseline::predict(int obj_id) const {
   return {chordal_mean(s->second.first), s->second.second / double(counts_.at(obj_id))};
 }
 
+void score_frames(const metrics::PoseEvaluator& evaluator, const PoseObjects& objects, BopPoseEpochReport& report) {
+  std::vector<double> rotation, translation;
+  for (const metrics::FrameErrors& f : evaluator.frames()) {
+    rotation.push_back(f.rotation_deg);
+    translation.push_back(f.translation_m);
+  }
+  const std::vector<double> normalized = add_s_in_diameters(evaluator, objects);
+  report.add_accuracy = metrics::accuracy_below(normalized, 0.1);
+  report.add_error_median_d = median_of(normalized);
+  report.rotation_error_deg_median = median_of(rotation);
+  report.translation_error_m_median = median_of(translation);
+}
+
+void print_box_prior_comparison(const std::string& model_name, const BopPoseEpochReport& model,
+                                const BopPoseEpochReport& box_prior) {
+  fmt::print(
+      "  box prior (each object's mean rotation and mean box translation code in the instance's own box: the "
+      "model's output if it ignored the pixels) {:.1f}%\n"
+      "  median errors: {} {:.1f} deg / {:.1f} mm, box prior {:.1f} deg / {:.1f} mm\n",
+      100 * box_prior.add_accuracy, model_name, model.rotation_error_deg_median, 1e3 * model.translation_error_m_median,
+      box_prior.rotation_error_deg_median, 1e3 * box_prior.translation_error_m_median);
+}
+
+Eigen::Vector3d box_translation_code(const Eigen::Vector3d& t, const Eigen::Matrix3d& K, const Eigen::Vector2d& c,
+                                     double s, double diameter_m) {
+  const Eigen::Vector2d o(K(0, 0) * t.x() / t.z() + K(0, 2), K(1, 1) * t.y() / t.z() + K(1, 2));
+  const Eigen::Vector2d d = (o - c) / s;
+  return {d.x(), d.y(), t.z() * s / (K(0, 0) * diameter_m)};
+}
+
+Eigen::Vector3d translation_from_box_code(const Eigen::Vector3d& code, const Eigen::Matrix3d& K,
+                                          const Eigen::Vector2d& c, double s, double diameter_m) {
+  const double tz = std::max(code.z() * K(0, 0) * diameter_m / s, 1e-3);
+  const Eigen::Vector2d o = c + code.head<2>() * s;
+  return {(o.x() - K(0, 2)) * tz / K(0, 0), (o.y() - K(1, 2)) * tz / K(1, 1), tz};
+}
+
+void BoxPrior::add(int obj_id, const metrics::Pose& pose, const Eigen::Vector3d& code) {
+  rotation_.add(obj_id, pose);
+  auto [pos, fresh] = codes_.try_emplace(obj_id, Eigen::Vector3d::Zero(), 0);
+  pos->second.first += code;
+  ++pos->second.second;
+  all_codes_ += code;
+  ++all_;
+}
+
+metrics::Pose BoxPrior::predict(int obj_id, const Eigen::Matrix3d& K, const Eigen::Vector2d& c, double s,
+                                double diameter_m) const {
+  if (all_ == 0) fail("box prior: no training poses");
+  auto found = codes_.find(obj_id);
+  const Eigen::Vector3d code = found == codes_.end() ? Eigen::Vector3d(all_codes_ / double(all_))
+                                                     : Eigen::Vector3d(found->second.first / found->second.second);
+  return {rotation_.predict(obj_id).R, translation_from_box_code(code, K, c, s, diameter_m)};
+}
+
 BopPoseCallbacks printing_callbacks() {
   BopPoseCallbacks cb;
   cb.message = [](const std::string& m) {

@@ -60,6 +60,33 @@ struct BopPoseEpochReport {
   double rotation_error_deg_median = 0, translation_error_m_median = 0;
   double seconds = 0;
 };
+// Fills the accuracy and median fields of `report` from the frames `evaluator` has scored.
+void score_frames(const metrics::PoseEvaluator& evaluator, const PoseObjects& objects, BopPoseEpochReport& report);
+
+// A translation relative to a square image box of centre c and side s px: ((o - c) / s, tz s / (fx d)) for the
+// projected centre o and the object's diameter d, so a box's own share of the object fixes it whatever the object's
+// size and distance. box_translation_code and translation_from_box_code invert each other.
+Eigen::Vector3d box_translation_code(const Eigen::Vector3d& t_m, const Eigen::Matrix3d& K, const Eigen::Vector2d& c,
+                                     double s, double diameter_m);
+Eigen::Vector3d translation_from_box_code(const Eigen::Vector3d& code, const Eigen::Matrix3d& K,
+                                          const Eigen::Vector2d& c, double s, double diameter_m);
+
+// The box prior: each object's mean rotation (chordal) and its mean box translation code placed in the instance's
+// own box. It is what a model that is given the box (a crop or a box query) outputs if it ignores the pixels, so a
+// model has to beat it, not only the mean-pose baseline (which does not know the box), to show it learned from the
+// image.
+class BoxPrior {
+ public:
+  void add(int obj_id, const metrics::Pose& pose, const Eigen::Vector3d& code);
+  metrics::Pose predict(int obj_id, const Eigen::Matrix3d& K, const Eigen::Vector2d& c, double s,
+                        double diameter_m) const;
+
+ private:
+  MeanPoseBaseline rotation_;
+  std::map<int, std::pair<Eigen::Vector3d, int>> codes_;
+  Eigen::Vector3d all_codes_ = Eigen::Vector3d::Zero();
+  int all_ = 0;
+};
 
 struct BopPoseCallbacks {
   std::function<void(int epoch, int step, int steps, float loss, double steps_per_s)> progress;
@@ -109,6 +136,11 @@ bop::PoseEstimate pose_estimate(int scene_id, int im_id, int obj_id, const metri
 // baseline, in %.
 std::string pose_comparison_table(const metrics::PoseReport& model, const metrics::PoseReport& baseline,
                                   const std::string& model_name);
+
+// Two lines under the table: the box prior's ADD(-S) accuracy, then the model's (its best epoch's) median rotation and
+// translation errors next to the box prior's.
+void print_box_prior_comparison(const std::string& model_name, const BopPoseEpochReport& model,
+                                const BopPoseEpochReport& box_prior);
 
 // The rotation matrix of a 6D prediction (Gram-Schmidt: x = a1 / |a1|, z = x cross a2 normalized, y = z cross x).
 Eigen::Matrix3d rotation_from_6d(const float* r6);

@@ -103,22 +103,6 @@ std::vector<float> crop_planar(const data::ImageU8& rgb, Eigen::Vector2d centre,
   return resample_planar(rgb, centre.x() - side / 2, centre.y() - side / 2, side / size, side / size, size, size);
 }
 
-// The header's translation code: (o - c) / s and tz s / (fx d), the crop side over the object's projected diameter
-// d fx / tz (near 1 / crop_scale times the box's share of it, whatever the object's size).
-Eigen::Vector3d translation_code(const Eigen::Vector3d& t, const Eigen::Matrix3d& K, Eigen::Vector2d c, double s,
-                                 double diameter_m) {
-  const Eigen::Vector2d o(K(0, 0) * t.x() / t.z() + K(0, 2), K(1, 1) * t.y() / t.z() + K(1, 2));
-  const Eigen::Vector2d d = (o - c) / s;
-  return {d.x(), d.y(), t.z() * s / (K(0, 0) * diameter_m)};
-}
-
-Eigen::Vector3d translation_from_code(const Eigen::Vector3d& code, const Eigen::Matrix3d& K, Eigen::Vector2d c,
-                                      double s, double diameter_m) {
-  const double tz = std::max(code.z() * K(0, 0) * diameter_m / s, 1e-3);
-  const Eigen::Vector2d o = c + code.head<2>() * s;
-  return {(o.x() - K(0, 2)) * tz / K(0, 0), (o.y() - K(1, 2)) * tz / K(1, 1), tz};
-}
-
 std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std::string& split,
                                       const bop::ModelsInfo& models) {
   std::vector<PoseLecTrItem> items;
@@ -150,7 +134,7 @@ std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std:
                bop::models_info_path(o.data));
         item.diameter_m = model->second.diameter_m;
         item.translation_code =
-            translation_code(item.gt.t_m, item.K, item.crop_centre_px, item.crop_side_px, item.diameter_m);
+            box_translation_code(item.gt.t_m, item.K, item.crop_centre_px, item.crop_side_px, item.diameter_m);
         item.example.image = crop_planar(rgb, item.crop_centre_px, item.crop_side_px, size);
         items.push_back(std::move(item));
       }
@@ -231,34 +215,15 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
     }
     result.baseline_report = evaluator.report();
     result.baseline_add_accuracy = metrics::accuracy_below(add_s_in_diameters(evaluator, objects), 0.1);
-
-    // The box prior: the object's mean rotation and its mean translation code placed in each crop's own box, what
-    // the model outputs when it ignores the crop's content. It already uses the box the model is given, so it is
-    // the figure a model must beat to show it has learned anything from the pixels.
-    std::map<int, std::pair<Eigen::Vector3d, int>> code_sums;
-    for (const auto& it : train) {
-      auto& [sum, n] = code_sums[it.obj_id];
-      if (n == 0) sum.setZero();
-      sum += it.translation_code;
-      ++n;
-    }
-    metrics::PoseEvaluator box_prior(objects.models, objects.config);
-    std::vector<double> rot_err, trans_err;
-    for (const auto& it : test) {
-      auto found = code_sums.find(it.obj_id);
-      const Eigen::Vector3d code =
-          found != code_sums.end() ? Eigen::Vector3d(found->second.first / found->second.second)
-                                   : Eigen::Vector3d(target_mean.tail<3>());
-      const metrics::Pose pose{mean_pose.predict(it.obj_id).R,
-                               translation_from_code(code, it.K, it.crop_centre_px, it.crop_side_px, it.diameter_m)};
-      const metrics::FrameErrors& f = box_prior.add(it.obj_id, it.gt, pose, it.K);
-      rot_err.push_back(f.rotation_deg);
-      trans_err.push_back(f.translation_m);
-    }
-    result.box_prior.add_accuracy = metrics::accuracy_below(add_s_in_diameters(box_prior, objects), 0.1);
-    result.box_prior.add_error_median_d = median_of(add_s_in_diameters(box_prior, objects));
-    result.box_prior.rotation_error_deg_median = median_of(rot_err);
-    result.box_prior.translation_error_m_median = median_of(trans_err);
+  }
+  {  // The box prior (trainers/bop_pose_common.h): what the model gives if it uses its crop's box and no pixels.
+    BoxPrior prior;
+    for (const auto& it : train) prior.add(it.obj_id, it.gt, it.translation_code);
+    metrics::PoseEvaluator evaluator(objects.models, objects.config);
+    for (const auto& it : test)
+      evaluator.add(it.obj_id, it.gt, prior.predict(it.obj_id, it.K, it.crop_centre_px, it.crop_side_px, it.diameter_m),
+                    it.K);
+    score_frames(evaluator, objects, result.box_prior);
   }
 
   auto store = std::make_shared<ParameterStore>(o.seed);
@@ -272,7 +237,6 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
   // Scores the held-out crops; fills `report` and returns the full report and the estimates.
   auto evaluate = [&](PoseLecTrEpochReport& report, std::vector<bop::PoseEstimate>& estimates) {
     metrics::PoseEvaluator scoring(objects.models, objects.config);
-    std::vector<double> rot_err, trans_err;
     estimates.clear();
     for (size_t first = 0; first < test.size(); first += size_t(batch)) {
       std::vector<const PoseLecTrExample*> b;  // the last batch repeats its last crop
@@ -286,19 +250,14 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
         raw = raw.cwiseProduct(target_std) + target_mean;
         const std::array<float, 6> r6{float(raw[0]), float(raw[1]), float(raw[2]),
                                       float(raw[3]), float(raw[4]), float(raw[5])};
-        metrics::Pose est{rotation_from_6d(r6.data()), translation_from_code(raw.tail<3>(), it.K, it.crop_centre_px,
-                                                                             it.crop_side_px, it.diameter_m)};
-        const metrics::FrameErrors& f = scoring.add(it.obj_id, it.gt, est, it.K);
-        rot_err.push_back(f.rotation_deg);
-        trans_err.push_back(f.translation_m);
+        const metrics::Pose est{rotation_from_6d(r6.data()),
+                                translation_from_box_code(raw.tail<3>(), it.K, it.crop_centre_px, it.crop_side_px,
+                                                          it.diameter_m)};
+        scoring.add(it.obj_id, it.gt, est, it.K);
         estimates.push_back(estimate_of(it, est));
       }
     }
-    std::vector<double> normalized = add_s_in_diameters(scoring, objects);
-    report.add_accuracy = metrics::accuracy_below(normalized, 0.1);
-    report.add_error_median_d = median_of(normalized);
-    report.rotation_error_deg_median = median_of(rot_err);
-    report.translation_error_m_median = median_of(trans_err);
+    score_frames(scoring, objects, report);
     return scoring.report();
   };
 

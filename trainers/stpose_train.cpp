@@ -308,6 +308,35 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
     if (missing) say(fmt::format("stpose: {} held-out instances have no detector box; they use the ground truth", missing));
   }
 
+  {  // The box prior, on the boxes the held-out queries use; a box's code is taken in a square of its larger side.
+    std::map<int, double> diameter;
+    for (const metrics::ObjectModel& m : objects.models) diameter[m.obj_id] = m.diameter_m;
+    auto square = [](const std::array<double, 4>& px) {
+      return std::pair{Eigen::Vector2d(px[0] + px[2] / 2, px[1] + px[3] / 2), std::max(px[2], px[3])};
+    };
+    BoxPrior prior;
+    for (const STPoseImage& im : train)
+      for (const STPoseInstance& inst : im.instances) {
+        const auto [c, side] = square(inst.box_px);
+        prior.add(inst.obj_id, inst.gt, box_translation_code(inst.gt.t_m, im.K, c, side, diameter.at(inst.obj_id)));
+      }
+    metrics::PoseEvaluator evaluator(objects.models, objects.config);
+    for (const STPoseQueries& q : test_queries)
+      for (size_t j = 0; j < q.image->instances.size(); ++j) {
+        const STPoseInstance& inst = q.image->instances[j];
+        const std::array<float, 4>& b = q.boxes[j];  // cx, cy, w, h normalized
+        const double w = b[2] * q.image->width_px, h = b[3] * q.image->height_px;
+        const auto [c, side] =
+            square({b[0] * q.image->width_px - w / 2, b[1] * q.image->height_px - h / 2, w, h});
+        evaluator.add(inst.obj_id, inst.gt, prior.predict(inst.obj_id, q.image->K, c, side, diameter.at(inst.obj_id)),
+                      q.image->K);
+      }
+    score_frames(evaluator, objects, result.box_prior);
+    say(fmt::format("stpose: box prior (mean rotation and box translation code in each query's box), held-out "
+                    "ADD(-S) < 0.1 d: {:.1f}%",
+                    100 * result.box_prior.add_accuracy));
+  }
+
   auto store = std::make_shared<ParameterStore>(o.seed);
   say("stpose: building and compiling the training and evaluation steps");
   const auto compile_start = Clock::now();
@@ -321,7 +350,6 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
 
   auto evaluate = [&](BopPoseEpochReport& report, std::vector<bop::PoseEstimate>& estimates) {
     metrics::PoseEvaluator scoring(objects.models, objects.config);
-    std::vector<double> rot_err, trans_err;
     estimates.clear();
     for (size_t first = 0; first < test_queries.size(); first += size_t(batch)) {
       std::vector<STPoseQueries> b;  // the last batch repeats its last image
@@ -332,18 +360,12 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
         const STPoseImage& im = *b[i].image;
         for (size_t j = 0; j < im.instances.size(); ++j) {
           const STPoseInstance& inst = im.instances[j];
-          const metrics::FrameErrors& f = scoring.add(inst.obj_id, inst.gt, poses[i][j], im.K);
-          rot_err.push_back(f.rotation_deg);
-          trans_err.push_back(f.translation_m);
+          scoring.add(inst.obj_id, inst.gt, poses[i][j], im.K);
           estimates.push_back(pose_estimate(im.scene_id, im.im_id, inst.obj_id, poses[i][j]));
         }
       }
     }
-    std::vector<double> normalized = add_s_in_diameters(scoring, objects);
-    report.add_accuracy = metrics::accuracy_below(normalized, 0.1);
-    report.add_error_median_d = median_of(normalized);
-    report.rotation_error_deg_median = median_of(rot_err);
-    report.translation_error_m_median = median_of(trans_err);
+    score_frames(scoring, objects, report);
     return scoring.report();
   };
 

@@ -98,6 +98,9 @@ struct STPoseTrainResult {
   int best_epoch = -1;
   double best_add_accuracy = 0, baseline_add_accuracy = 0;
   metrics::PoseReport report, baseline_report;
+  // The box prior (trainers/bop_pose_common.h) on the held-out instances' query boxes: the mean rotation and box
+  // translation code, what the model gives if it reads its query boxes and no pixels.
+  BopPoseEpochReport box_prior;
   std::vector<bop::PoseEstimate> estimates;
   double seconds_per_step = 0, seconds = 0;
   std::vector<float> losses;

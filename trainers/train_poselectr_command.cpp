@@ -67,14 +67,7 @@ void register_train_poselectr(CLI::App& train) {
                pose_comparison_table(r.report, r.baseline_report, poselectr_paper_name(*parsed)));
     fmt::print("held-out ADD(-S) accuracy at 0.1 d over {} crops: {} {:.1f}%, mean-pose baseline {:.1f}%\n",
                r.test_items, poselectr_paper_name(*parsed), 100 * r.best_add_accuracy, 100 * r.baseline_add_accuracy);
-    const PoseLecTrEpochReport& best = r.epochs[size_t(r.best_epoch - 1)];
-    fmt::print(
-        "  box prior (each object's mean rotation and mean translation code in the crop's own box: the model's output "
-        "if it ignored the pixels) {:.1f}%\n  median errors: {} {:.1f} deg / {:.1f} mm, box prior {:.1f} deg / {:.1f} "
-        "mm\n",
-        100 * r.box_prior.add_accuracy, poselectr_paper_name(*parsed), best.rotation_error_deg_median,
-        1e3 * best.translation_error_m_median, r.box_prior.rotation_error_deg_median,
-        1e3 * r.box_prior.translation_error_m_median);
+    print_box_prior_comparison(poselectr_paper_name(*parsed), r.epochs[size_t(r.best_epoch - 1)], r.box_prior);
     fmt::print("{} training steps, {:.3f} s per step; loss first {:.4f}, last {:.4f}; {:.1f} s in all\n",
                r.losses.size(), r.seconds_per_step, r.losses.front(), r.losses.back(), r.seconds);
     if (!metrics.empty())

@@ -99,11 +99,13 @@ void register_train_stpose(CLI::App& train) {
                pose_comparison_table(r.report, r.baseline_report, "STPose"));
     fmt::print("held-out ADD(-S) accuracy at 0.1 d over {} instances: STPose {:.1f}%, mean-pose baseline {:.1f}%\n",
                r.test_instances, 100 * r.best_add_accuracy, 100 * r.baseline_add_accuracy);
+    print_box_prior_comparison("STPose", r.epochs[size_t(r.best_epoch - 1)], r.box_prior);
     fmt::print("{} training steps, {:.3f} s per step; loss first {:.4f}, last {:.4f}; {:.1f} s in all\n",
                r.losses.size(), r.seconds_per_step, r.losses.front(), r.losses.back(), r.seconds);
     if (!metrics.empty())
       write_run_metrics(metrics, {{"add_accuracy", r.best_add_accuracy},
                                   {"baseline_add_accuracy", r.baseline_add_accuracy},
+                                  {"box_prior_add_accuracy", r.box_prior.add_accuracy},
                                   {"best_epoch", double(r.best_epoch)},
                                   {"final_loss", double(r.losses.back())}});
   });
@@ -152,6 +154,8 @@ void register_ablate_stpose(CLI::App& ablate) {
     row("best epoch", [](const STPoseTrainResult& r) { return fmt::format("{}", r.best_epoch); });
     row("s / step", [](const STPoseTrainResult& r) { return fmt::format("{:.2f}", r.seconds_per_step); });
     fmt::print("| mean pose (baseline) | {:.1f}% | | | |\n", 100 * rows.front().result.baseline_add_accuracy);
+    fmt::print("| box prior (mean rotation, box translation code) | {:.1f}% | | | |\n",
+               100 * rows.front().result.box_prior.add_accuracy);
   });
 }
 
