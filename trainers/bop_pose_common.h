@@ -36,7 +36,7 @@ double median_of(std::vector<double> v);  // metrics::error_stats' median (mean 
 std::vector<double> add_s_in_diameters(const metrics::PoseEvaluator& evaluator, const PoseObjects& objects);
 
 // The mean-pose baseline: every held-out instance gets the mean training pose of its object (chordal mean rotation,
-// mean translation), the best a model that ignores the image can do under these metrics; an object never seen in
+// mean translation), the best a model that ignores the image and any box can do; an object never seen in
 // training gets the mean over all objects.
 class MeanPoseBaseline {
  public:

@@ -12,7 +12,7 @@
 //
 // Evaluation scores the held-out crops with data/metrics.h (ADD, ADD-S, ADD(-S) per object, paper 003 tables 1-2)
 // next to the mean-pose baseline: every held-out instance gets the mean training pose of its object (chordal mean
-// rotation, mean translation), the best a model that ignores the image can do under these metrics; and next to the
+// rotation, mean translation), the best a model that ignores the image and its box can do; and next to the
 // box prior (the mean rotation and translation code in each crop's own box), what the model gives if it uses the box
 // it is given and nothing of the pixels.
 #include <Eigen/Core>
@@ -35,7 +35,7 @@ class CompiledStep;
 class Optimizer;
 
 // One training or evaluation item: the crop as planar normalized RGB [3, H, W] and its 9 targets (6D rotation,
-// then the standardized translation code).
+// then the translation code), each standardized by the training set's mean and spread.
 struct PoseLecTrExample {
   std::vector<float> image;
   std::array<float, 9> target{};
@@ -49,7 +49,7 @@ class PoseLecTrPipeline {
   ~PoseLecTrPipeline();
   // Runs one step on config.batch examples (a training step returns the loss, evaluation 0).
   float run(const std::vector<const PoseLecTrExample*>& batch);
-  // [batch, 9] predictions of the last run: 6D rotation then translation code.
+  // [batch, 9] predictions of the last run: 6D rotation then translation code, standardized as the targets.
   std::vector<float> predictions() const;
   Optimizer* optimizer() { return optimizer_.get(); }
   void set_lr(double lr);
