@@ -28,6 +28,11 @@ void register_ablate(CLI::App& app) {
   cmd->add_option("--max-test", o.max_test_items, "At most this many held-out crops (0: all)")->capture_default_str();
   cmd->add_option("--image-size", image_size, "Square crop side, a multiple of 16 (default: the demo's 64)");
   cmd->add_option("--lr", o.model.lr, "Initial Adam learning rate")->capture_default_str();
+  cmd->add_option("--crop-jitter", o.crop_jitter, "Training-crop jitter (train poselectr --crop-jitter)")
+      ->check(CLI::Range(0.0, 0.5))
+      ->capture_default_str();
+  static bool camera_frame_rotation = false;
+  cmd->add_flag("--camera-frame-rotation", camera_frame_rotation, "Rotation target in the camera frame (see train)");
   cmd->add_option("--seed", o.seed, "Seed for initialization and order")->capture_default_str();
   cmd->add_option("--device", device_selector, "Device index or name substring");
   cmd->callback([] {
@@ -41,6 +46,7 @@ void register_ablate(CLI::App& app) {
     for (auto v : {PoseLecTrVariant::Legendre, PoseLecTrVariant::Chebyshev, PoseLecTrVariant::NoAttention,
                    PoseLecTrVariant::NoDistillation}) {
       PoseLecTrTrainOptions run = o;
+      run.allocentric = !camera_frame_rotation;
       run.model = PoseLecTrConfig::demo();
       run.model.lr = o.model.lr;
       run.model.apply(v);

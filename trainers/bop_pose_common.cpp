@@ -132,6 +132,11 @@ Eigen::Vector3d translation_from_box_code(const Eigen::Vector3d& code, const Eig
   return {(o.x() - K(0, 2)) * tz / K(0, 0), (o.y() - K(1, 2)) * tz / K(1, 1), tz};
 }
 
+Eigen::Matrix3d ray_rotation(const Eigen::Matrix3d& K, const Eigen::Vector2d& pixel) {
+  const Eigen::Vector3d ray = K.inverse() * Eigen::Vector3d(pixel.x(), pixel.y(), 1.0);
+  return Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), ray).toRotationMatrix();
+}
+
 void BoxPrior::add(int obj_id, const metrics::Pose& pose, const Eigen::Vector3d& code) {
   rotation_.add(obj_id, pose);
   auto [pos, fresh] = codes_.try_emplace(obj_id, Eigen::Vector3d::Zero(), 0);

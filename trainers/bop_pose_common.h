@@ -142,6 +142,12 @@ std::string pose_comparison_table(const metrics::PoseReport& model, const metric
 void print_box_prior_comparison(const std::string& model_name, const BopPoseEpochReport& model,
                                 const BopPoseEpochReport& box_prior);
 
+// The rotation taking the camera's optical axis (0, 0, 1) to the viewing ray through `pixel` (the smallest such,
+// about the axis perpendicular to both). A crop centred on a pixel off the principal point sees the object turned by
+// this rotation: an object with one rotation in the camera frame looks different in crops across the image, one
+// with one rotation relative to its ray (R_ray^T R, the allocentric rotation) looks the same.
+Eigen::Matrix3d ray_rotation(const Eigen::Matrix3d& K, const Eigen::Vector2d& pixel);
+
 // The rotation matrix of a 6D prediction (Gram-Schmidt: x = a1 / |a1|, z = x cross a2 normalized, y = z cross x).
 Eigen::Matrix3d rotation_from_6d(const float* r6);
 

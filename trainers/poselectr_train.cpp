@@ -113,13 +113,13 @@ std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std:
     if (scene.gt_info.empty()) fail("poselectr: scene '{}' has no scene_gt_info.json (the crops need its boxes)", dir);
     for (const auto& [im_id, instances] : scene.gt) {
       const auto& infos = scene.gt_info.at(im_id);  // read_scene checked: one per instance
-      data::ImageU8 rgb;
+      std::shared_ptr<data::ImageU8> rgb;
       for (size_t k = 0; k < instances.size(); ++k) {
         const bop::GtInfo& info = infos[k];
         if (info.visib_fract < o.min_visib_fract) continue;
         std::array<int, 4> box = info.bbox_obj[2] > 0 ? info.bbox_obj : info.bbox_visib;
         if (box[2] <= 0 || box[3] <= 0) continue;
-        if (rgb.pixels.empty()) rgb = bop::read_rgb(bop::rgb_path(dir, im_id));
+        if (!rgb) rgb = std::make_shared<data::ImageU8>(bop::read_rgb(bop::rgb_path(dir, im_id)));
         PoseLecTrItem item;
         item.scene_id = scene_id;
         item.im_id = im_id;
@@ -135,7 +135,8 @@ std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std:
         item.diameter_m = model->second.diameter_m;
         item.translation_code =
             box_translation_code(item.gt.t_m, item.K, item.crop_centre_px, item.crop_side_px, item.diameter_m);
-        item.example.image = crop_planar(rgb, item.crop_centre_px, item.crop_side_px, size);
+        item.example.image = crop_planar(*rgb, item.crop_centre_px, item.crop_side_px, size);
+        if (o.crop_jitter > 0) item.rgb = rgb;
         items.push_back(std::move(item));
       }
     }
@@ -144,6 +145,66 @@ std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std:
 }
 
 }  // namespace
+
+CropBox jittered_box(const PoseLecTrItem& item, double jitter, Rng& rng) {
+  if (jitter <= 0) return {item.crop_centre_px, item.crop_side_px};
+  const double scale = rng.uniform(1.0 - jitter, 1.0 + jitter);
+  const Eigen::Vector2d shift(rng.uniform(-jitter, jitter), rng.uniform(-jitter, jitter));
+  return {item.crop_centre_px + shift * item.crop_side_px, item.crop_side_px * scale};
+}
+
+Eigen::Matrix<double, 9, 1> PoseLecTrTargets::raw(const PoseLecTrItem& it, const CropBox& box) const {
+  const Eigen::Matrix3d R = allocentric ? Eigen::Matrix3d(ray_rotation(it.K, box.centre_px).transpose() * it.gt.R)
+                                        : it.gt.R;
+  Eigen::Matrix<double, 9, 1> v;
+  v << R.col(0), R.col(1), box_translation_code(it.gt.t_m, it.K, box.centre_px, box.side_px, it.diameter_m);
+  return v;
+}
+
+PoseLecTrTargets PoseLecTrTargets::fit(const std::vector<PoseLecTrItem>& items, bool allocentric, double jitter,
+                                       uint64_t seed, int draws) {
+  PoseLecTrTargets t;
+  t.allocentric = allocentric;
+  std::vector<Eigen::Matrix<double, 9, 1>> raws;
+  Rng rng(seed, "poselectr.target_scale");
+  for (const auto& it : items)
+    for (int k = 0; k < (jitter > 0 ? draws : 1); ++k) raws.push_back(t.raw(it, jittered_box(it, jitter, rng)));
+  if (raws.empty()) return t;
+  for (const auto& v : raws) t.mean += v;
+  t.mean /= double(raws.size());
+  t.std.setZero();
+  for (const auto& v : raws) t.std += (v - t.mean).cwiseAbs2();
+  t.std = (t.std / double(raws.size())).cwiseSqrt().cwiseMax(1e-6);
+  return t;
+}
+
+std::array<float, 9> PoseLecTrTargets::encode(const PoseLecTrItem& item, const CropBox& box) const {
+  const Eigen::Matrix<double, 9, 1> z = (raw(item, box) - mean).cwiseQuotient(std);
+  std::array<float, 9> out;
+  for (int k = 0; k < 9; ++k) out[size_t(k)] = float(z[k]);
+  return out;
+}
+
+metrics::Pose PoseLecTrTargets::decode(const float* z, const PoseLecTrItem& it, const CropBox& box) const {
+  std::array<float, 6> r6;
+  for (int k = 0; k < 6; ++k) r6[size_t(k)] = float(double(z[k]) * std[k] + mean[k]);
+  Eigen::Vector3d code;
+  for (int k = 0; k < 3; ++k) code[k] = double(z[6 + k]) * std[6 + k] + mean[6 + k];
+  Eigen::Matrix3d R = rotation_from_6d(r6.data());
+  if (allocentric) R = ray_rotation(it.K, box.centre_px) * R;
+  return {R, translation_from_box_code(code, it.K, box.centre_px, box.side_px, it.diameter_m)};
+}
+
+PoseLecTrExample jittered_example(const PoseLecTrItem& item, double jitter, int size, const PoseLecTrTargets& targets,
+                                  Rng& rng) {
+  if (jitter <= 0) return item.example;
+  if (!item.rgb) fail("poselectr: crop jitter needs the whole image of scene {} image {}", item.scene_id, item.im_id);
+  const CropBox box = jittered_box(item, jitter, rng);
+  PoseLecTrExample out;
+  out.image = crop_planar(*item.rgb, box.centre_px, box.side_px, size);
+  out.target = targets.encode(item, box);
+  return out;
+}
 
 PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseLecTrTrainOptions& o,
                                      const PoseLecTrCallbacks& cb) {
@@ -178,22 +239,10 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
 
   // Standardize all nine targets (6D rotation, translation code) by the training set's mean and spread, so the
   // rotation's entries (spread ~0.1-0.4 for modest rotation ranges) weigh in the loss as much as the translation's.
-  Eigen::Matrix<double, 9, 1> target_mean = Eigen::Matrix<double, 9, 1>::Zero(),
-                              target_std = Eigen::Matrix<double, 9, 1>::Zero();
-  auto raw_target = [](const PoseLecTrItem& it) {
-    Eigen::Matrix<double, 9, 1> v;
-    v << it.gt.R.col(0), it.gt.R.col(1), it.translation_code;
-    return v;
-  };
-  for (const auto& it : train) target_mean += raw_target(it);
-  target_mean /= double(train.size());
-  for (const auto& it : train) target_std += (raw_target(it) - target_mean).cwiseAbs2();
-  target_std = (target_std / double(train.size())).cwiseSqrt().cwiseMax(1e-6);
+  const PoseLecTrTargets targets = PoseLecTrTargets::fit(train, o.allocentric, o.crop_jitter, o.seed);
   for (auto* set : {&train, &test})
-    for (auto& it : *set) {
-      const Eigen::Matrix<double, 9, 1> z = (raw_target(it) - target_mean).cwiseQuotient(target_std);
-      for (int k = 0; k < 9; ++k) it.example.target[size_t(k)] = float(z[k]);
-    }
+    for (auto& it : *set) it.example.target = targets.encode(it, {it.crop_centre_px, it.crop_side_px});
+  for (auto& it : test) it.rgb.reset();  // held-out crops are never jittered
 
   PoseLecTrTrainResult result;
   result.train_items = train.size();
@@ -245,14 +294,7 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
       std::vector<float> pred = evaluator.predictions();
       for (size_t i = 0; i < size_t(batch) && first + i < test.size(); ++i) {
         const PoseLecTrItem& it = test[first + i];
-        Eigen::Matrix<double, 9, 1> raw;
-        for (int k = 0; k < 9; ++k) raw[k] = pred[9 * i + size_t(k)];
-        raw = raw.cwiseProduct(target_std) + target_mean;
-        const std::array<float, 6> r6{float(raw[0]), float(raw[1]), float(raw[2]),
-                                      float(raw[3]), float(raw[4]), float(raw[5])};
-        const metrics::Pose est{rotation_from_6d(r6.data()),
-                                translation_from_box_code(raw.tail<3>(), it.K, it.crop_centre_px, it.crop_side_px,
-                                                          it.diameter_m)};
+        const metrics::Pose est = targets.decode(&pred[9 * i], it, {it.crop_centre_px, it.crop_side_px});
         scoring.add(it.obj_id, it.gt, est, it.K);
         estimates.push_back(estimate_of(it, est));
       }
@@ -266,6 +308,8 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
   MultiplicativeLR schedule(o.model.lr, o.model.lr_decay_per_epoch);
   EarlyStopping stopping(o.model.early_stopping_patience, 0.0, MetricMode::Min);
   ShuffledOrder order(train.size(), o.seed, "poselectr.order");
+  Rng jitter_rng(o.seed, "poselectr.crop_jitter");
+  std::vector<PoseLecTrExample> jittered(size_t(o.crop_jitter > 0 ? batch : 0));
   const int steps_per_epoch = o.steps_per_epoch > 0 ? o.steps_per_epoch : std::max(1, int(train.size()) / batch);
   double train_seconds = 0;
   int steps_done = 0;
@@ -275,7 +319,15 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
     double loss_sum = 0;
     for (int s = 0; s < steps_per_epoch; ++s) {
       std::vector<const PoseLecTrExample*> b;
-      for (int i = 0; i < batch; ++i) b.push_back(&train[order.next()].example);
+      for (int i = 0; i < batch; ++i) {
+        const PoseLecTrItem& item = train[order.next()];
+        if (jittered.empty()) {
+          b.push_back(&item.example);
+        } else {
+          jittered[size_t(i)] = jittered_example(item, o.crop_jitter, o.model.image_width, targets, jitter_rng);
+          b.push_back(&jittered[size_t(i)]);
+        }
+      }
       float loss = trainer.run(b);
       if (!std::isfinite(loss)) fail("poselectr: loss became {} at epoch {} step {}", loss, epoch + 1, s + 1);
       result.losses.push_back(loss);

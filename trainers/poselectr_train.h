@@ -4,7 +4,8 @@
 // Input choice: each annotated instance is cropped around its scene_gt_info box (bbox_obj, else bbox_visib; the
 // box a detector would give), squared and enlarged by crop_scale, and resized to the model's input size: the
 // paper's pipeline takes the object's image region, and a full-image input could not tell which of several objects
-// to estimate. Rotation target: R's first two columns (6D, Zhou et al.); translation target, relative to the crop
+// to estimate. Rotation target: R's first two columns (6D, Zhou et al.), R relative to the viewing ray through the
+// crop's centre (allocentric; optionally R in the camera frame); translation target, relative to the crop
 // (so it is predictable from the crop alone): (o - c) / s for the projected centre o, the crop centre c and side s
 // in pixels, and tz s / (fx d) for the object's diameter d (the class is known, as from a detector). All nine
 // targets are standardized by the training set's mean and spread, so the rotation's entries weigh in the loss as much
@@ -75,7 +76,43 @@ struct PoseLecTrItem {
   double crop_side_px = 0;
   double diameter_m = 0;  // the object's (models_info): the translation code's depth is relative to it
   Eigen::Vector3d translation_code = Eigen::Vector3d::Zero();  // before standardization
+  std::shared_ptr<const data::ImageU8> rgb;  // the whole image, kept for training items when crops are jittered
 };
+
+// A square crop box in image pixels.
+struct CropBox {
+  Eigen::Vector2d centre_px = Eigen::Vector2d::Zero();
+  double side_px = 0;
+};
+
+// The nine targets of a crop and their inverse. Rotation: the first two columns (6D) of the object's rotation in
+// the camera frame, or, when `allocentric`, relative to the viewing ray through the crop's centre (ray_rotation(K,
+// centre)^T R: what the crop's pixels show, wherever the crop sits in the image). Translation: the box code of the
+// crop (box_translation_code). Each standardized: z = (raw - mean) / std.
+struct PoseLecTrTargets {
+  bool allocentric = true;
+  Eigen::Matrix<double, 9, 1> mean = Eigen::Matrix<double, 9, 1>::Zero();
+  Eigen::Matrix<double, 9, 1> std = Eigen::Matrix<double, 9, 1>::Ones();
+
+  // The mean and spread of the items' targets in their own boxes; with crop jitter, of `draws` jittered boxes per
+  // item (jittered_box), so that the targets the model is trained on are the ones standardized.
+  static PoseLecTrTargets fit(const std::vector<PoseLecTrItem>& items, bool allocentric, double jitter = 0,
+                              uint64_t seed = 1, int draws = 8);
+  Eigen::Matrix<double, 9, 1> raw(const PoseLecTrItem& item, const CropBox& box) const;
+  std::array<float, 9> encode(const PoseLecTrItem& item, const CropBox& box) const;
+  // The pose of standardized predictions `z` (9 values) made on the crop `box` of `item`'s image.
+  metrics::Pose decode(const float* z, const PoseLecTrItem& item, const CropBox& box) const;
+};
+
+// Crop-jitter augmentation: the item's crop box moved by up to `jitter` of its side along each axis and its side
+// scaled by a factor in [1 - jitter, 1 + jitter]; jitter = 0 gives the item's own box.
+CropBox jittered_box(const PoseLecTrItem& item, double jitter, Rng& rng);
+// The crop of a jittered box resampled from the item's whole image (item.rgb), with its targets recomputed for the
+// moved box, so they still decode to the item's pose. A model trained on fixed boxes can learn each crop's code by
+// heart; one trained on jittered boxes has to read where the object sits in its crop. jitter = 0 returns the item's
+// own example.
+PoseLecTrExample jittered_example(const PoseLecTrItem& item, double jitter, int size, const PoseLecTrTargets& targets,
+                                  Rng& rng);
 
 struct PoseLecTrTrainOptions {
   std::string data;                   // BOP root
@@ -86,6 +123,8 @@ struct PoseLecTrTrainOptions {
   int max_test_items = 200;
   int steps_per_epoch = 0;  // 0: one pass over the training items
   double crop_scale = 1.2;
+  double crop_jitter = 0;  // training crops: jittered_example's `jitter`, drawn afresh for every step
+  bool allocentric = true;  // the rotation target relative to the crop's viewing ray (PoseLecTrTargets)
   double min_visib_fract = 0.1;
   uint64_t seed = 1;
   std::string checkpoint;  // written after the best epoch when set

@@ -14,9 +14,9 @@ void register_train_poselectr(CLI::App& train) {
   auto* cmd = train.add_subcommand("poselectr", "Train PoseLecTr on a BOP dataset (crops from scene_gt_info boxes)");
   static PoseLecTrTrainOptions o;
   static std::string variant = "legendre", device_selector, metrics;
-  static bool paper_size = false;
+  static bool paper_size = false, camera_frame_rotation = false;
   static int epochs = 0, batch = 0, image_size = 0;
-  static double lr = 0;
+  static double lr = 0, lr_decay = 0;
   cmd->add_option("--data", o.data, "BOP dataset root")->required();
   cmd->add_option("--variant", variant, "legendre | chebyshev (PoseLecTr+) | no-attention (*) | no-distillation (#)")
       ->capture_default_str();
@@ -26,6 +26,15 @@ void register_train_poselectr(CLI::App& train) {
   cmd->add_option("--batch", batch, "Batch size (default: the config's)");
   cmd->add_option("--image-size", image_size, "Square crop side, a multiple of 16 (default: the config's)");
   cmd->add_option("--lr", lr, "Initial Adam learning rate (default: the config's)");
+  cmd->add_option("--lr-decay", lr_decay, "Learning-rate factor per epoch (default: the config's, 0.5 as the paper)")
+      ->check(CLI::Range(1e-6, 1.0));
+  cmd->add_option("--crop-jitter", o.crop_jitter,
+                  "Training crops: box moved by up to this fraction of its side, side scaled by 1 +- it, afresh "
+                  "each step (0: fixed boxes)")
+      ->check(CLI::Range(0.0, 0.5))
+      ->capture_default_str();
+  cmd->add_flag("--camera-frame-rotation", camera_frame_rotation,
+                "Rotation target in the camera frame (default: relative to the crop's viewing ray, allocentric)");
   cmd->add_option("--max-train", o.max_train_items, "At most this many training crops (0: all)")->capture_default_str();
   cmd->add_option("--max-test", o.max_test_items, "At most this many held-out crops (0: all)")->capture_default_str();
   cmd->add_option("--train-split", o.train_split, "Training split")->capture_default_str();
@@ -50,7 +59,9 @@ void register_train_poselectr(CLI::App& train) {
     if (batch > 0) model.batch = batch;
     if (image_size > 0) model.image_height = model.image_width = image_size;
     if (lr > 0) model.lr = lr;
+    if (lr_decay > 0) model.lr_decay_per_epoch = lr_decay;
     o.model = model;
+    o.allocentric = !camera_frame_rotation;
     auto device = Device::open({.selector = device_selector});
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
     fmt::print(
@@ -61,6 +72,9 @@ void register_train_poselectr(CLI::App& train) {
         model.spatial_attention ? ", sparsemax attention" : ", no attention",
         model.distillation_enabled ? ", distillation" : ", no distillation", model.bypass_dim, model.batch, model.lr,
         model.lr_decay_per_epoch, model.epochs, model.early_stopping_patience);
+    fmt::print("targets: rotation {}, box translation code{}\n",
+               o.allocentric ? "relative to the crop's viewing ray (allocentric)" : "in the camera frame",
+               o.crop_jitter > 0 ? fmt::format("; training crops jittered by {:g}", o.crop_jitter) : "");
     PoseLecTrCallbacks cb = printing_callbacks();
     PoseLecTrTrainResult r = train_poselectr(device, o, cb);
     fmt::print("\nheld-out crops, epoch {} (the best):\n{}", r.best_epoch,

@@ -3,8 +3,10 @@
 // box prior and PoseLecTr's targets use.
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <cmath>
 #include <filesystem>
+#include <memory>
 
 #include "data/bop.h"
 #include "data/synth.h"
@@ -32,6 +34,100 @@ TEST(BoxTranslationCode, InvertsAndScalesWithTheBox) {
   // The same object twice as far looks half as big: half the box side, the same code's depth component.
   const Eigen::Vector3d far = box_translation_code(2 * t, K, c, s / 2, d);
   EXPECT_NEAR(far.z(), code.z(), 1e-12);
+}
+
+// A PoseLecTr item on a 200x150 image with a pattern (so crops of different boxes differ), its box around the
+// object's projected centre.
+PoseLecTrItem jitter_test_item(const Eigen::Vector3d& t, double side_px) {
+  PoseLecTrItem item;
+  auto rgb = std::make_shared<data::ImageU8>(200, 150, 3);
+  for (int y = 0; y < 150; ++y)
+    for (int x = 0; x < 200; ++x)
+      for (int c = 0; c < 3; ++c) rgb->at(x, y, c) = uint8_t((x * (c + 1) + 3 * y * (2 - c)) % 256);
+  item.rgb = rgb;
+  item.K << 180.0, 0, 99.5, 0, 181.0, 74.5, 0, 0, 1;
+  item.gt.R = Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  item.gt.t_m = t;
+  item.diameter_m = 0.12;
+  item.crop_centre_px = {item.K(0, 0) * t.x() / t.z() + item.K(0, 2) + 1.5, item.K(1, 1) * t.y() / t.z() + item.K(1, 2)};
+  item.crop_side_px = side_px;
+  item.translation_code = box_translation_code(t, item.K, item.crop_centre_px, side_px, item.diameter_m);
+  item.example.image = resample_planar(*rgb, item.crop_centre_px.x() - side_px / 2,
+                                       item.crop_centre_px.y() - side_px / 2, side_px / 16, side_px / 16, 16, 16);
+  return item;
+}
+
+TEST(RayRotation, TakesTheOpticalAxisToThePixelsRay) {
+  Eigen::Matrix3d K;
+  K << 572.4, 0, 325.3, 0, 573.6, 242.0, 0, 0, 1;
+  EXPECT_LT((ray_rotation(K, {325.3, 242.0}) - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+  const Eigen::Vector2d pixel(611.0, 17.5);
+  const Eigen::Matrix3d R = ray_rotation(K, pixel);
+  EXPECT_LT((R.transpose() * R - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+  EXPECT_NEAR(R.determinant(), 1.0, 1e-12);
+  const Eigen::Vector3d z = R * Eigen::Vector3d::UnitZ();  // projects to the pixel
+  EXPECT_NEAR(K(0, 0) * z.x() / z.z() + K(0, 2), pixel.x(), 1e-9);
+  EXPECT_NEAR(K(1, 1) * z.y() / z.z() + K(1, 2), pixel.y(), 1e-9);
+  // The smallest such rotation: its axis is perpendicular to the optical axis, its angle the ray's.
+  const Eigen::AngleAxisd aa(R);
+  EXPECT_NEAR(aa.axis().z(), 0.0, 1e-12);
+  EXPECT_NEAR(aa.angle(), std::acos(z.normalized().z()), 1e-12);
+}
+
+TEST(PoseLecTrCropJitter, MovesTheBoxAndRecomputesTheTargetsFromIt) {
+  const std::vector<PoseLecTrItem> items = {jitter_test_item({0.02, -0.01, 0.6}, 40.0),
+                                            jitter_test_item({-0.03, 0.02, 0.9}, 28.0)};
+  const double jitter = 0.1;
+  for (bool allocentric : {true, false}) {
+    SCOPED_TRACE(allocentric ? "allocentric" : "camera frame");
+    const PoseLecTrTargets targets = PoseLecTrTargets::fit(items, allocentric, jitter, 7, 200);
+
+    // jitter 0: the item's own crop and target.
+    Rng none(3);
+    const PoseLecTrExample same = jittered_example(items[0], 0.0, 16, targets, none);
+    EXPECT_EQ(same.image, items[0].example.image);
+    EXPECT_EQ(same.target, items[0].example.target);
+
+    Rng rng(5), twin(5);  // `twin` draws the same boxes as jittered_example does
+    double max_shift = 0, min_scale = 2, max_scale = 0;
+    std::vector<double> z[9];
+    for (int draw = 0; draw < 400; ++draw) {
+      const PoseLecTrItem& item = items[size_t(draw % 2)];
+      const PoseLecTrExample ex = jittered_example(item, jitter, 16, targets, rng);
+      const CropBox box = jittered_box(item, jitter, twin);
+      // The box stays within the jitter's bounds.
+      const Eigen::Vector2d shift = (box.centre_px - item.crop_centre_px) / item.crop_side_px;
+      EXPECT_LE(shift.cwiseAbs().maxCoeff(), jitter + 1e-12);
+      max_shift = std::max(max_shift, shift.cwiseAbs().maxCoeff());
+      min_scale = std::min(min_scale, box.side_px / item.crop_side_px);
+      max_scale = std::max(max_scale, box.side_px / item.crop_side_px);
+      // The crop is the moved box's, and the targets decode, in that box, to the item's own pose.
+      ASSERT_EQ(ex.image, resample_planar(*item.rgb, box.centre_px.x() - box.side_px / 2,
+                                          box.centre_px.y() - box.side_px / 2, box.side_px / 16, box.side_px / 16, 16,
+                                          16));
+      const metrics::Pose pose = targets.decode(ex.target.data(), item, box);
+      EXPECT_LT((pose.t_m - item.gt.t_m).norm(), 1e-5 * item.gt.t_m.norm()) << "draw " << draw;
+      EXPECT_LT((pose.R - item.gt.R).norm(), 1e-5) << "draw " << draw;
+      for (int k = 0; k < 9; ++k) z[k].push_back(ex.target[size_t(k)]);
+    }
+    EXPECT_GT(max_shift, 0.09);  // the draws cover the range
+    EXPECT_LT(min_scale, 0.92);
+    EXPECT_GT(max_scale, 1.08);
+    EXPECT_GE(min_scale, 0.9 - 1e-12);
+    EXPECT_LE(max_scale, 1.1 + 1e-12);
+    // The scale was fitted on jittered boxes (its own draws), so the trained translation targets are standardized;
+    // so are the allocentric rotation's, which change with the box centre's ray.
+    for (int k = allocentric ? 0 : 6; k < 9; ++k) {
+      double mean = 0, sq = 0;
+      for (double v : z[k]) mean += v / double(z[k].size());
+      for (double v : z[k]) sq += (v - mean) * (v - mean) / double(z[k].size());
+      EXPECT_NEAR(mean, 0.0, 0.15) << "target " << k;
+      if (targets.std[k] > 1e-5) EXPECT_NEAR(std::sqrt(sq), 1.0, 0.15) << "target " << k;
+    }
+    // Without jitter the spread of the box centre's code is that of the two items' fixed boxes only: much smaller.
+    const PoseLecTrTargets fixed = PoseLecTrTargets::fit(items, allocentric);
+    EXPECT_LT(fixed.std[6], 0.5 * targets.std[6]);
+  }
 }
 
 // One small synthetic BOP set for the trainer tests: 2 objects, 6 images per split.
