@@ -95,8 +95,12 @@ PoseLecTrOutputs build_poselectr(Graph& g, Tensor frames, const PoseLecTrConfig&
          c.heads);
   const int64_t batch = frames.dim(0) / c.frames;
 
-  // Sec. 3.1: ResNet50's first three blocks; each layer3 pixel is a graph node with 1024 channels.
-  Tensor features = build_resnet50(g, frames, {.stop_after = ResNet50Stage::Layer3, .prefix = "backbone."}).layer3;
+  // Sec. 3.1: ResNet50's first three blocks; each layer3 pixel is a graph node with 1024 channels (/ the divisor).
+  Tensor features = build_resnet50(g, frames,
+                                   {.stop_after = ResNet50Stage::Layer3,
+                                    .prefix = "backbone.",
+                                    .width_divisor = c.backbone_width_divisor})
+                        .layer3;
   const int64_t channels = features.dim(1), nodes = features.dim(2) * features.dim(3);
   Tensor pixels = transpose(reshape(features, {frames.dim(0), channels, nodes}), 1, 2);  // [B T, N, c]
 

@@ -39,6 +39,7 @@ struct PoseLecTrConfig {
   int decoder_layers = 2;         // sec. 3.6: "two sequentially layered multiheaded attention mechanisms"
   DistillationOptions distillation{3, 3};  // sec. 3.5: average pooling with stride 3
   float dropout = 0.1f;
+  int backbone_width_divisor = 1;  // ResNet50Config::width_divisor (1: the paper's ResNet50)
 
   // Ablation flags (sec. 4.5).
   GraphPolynomial polynomial = GraphPolynomial::Legendre;  // Chebyshev: PoseLecTr+

@@ -84,7 +84,10 @@ ResNet50Outputs build_resnet50(Graph& g, Tensor image, const ResNet50Config& c) 
   auto done = [&](ResNet50Stage s) { return c.stop_after <= s; };
   ResNet50Outputs out;
 
-  Tensor h = conv_bn(g, c, p + "conv1", p + "bn1", image, 64, 7, 2, Activation::ReLU);
+  if (c.width_divisor < 1 || 64 % c.width_divisor != 0)
+    fail("resnet50: width_divisor {} does not divide the stem's 64 channels", c.width_divisor);
+  const int64_t div = c.width_divisor;
+  Tensor h = conv_bn(g, c, p + "conv1", p + "bn1", image, 64 / div, 7, 2, Activation::ReLU);
   out.stem = max_pool2d(h, 3, 2, 1);
   if (done(ResNet50Stage::Stem)) return out;
 
@@ -101,14 +104,14 @@ ResNet50Outputs build_resnet50(Graph& g, Tensor image, const ResNet50Config& c) 
                                             {ResNet50Stage::Layer4, 512, 3, 2, &ResNet50Outputs::layer4}}};
   h = out.stem;
   for (const LayerSpec& l : layers) {
-    h = resnet_layer(g, c, p + resnet50_stage_name(l.stage), h, l.width, l.blocks, l.stride);
+    h = resnet_layer(g, c, p + resnet50_stage_name(l.stage), h, l.width / div, l.blocks, l.stride);
     out.*l.output = h;
     if (done(l.stage)) return out;
   }
 
   out.pooled = global_avg_pool(out.layer4);
   if (done(ResNet50Stage::Pooled)) return out;
-  out.logits = Linear(g, p + "fc", 512 * kExpansion, c.num_classes)(out.pooled);
+  out.logits = Linear(g, p + "fc", 512 / div * kExpansion, c.num_classes)(out.pooled);
   return out;
 }
 

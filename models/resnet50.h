@@ -26,6 +26,9 @@ struct ResNet50Config {
   // conv gets a bias "<conv>.bias", no BN parameters are declared, and the weights come from
   // fold_resnet50_batch_norm(). Evaluation graphs only (a folded BN has no batch statistics).
   bool fold_batch_norm = false;
+  // Every width (the stem's 64, each stage's bottleneck width) divided by this: a reduced backbone for lavapipe
+  // (1: the paper's ResNet50, whose ImageNet weights load).
+  int width_divisor = 1;
 };
 
 // Stage outputs; those after stop_after stay invalid (and their parameters are never declared).

@@ -15,7 +15,7 @@ void register_train_poselectr(CLI::App& train) {
   static PoseLecTrTrainOptions o;
   static std::string variant = "legendre", device_selector, metrics;
   static bool paper_size = false, camera_frame_rotation = false;
-  static int epochs = 0, batch = 0, image_size = 0;
+  static int epochs = 0, batch = 0, image_size = 0, width_divisor = 0;
   static double lr = 0, lr_decay = 0;
   cmd->add_option("--data", o.data, "BOP dataset root")->required();
   cmd->add_option("--variant", variant, "legendre | chebyshev (PoseLecTr+) | no-attention (*) | no-distillation (#)")
@@ -25,6 +25,9 @@ void register_train_poselectr(CLI::App& train) {
   cmd->add_option("--steps-per-epoch", o.steps_per_epoch, "Steps per epoch (default: one pass)");
   cmd->add_option("--batch", batch, "Batch size (default: the config's)");
   cmd->add_option("--image-size", image_size, "Square crop side, a multiple of 16 (default: the config's)");
+  cmd->add_option("--backbone-width-divisor", width_divisor,
+                  "ResNet50 with every width divided by this (default: the config's; 1 is the paper's)")
+      ->check(CLI::IsMember({1, 2, 4, 8, 16}));
   cmd->add_option("--lr", lr, "Initial Adam learning rate (default: the config's)");
   cmd->add_option("--lr-decay", lr_decay, "Learning-rate factor per epoch (default: the config's, 0.5 as the paper)")
       ->check(CLI::Range(1e-6, 1.0));
@@ -58,6 +61,7 @@ void register_train_poselectr(CLI::App& train) {
     if (epochs > 0) model.epochs = epochs;
     if (batch > 0) model.batch = batch;
     if (image_size > 0) model.image_height = model.image_width = image_size;
+    if (width_divisor > 0) model.backbone_width_divisor = width_divisor;
     if (lr > 0) model.lr = lr;
     if (lr_decay > 0) model.lr_decay_per_epoch = lr_decay;
     o.model = model;
@@ -65,9 +69,11 @@ void register_train_poselectr(CLI::App& train) {
     auto device = Device::open({.selector = device_selector});
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
     fmt::print(
-        "poselectr ({}): {}x{} input, d {}, K {} ({}), {} sections{}{}, d_sk {}, batch {}, Adam lr {:g} x {:g} per "
-        "epoch, {} epochs (early stopping, patience {})\n",
-        poselectr_paper_name(*parsed), model.image_width, model.image_height, model.embed_dim, model.graph_order,
+        "poselectr ({}): {}x{} input, ResNet50{} to layer3, d {}, K {} ({}), {} sections{}{}, d_sk {}, batch {}, "
+        "Adam lr {:g} x {:g} per epoch, {} epochs (early stopping, patience {})\n",
+        poselectr_paper_name(*parsed), model.image_width, model.image_height,
+        model.backbone_width_divisor > 1 ? fmt::format(" (widths / {})", model.backbone_width_divisor) : "",
+        model.embed_dim, model.graph_order,
         graph_polynomial_name(model.polynomial), model.encoder_sections,
         model.spatial_attention ? ", sparsemax attention" : ", no attention",
         model.distillation_enabled ? ", distillation" : ", no distillation", model.bypass_dim, model.batch, model.lr,

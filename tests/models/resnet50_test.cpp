@@ -6,6 +6,7 @@
 #include <cmath>
 #include <map>
 
+#include "runtime/error.h"
 #include "runtime/graph.h"
 #include "runtime/step.h"
 #include "test_support.h"
@@ -105,6 +106,30 @@ TEST(ResNet50, Layer3StopDoesNotBuildLayer4) {
     EXPECT_FALSE(e.name.starts_with("layer4.")) << e.name;
     EXPECT_FALSE(e.name.starts_with("fc.")) << e.name;
   }
+}
+
+TEST(ResNet50, WidthDivisorDividesEveryWidthAndKeepsTheNames) {
+  auto full = capture_graph(), reduced = capture_graph();
+  build_resnet50(*full, full->input("image", {1, 3, 64, 64}), {.num_classes = 10});
+  ResNet50Outputs out = build_resnet50(*reduced, reduced->input("image", {1, 3, 64, 64}),
+                                       {.num_classes = 10, .width_divisor = 4});
+  EXPECT_EQ(out.stem.shape(), (Shape{1, 16, 16, 16}));
+  EXPECT_EQ(out.layer3.shape(), (Shape{1, 256, 4, 4}));
+  EXPECT_EQ(out.pooled.shape(), (Shape{1, 512}));
+  // The same parameters, each conv's output and input channels a quarter (the image's 3 input channels and the
+  // classes stay).
+  const auto a = declared_shapes(*full), b = declared_shapes(*reduced);
+  ASSERT_EQ(a.size(), b.size());
+  for (const auto& [name, shape] : a) {
+    ASSERT_TRUE(b.count(name)) << name;
+    Shape expected = shape;
+    if (name == "fc.weight") expected[1] /= 4;
+    else if (name != "fc.bias" && !expected.empty()) expected[0] /= 4;
+    if (expected.size() == 4 && name != "conv1.weight") expected[1] /= 4;
+    EXPECT_EQ(b.at(name), expected) << name;
+  }
+  auto bad = capture_graph();
+  EXPECT_THROW(build_resnet50(*bad, bad->input("image", {1, 3, 32, 32}), {.width_divisor = 3}), Error);
 }
 
 TEST(ResNet50, PrefixAndStageNames) {
