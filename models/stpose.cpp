@@ -142,7 +142,9 @@ STPoseOutputs build_stpose(Graph& g, const STPoseInputs& in, const STPoseConfig&
     fail("stpose: hidden {} must be a multiple of heads {} and GroupNorm groups {}", h, c.heads, c.group_norm_groups);
 
   // Backbone and input projections (Deformable DETR's input_proj).
-  ResNet50Outputs r = build_resnet50(g, image, {.stop_after = ResNet50Stage::Layer4, .prefix = "backbone."});
+  ResNet50Outputs r = build_resnet50(
+      g, image,
+      {.stop_after = ResNet50Stage::Layer4, .prefix = "backbone.", .width_divisor = c.backbone_width_divisor});
   std::vector<Tensor> maps;
   const std::vector<Tensor> features = {r.layer2, r.layer3, r.layer4};
   for (size_t l = 0; l < features.size(); ++l) {

@@ -37,6 +37,7 @@ struct STPoseConfig {
   int encoder_layers = 6, decoder_layers = 6;
   int64_t group_norm_groups = 32;
   float dropout = 0.1f;
+  int backbone_width_divisor = 1;  // ResNet50Config::width_divisor (1: PoET's ResNet50)
   int64_t queries = 10;  // object queries per image (padded; PoET's n_queries for YCB-V)
   int64_t classes = 21;  // YCB-V's objects; only used by class-specific heads
   bool class_specific = true;

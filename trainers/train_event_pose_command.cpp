@@ -16,7 +16,7 @@ namespace {
 struct EventPoseOptions {
   std::string data, device, split = "random", rotation, predictions, metrics;
   bool demo = false;
-  int epochs = 0, batch = 0, image_size = 0;
+  int epochs = 0, batch = 0, image_size = 0, width_divisor = 0;
   double lr = 0;
   uint64_t seed = 1;
 };
@@ -27,6 +27,7 @@ void run(const EventPoseOptions& o) {
   if (o.batch > 0) c.batch = o.batch;
   if (o.image_size > 0) c.image_size = o.image_size;
   if (o.lr > 0) c.lr = o.lr;
+  if (o.width_divisor > 0) c.backbone.width_divisor = o.width_divisor;
   if (o.rotation == "quaternion")
     c.rotation = RotationHead::Quaternion;
   else if (o.rotation == "euler")
@@ -51,10 +52,11 @@ void run(const EventPoseOptions& o) {
   auto device = Device::open({.selector = o.device});
   fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
   fmt::print(
-      "event-pose ({} config): {} event images {}x{}, {} split: {} train / {} test; backbone to {}, d_model {}, "
+      "event-pose ({} config): {} event images {}x{}, {} split: {} train / {} test; backbone to {}{}, d_model {}, "
       "{} encoder layer(s), {} head\n",
       o.demo ? "demo" : "paper", samples.labels.size(), c.image_size, c.image_size, o.split, split.train.size(),
-      split.test.size(), resnet50_stage_name(c.backbone.stop_after), c.d_model, c.layers,
+      split.test.size(), resnet50_stage_name(c.backbone.stop_after),
+      c.backbone.width_divisor > 1 ? fmt::format(" (widths / {})", c.backbone.width_divisor) : "", c.d_model, c.layers,
       c.rotation == RotationHead::Euler ? "Euler" : "quaternion");
   fmt::print("Adam lr {} (ReduceLROnPlateau x0.1, patience {}), batch {}, {} epochs, MSE\n", c.lr, c.plateau_patience,
              c.batch, c.epochs);
@@ -94,6 +96,9 @@ void register_train_event_pose(CLI::App& train) {
   cmd->add_option("--epochs", o.epochs, "Epochs (paper 100)")->check(CLI::PositiveNumber);
   cmd->add_option("--batch", o.batch, "Batch size (paper 32)")->check(CLI::PositiveNumber);
   cmd->add_option("--lr", o.lr, "Adam learning rate (paper 1e-4)")->check(CLI::PositiveNumber);
+  cmd->add_option("--backbone-width-divisor", o.width_divisor,
+                  "ResNet50 with every width divided by this (1, the default, is the paper's)")
+      ->check(CLI::IsMember({1, 2, 4, 8, 16}));
   cmd->add_option("--rotation", o.rotation, "Rotation head: euler (paper) or quaternion");
   cmd->add_option("--image-size", o.image_size, "Square event image side (paper 224)")->check(CLI::PositiveNumber);
   cmd->add_option("--predictions", o.predictions, "Write test predictions in groundtruth.txt's format");

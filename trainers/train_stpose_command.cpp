@@ -17,7 +17,7 @@ struct STPoseFlags {
   STPoseTrainOptions o;
   std::string device_selector, boxes = "gt";
   bool paper_size = false;
-  int epochs = 0, batch = 0, image_size = 0, encoder_layers = 0, decoder_layers = 0;
+  int epochs = 0, batch = 0, image_size = 0, encoder_layers = 0, decoder_layers = 0, width_divisor = 0;
   double lr = 0, keep_ratio = 0;
 
   void add(CLI::App* cmd) {
@@ -30,6 +30,9 @@ struct STPoseFlags {
     cmd->add_option("--image-size", image_size, "Square input side, a multiple of 32 (default: the config's)");
     cmd->add_option("--encoder-layers", encoder_layers, "Encoder layers (default: the config's)");
     cmd->add_option("--decoder-layers", decoder_layers, "Decoder layers (default: the config's)");
+    cmd->add_option("--backbone-width-divisor", width_divisor,
+                    "ResNet50 with every width divided by this (default: the config's; 1 is PoET's)")
+        ->check(CLI::IsMember({1, 2, 4, 8, 16}));
     cmd->add_option("--lr", lr, "AdamW learning rate (default: 2e-4)");
     cmd->add_option("--keep-ratio", keep_ratio, "TAS: the share k of tokens each encoder layer updates (default 0.1)");
     cmd->add_option("--boxes", boxes, "Query boxes: gt | jitter (training; gt at evaluation) | detector")
@@ -53,6 +56,7 @@ struct STPoseFlags {
     if (encoder_layers > 0) m.encoder_layers = encoder_layers;
     if (decoder_layers > 0) m.decoder_layers = decoder_layers;
     if (lr > 0) m.lr = lr;
+    if (width_divisor > 0) m.backbone_width_divisor = width_divisor;
     if (keep_ratio > 0) m.keep_ratio = keep_ratio;
     if (boxes == "gt") o.boxes = STPoseBoxSource::GroundTruth;
     else if (boxes == "jitter") o.boxes = STPoseBoxSource::Jittered;
@@ -64,9 +68,10 @@ struct STPoseFlags {
 
 std::string describe(const STPoseConfig& m) {
   return fmt::format(
-      "{}x{} input, hidden {}, FFN {}, {} heads, {} levels, {} points, {} + {} layers, DCN {}, TAS {} (k {:g}), ECN "
+      "{}x{} input, ResNet50{}, hidden {}, FFN {}, {} heads, {} levels, {} points, {} + {} layers, DCN {}, TAS {} (k {:g}), ECN "
       "{}, {} heads, batch {}, AdamW lr {:g} wd {:g}, clip {:g}, {} epochs",
-      m.image_width, m.image_height, m.hidden, m.ffn, m.heads, m.levels, m.points, m.encoder_layers, m.decoder_layers,
+      m.image_width, m.image_height,
+      m.backbone_width_divisor > 1 ? fmt::format(" (widths / {})", m.backbone_width_divisor) : "", m.hidden, m.ffn, m.heads, m.levels, m.points, m.encoder_layers, m.decoder_layers,
       m.dcn ? "on" : "off", m.tas ? "on" : "off", m.keep_ratio, m.ecn ? "on" : "off",
       m.class_specific ? "class-specific" : "class-agnostic", m.batch, m.lr, m.weight_decay, m.clip_grad_norm,
       m.epochs);
