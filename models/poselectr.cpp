@@ -59,6 +59,9 @@ PoseLecTrConfig PoseLecTrConfig::demo() {
   c.dropout = 0.0f;
   c.lr = 1e-3;  // the demo trains for minutes, not the paper's 8 epochs of YCB-V
   c.batch = 16;
+  // A quarter-width ResNet50: 4.7x faster steps on lavapipe, and in 16 minutes it trains 4x the steps the full width
+  // does in 25, to a better held-out ADD(-S) (19.5% vs 15.0%, README's BOP table).
+  c.backbone_width_divisor = 4;
   return c;
 }
 

@@ -54,7 +54,8 @@ struct PoseLecTrConfig {
   int batch = 32;
 
   void apply(PoseLecTrVariant variant);  // sets the three ablation flags
-  // A size lavapipe trains in minutes: 64x64 crops (a 4x4 = 16-node graph after layer3), d = 32, K = 2, 2 sections.
+  // A size lavapipe trains in minutes: 64x64 crops (a 4x4 = 16-node graph after layer3), ResNet50 widths / 4,
+  // d = 32, K = 2, 2 sections.
   static PoseLecTrConfig demo();
   // The smallest config for shape tests: 32x32 crops (2x2 nodes), d = 16.
   static PoseLecTrConfig tiny();
