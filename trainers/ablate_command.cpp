@@ -31,8 +31,8 @@ void register_ablate(CLI::App& app) {
   cmd->add_option("--crop-jitter", o.crop_jitter, "Training-crop jitter (train poselectr --crop-jitter)")
       ->check(CLI::Range(0.0, 0.5))
       ->capture_default_str();
-  static bool camera_frame_rotation = false;
-  cmd->add_flag("--camera-frame-rotation", camera_frame_rotation, "Rotation target in the camera frame (see train)");
+  static bool allocentric_rotation = false;
+  cmd->add_flag("--allocentric", allocentric_rotation, "Rotation target relative to the crop's viewing ray (see train)");
   cmd->add_option("--seed", o.seed, "Seed for initialization and order")->capture_default_str();
   cmd->add_option("--device", device_selector, "Device index or name substring");
   cmd->callback([] {
@@ -46,7 +46,7 @@ void register_ablate(CLI::App& app) {
     for (auto v : {PoseLecTrVariant::Legendre, PoseLecTrVariant::Chebyshev, PoseLecTrVariant::NoAttention,
                    PoseLecTrVariant::NoDistillation}) {
       PoseLecTrTrainOptions run = o;
-      run.allocentric = !camera_frame_rotation;
+      run.allocentric = allocentric_rotation;
       run.model = PoseLecTrConfig::demo();
       run.model.lr = o.model.lr;
       run.model.apply(v);

@@ -4,8 +4,8 @@
 // Input choice: each annotated instance is cropped around its scene_gt_info box (bbox_obj, else bbox_visib; the
 // box a detector would give), squared and enlarged by crop_scale, and resized to the model's input size: the
 // paper's pipeline takes the object's image region, and a full-image input could not tell which of several objects
-// to estimate. Rotation target: R's first two columns (6D, Zhou et al.), R relative to the viewing ray through the
-// crop's centre (allocentric; optionally R in the camera frame); translation target, relative to the crop
+// to estimate. Rotation target: R's first two columns (6D, Zhou et al.), R in the camera frame (optionally relative
+// to the viewing ray through the crop's centre, allocentric); translation target, relative to the crop
 // (so it is predictable from the crop alone): (o - c) / s for the projected centre o, the crop centre c and side s
 // in pixels, and tz s / (fx d) for the object's diameter d (the class is known, as from a detector). All nine
 // targets are standardized by the training set's mean and spread, so the rotation's entries weigh in the loss as much
@@ -90,7 +90,7 @@ struct CropBox {
 // centre)^T R: what the crop's pixels show, wherever the crop sits in the image). Translation: the box code of the
 // crop (box_translation_code). Each standardized: z = (raw - mean) / std.
 struct PoseLecTrTargets {
-  bool allocentric = true;
+  bool allocentric = false;
   Eigen::Matrix<double, 9, 1> mean = Eigen::Matrix<double, 9, 1>::Zero();
   Eigen::Matrix<double, 9, 1> std = Eigen::Matrix<double, 9, 1>::Ones();
 
@@ -124,7 +124,9 @@ struct PoseLecTrTrainOptions {
   int steps_per_epoch = 0;  // 0: one pass over the training items
   double crop_scale = 1.2;
   double crop_jitter = 0;  // training crops: jittered_example's `jitter`, drawn afresh for every step
-  bool allocentric = true;  // the rotation target relative to the crop's viewing ray (PoseLecTrTargets)
+  // The rotation target relative to the crop's viewing ray (PoseLecTrTargets). Off by default: on `synth bop` data,
+  // whose rotations are drawn in the camera frame, it trained to lower held-out accuracy (README, BOP table).
+  bool allocentric = false;
   double min_visib_fract = 0.1;
   uint64_t seed = 1;
   std::string checkpoint;  // written after the best epoch when set

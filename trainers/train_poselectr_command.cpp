@@ -14,7 +14,7 @@ void register_train_poselectr(CLI::App& train) {
   auto* cmd = train.add_subcommand("poselectr", "Train PoseLecTr on a BOP dataset (crops from scene_gt_info boxes)");
   static PoseLecTrTrainOptions o;
   static std::string variant = "legendre", device_selector, metrics;
-  static bool paper_size = false, camera_frame_rotation = false;
+  static bool paper_size = false, allocentric_rotation = false;
   static int epochs = 0, batch = 0, image_size = 0, width_divisor = 0;
   static double lr = 0, lr_decay = 0;
   cmd->add_option("--data", o.data, "BOP dataset root")->required();
@@ -36,8 +36,8 @@ void register_train_poselectr(CLI::App& train) {
                   "each step (0: fixed boxes)")
       ->check(CLI::Range(0.0, 0.5))
       ->capture_default_str();
-  cmd->add_flag("--camera-frame-rotation", camera_frame_rotation,
-                "Rotation target in the camera frame (default: relative to the crop's viewing ray, allocentric)");
+  cmd->add_flag("--allocentric", allocentric_rotation,
+                "Rotation target relative to the crop's viewing ray (default: in the camera frame)");
   cmd->add_option("--max-train", o.max_train_items, "At most this many training crops (0: all)")->capture_default_str();
   cmd->add_option("--max-test", o.max_test_items, "At most this many held-out crops (0: all)")->capture_default_str();
   cmd->add_option("--train-split", o.train_split, "Training split")->capture_default_str();
@@ -65,7 +65,7 @@ void register_train_poselectr(CLI::App& train) {
     if (lr > 0) model.lr = lr;
     if (lr_decay > 0) model.lr_decay_per_epoch = lr_decay;
     o.model = model;
-    o.allocentric = !camera_frame_rotation;
+    o.allocentric = allocentric_rotation;
     auto device = Device::open({.selector = device_selector});
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
     fmt::print(

@@ -184,6 +184,24 @@ TEST_F(BopPoseTrain, PoseLecTrTrainsScoresAndPrintsBothBaselines) {
   expect_box_prior_beats_mean_translation(r.box_prior, r.baseline_report);
 }
 
+TEST_F(BopPoseTrain, PoseLecTrTrainsOnJitteredCropsWithAllocentricTargets) {
+  PoseLecTrTrainOptions o;
+  o.data = root_ + "/bop";
+  o.model = PoseLecTrConfig::tiny();
+  o.model.epochs = 1;
+  o.steps_per_epoch = 3;
+  o.crop_jitter = 0.15;
+  o.allocentric = true;
+  const PoseLecTrTrainResult r = train_poselectr(test::device(), o);
+  ASSERT_EQ(r.losses.size(), 3u);
+  for (float loss : r.losses) EXPECT_TRUE(std::isfinite(loss));
+  ASSERT_EQ(r.estimates.size(), r.test_items);
+  for (const auto& e : r.estimates) {  // decoded through the crop's ray: still rotations
+    EXPECT_LT((e.R * e.R.transpose() - Eigen::Matrix3d::Identity()).norm(), 1e-5);
+    EXPECT_TRUE(e.t_m.allFinite());
+  }
+}
+
 TEST_F(BopPoseTrain, STPoseTrainsScoresAndPrintsBothBaselines) {
   STPoseTrainOptions o;
   o.data = root_ + "/bop";
