@@ -13,6 +13,9 @@ namespace vkp {
 EventPoseTransformerConfig EventPoseTransformerConfig::demo() {
   EventPoseTransformerConfig c;
   c.backbone.stop_after = ResNet50Stage::Layer3;
+  // A quarter-width ResNet50: an epoch of the synthetic sequence takes 11 s instead of about 100, and 50 epochs train
+  // to an eighth of the mean pose's errors (README, relocalization table).
+  c.backbone.width_divisor = 4;
   c.d_model = 32;
   c.nhead = 4;
   c.dim_feedforward = 64;
@@ -21,7 +24,7 @@ EventPoseTransformerConfig EventPoseTransformerConfig::demo() {
   c.image_size = 64;
   c.lr = 1e-3;
   c.batch = 16;
-  c.epochs = 20;
+  c.epochs = 50;
   c.plateau_patience = 3;
   return c;
 }

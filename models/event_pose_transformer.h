@@ -35,8 +35,8 @@ struct EventPoseTransformerConfig {
   uint64_t seed = 1;
 
   int64_t pose_outputs() const { return rotation == RotationHead::Euler ? 6 : 7; }
-  // Reduced for lavapipe: 64x64 event images, ResNet50 up to layer3 (4x4 tokens), d_model 32, one layer,
-  // lr 1e-3, batch 16, 20 epochs.
+  // Reduced for lavapipe: 64x64 event images, a quarter-width ResNet50 up to layer3 (4x4 tokens), d_model 32, one
+  // layer, lr 1e-3, batch 16, 50 epochs.
   static EventPoseTransformerConfig demo();
 };
 

@@ -92,7 +92,7 @@ void register_train_event_pose(CLI::App& train) {
   cmd->add_option("--metrics", o.metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)");
   cmd->add_option("--data", o.data, "Sequence directory (events.txt, groundtruth.txt)")->required();
   cmd->add_option("--split", o.split, "random (shuffled 70/30) or novel (first 70% train)")->capture_default_str();
-  cmd->add_flag("--demo", o.demo, "Reduced config for lavapipe: 64x64, backbone to layer3, d_model 32, 20 epochs");
+  cmd->add_flag("--demo", o.demo, "Reduced config for lavapipe: 64x64, quarter-width backbone to layer3, d_model 32, 50 epochs");
   cmd->add_option("--epochs", o.epochs, "Epochs (paper 100)")->check(CLI::PositiveNumber);
   cmd->add_option("--batch", o.batch, "Batch size (paper 32)")->check(CLI::PositiveNumber);
   cmd->add_option("--lr", o.lr, "Adam learning rate (paper 1e-4)")->check(CLI::PositiveNumber);

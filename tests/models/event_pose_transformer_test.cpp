@@ -33,7 +33,7 @@ TEST(EventPoseTransformer, OutputShapesOfBothHeads) {
     c.rotation = head;
     EventPoseOutputs out =
         build_event_pose_transformer(g, g.constant("image", {2, 3, 32, 32}, test::random_floats(2 * 3 * 32 * 32, 3)), c);
-    EXPECT_EQ(out.features.shape(), (Shape{2, 1024, 2, 2}));  // layer3: stride 16
+    EXPECT_EQ(out.features.shape(), (Shape{2, 1024 / 4, 2, 2}));  // layer3 of the quarter-width demo: stride 16
     EXPECT_EQ(out.tokens.shape(), (Shape{2, 4, 8}));
     EXPECT_EQ(out.pooled.shape(), (Shape{2, 64}));
     EXPECT_EQ(out.pose.shape(), (Shape{2, head == RotationHead::Euler ? 6 : 7}));
