@@ -147,7 +147,7 @@ std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std:
 }  // namespace
 
 CropBox jittered_box(const PoseLecTrItem& item, double jitter, Rng& rng) {
-  if (jitter <= 0) return {item.crop_centre_px, item.crop_side_px};
+  if (jitter <= 0) return item.box();
   const double scale = rng.uniform(1.0 - jitter, 1.0 + jitter);
   const Eigen::Vector2d shift(rng.uniform(-jitter, jitter), rng.uniform(-jitter, jitter));
   return {item.crop_centre_px + shift * item.crop_side_px, item.crop_side_px * scale};
@@ -241,7 +241,7 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
   // rotation's entries (spread ~0.1-0.4 for modest rotation ranges) weigh in the loss as much as the translation's.
   const PoseLecTrTargets targets = PoseLecTrTargets::fit(train, o.allocentric, o.crop_jitter, o.seed);
   for (auto* set : {&train, &test})
-    for (auto& it : *set) it.example.target = targets.encode(it, {it.crop_centre_px, it.crop_side_px});
+    for (auto& it : *set) it.example.target = targets.encode(it, it.box());
   for (auto& it : test) it.rgb.reset();  // held-out crops are never jittered
 
   PoseLecTrTrainResult result;
@@ -294,7 +294,7 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
       std::vector<float> pred = evaluator.predictions();
       for (size_t i = 0; i < size_t(batch) && first + i < test.size(); ++i) {
         const PoseLecTrItem& it = test[first + i];
-        const metrics::Pose est = targets.decode(&pred[9 * i], it, {it.crop_centre_px, it.crop_side_px});
+        const metrics::Pose est = targets.decode(&pred[9 * i], it, it.box());
         scoring.add(it.obj_id, it.gt, est, it.K);
         estimates.push_back(estimate_of(it, est));
       }

@@ -66,6 +66,12 @@ class PoseLecTrPipeline {
   Tensor frames_, target_rotation_, target_translation_, loss_, rotation_, translation_;
 };
 
+// A square crop box in image pixels.
+struct CropBox {
+  Eigen::Vector2d centre_px = Eigen::Vector2d::Zero();
+  double side_px = 0;
+};
+
 // A BOP crop with what it takes to turn a prediction back into a pose and score it.
 struct PoseLecTrItem {
   PoseLecTrExample example;
@@ -77,12 +83,7 @@ struct PoseLecTrItem {
   double diameter_m = 0;  // the object's (models_info): the translation code's depth is relative to it
   Eigen::Vector3d translation_code = Eigen::Vector3d::Zero();  // before standardization
   std::shared_ptr<const data::ImageU8> rgb;  // the whole image, kept for training items when crops are jittered
-};
-
-// A square crop box in image pixels.
-struct CropBox {
-  Eigen::Vector2d centre_px = Eigen::Vector2d::Zero();
-  double side_px = 0;
+  CropBox box() const { return {crop_centre_px, crop_side_px}; }  // the crop's own (unjittered) box
 };
 
 // The nine targets of a crop and their inverse. Rotation: the first two columns (6D) of the object's rotation in

@@ -158,16 +158,22 @@ class BopPoseTrain : public testing::Test {
     EXPECT_NEAR(prior.rotation_error_deg_median, mean_pose.all.rotation_deg.median, 1e-9);
   }
 
+  // The tiny PoseLecTr on the set, `epochs` of `steps` steps.
+  static PoseLecTrTrainOptions poselectr_options(int epochs, int steps) {
+    PoseLecTrTrainOptions o;
+    o.data = root_ + "/bop";
+    o.model = PoseLecTrConfig::tiny();
+    o.model.epochs = epochs;
+    o.steps_per_epoch = steps;
+    return o;
+  }
+
   static std::string root_;
 };
 std::string BopPoseTrain::root_;
 
 TEST_F(BopPoseTrain, PoseLecTrTrainsScoresAndPrintsBothBaselines) {
-  PoseLecTrTrainOptions o;
-  o.data = root_ + "/bop";
-  o.model = PoseLecTrConfig::tiny();
-  o.model.epochs = 2;
-  o.steps_per_epoch = 2;
+  PoseLecTrTrainOptions o = poselectr_options(2, 2);
   o.out_dir = root_ + "/poselectr";
   const PoseLecTrTrainResult r = train_poselectr(test::device(), o);
 
@@ -185,11 +191,7 @@ TEST_F(BopPoseTrain, PoseLecTrTrainsScoresAndPrintsBothBaselines) {
 }
 
 TEST_F(BopPoseTrain, PoseLecTrTrainsOnJitteredCropsWithAllocentricTargets) {
-  PoseLecTrTrainOptions o;
-  o.data = root_ + "/bop";
-  o.model = PoseLecTrConfig::tiny();
-  o.model.epochs = 1;
-  o.steps_per_epoch = 3;
+  PoseLecTrTrainOptions o = poselectr_options(1, 3);
   o.crop_jitter = 0.15;
   o.allocentric = true;
   const PoseLecTrTrainResult r = train_poselectr(test::device(), o);
