@@ -19,6 +19,10 @@
 
 namespace vkp {
 
+const char* stpose_translation_name(STPoseTranslation t) {
+  return t == STPoseTranslation::BoxCode ? "box" : "metres";
+}
+
 STPoseConfig STPoseConfig::demo() {
   STPoseConfig c;
   c.image_height = c.image_width = 96;
@@ -190,6 +194,7 @@ STPoseOutputs build_stpose(Graph& g, const STPoseInputs& in, const STPoseConfig&
       t = pick_class(t, in.class_onehot, classes, 3);
       r6 = pick_class(r6, in.class_onehot, classes, 6);
     }
+    out.translation_z.push_back(t);
     out.translation.push_back(add(mul(t, spread), mean));
     out.rotation.push_back(rotation_matrix_from_6d(r6));
   }

@@ -27,6 +27,14 @@ namespace vkp {
 // Defaults are PoET's (its paper, sec. 4, and the released YCB-V config) which STPose keeps (sec. 4.1): hidden 256,
 // FFN 1024, 8 heads, 4 levels, 4 points, 6 + 6 layers, dropout 0.1, AdamW lr 2e-4, weight decay 1e-4, gradient
 // clip 0.1, both loss weights 1.
+// What the translation head regresses. Metres is PoET's (and STPose's) t. BoxCode is this project's departure: the
+// translation relative to the query's box, as PoseLecTr's crops have it (box_translation_code in
+// trainers/bop_pose_common.h: the projected centre's offset from the box centre in box sides, and tz times the box
+// side over fx times the diameter), so the head reads the geometry the box already fixes instead of having to
+// learn it from the sine box embedding. The trainer decodes it to metres in the query's box.
+enum class STPoseTranslation { Metres, BoxCode };
+const char* stpose_translation_name(STPoseTranslation t);  // "metres", "box"
+
 struct STPoseConfig {
   int image_height = 480, image_width = 640;  // YCB-V's full frames
   int64_t hidden = 256;
@@ -47,7 +55,9 @@ struct STPoseConfig {
   // The paper gives no k; Sparse DETR's 10% (see layers/token_sparsification.h).
   double keep_ratio = 0.1;
 
-  // The translation head predicts (t - mean) / std per axis; the trainer sets these from its training set.
+  STPoseTranslation translation = STPoseTranslation::Metres;
+  // The translation head predicts (target - mean) / std per axis, the target being t in metres or the box code; the
+  // trainer sets these from its training set.
   std::array<float, 3> translation_mean{0, 0, 0}, translation_std{1, 1, 1};
 
   double lr = 2e-4, weight_decay = 1e-4, clip_grad_norm = 0.1;
@@ -72,7 +82,8 @@ struct STPoseInputs {
 };
 
 struct STPoseOutputs {
-  std::vector<Tensor> translation;  // per decoder layer [B, Q, 3], metres
+  std::vector<Tensor> translation;    // per decoder layer [B, Q, 3]: metres, or the box code (config.translation)
+  std::vector<Tensor> translation_z;  // per decoder layer [B, Q, 3]: the head's standardized output
   std::vector<Tensor> rotation;     // per decoder layer [B, Q, 3, 3]
   Tensor memory;                    // encoder output [B, S, hidden]
   std::vector<SpatialShape> shapes;

@@ -50,8 +50,12 @@ STPosePipeline::STPosePipeline(std::shared_ptr<Device> device, std::shared_ptr<P
     target_R_ = g.input("target_rotation", {b, q, 3, 3});
     weight_ = g.input("query_weight", {b, q});  // 1 / (real queries of the batch) on real queries, 0 on padding
     // PoET's loss, summed over the decoder layers.
+    // Metres: PoET's distance in metres. Box code: the distance of the standardized code (its axes have unlike
+    // units and spreads), the target uploaded standardized.
+    const bool box_code = config.translation == STPoseTranslation::BoxCode;
     for (size_t l = 0; l < outputs_.translation.size(); ++l) {
-      Tensor t = sum(mul(euclidean_distance(outputs_.translation[l], target_t_), weight_));
+      Tensor predicted = box_code ? outputs_.translation_z[l] : outputs_.translation[l];
+      Tensor t = sum(mul(euclidean_distance(predicted, target_t_), weight_));
       Tensor r = sum(mul(geodesic_angle(outputs_.rotation[l], target_R_), weight_));
       Tensor layer = add(scale(t, float(config.translation_loss_weight)), scale(r, float(config.rotation_loss_weight)));
       loss_ = loss_.valid() ? add(loss_, layer) : layer;
@@ -93,8 +97,12 @@ float STPosePipeline::run(const std::vector<STPoseQueries>& batch) {
       mask[i * q + j] = 1.0f;
       ++real;
       if (config_.class_specific) onehot[(i * q + j) * size_t(config_.classes) + size_t(inst.class_index)] = 1.0f;
+      const Eigen::Vector3d t = stpose_translation_target(config_.translation, im, inst, batch[i].boxes[j]);
       for (int r = 0; r < 3; ++r) {
-        target_t[(i * q + j) * 3 + size_t(r)] = float(inst.gt.t_m[r]);
+        target_t[(i * q + j) * 3 + size_t(r)] =
+            config_.translation == STPoseTranslation::BoxCode
+                ? float((t[r] - config_.translation_mean[size_t(r)]) / config_.translation_std[size_t(r)])
+                : float(t[r]);
         for (int c = 0; c < 3; ++c) target_R[(i * q + j) * 9 + size_t(3 * r + c)] = float(inst.gt.R(r, c));
       }
     }
@@ -112,6 +120,7 @@ float STPosePipeline::run(const std::vector<STPoseQueries>& batch) {
     step_->upload(weight_, weight);
   }
   step_->run();
+  last_batch_ = batch;
   return training_ ? step_->read_scalar(loss_) : 0.0f;
 }
 
@@ -126,8 +135,32 @@ std::vector<std::vector<metrics::Pose>> STPosePipeline::poses() const {
         p.t_m[r] = t[(i * q + j) * 3 + size_t(r)];
         for (int c = 0; c < 3; ++c) p.R(r, c) = R[(i * q + j) * 9 + size_t(3 * r + c)];
       }
+      const STPoseQueries& queries = last_batch_[i];
+      if (j < std::min(queries.boxes.size(), queries.image->instances.size()))
+        p.t_m = stpose_translation_from_target(config_.translation, p.t_m, *queries.image,
+                                               queries.image->instances[j], queries.boxes[j]);
     }
   return out;
+}
+
+QuerySquare query_square(const std::array<float, 4>& box, const STPoseImage& im) {
+  return {Eigen::Vector2d(box[0] * im.width_px, box[1] * im.height_px),
+          std::max(double(box[2]) * im.width_px, double(box[3]) * im.height_px)};
+}
+
+Eigen::Vector3d stpose_translation_target(STPoseTranslation kind, const STPoseImage& im, const STPoseInstance& inst,
+                                          const std::array<float, 4>& box) {
+  if (kind == STPoseTranslation::Metres) return inst.gt.t_m;
+  const QuerySquare sq = query_square(box, im);
+  return box_translation_code(inst.gt.t_m, im.K, sq.centre_px, sq.side_px, inst.diameter_m);
+}
+
+Eigen::Vector3d stpose_translation_from_target(STPoseTranslation kind, const Eigen::Vector3d& target,
+                                               const STPoseImage& im, const STPoseInstance& inst,
+                                               const std::array<float, 4>& box) {
+  if (kind == STPoseTranslation::Metres) return target;
+  const QuerySquare sq = query_square(box, im);
+  return translation_from_box_code(target, im.K, sq.centre_px, sq.side_px, inst.diameter_m);
 }
 
 size_t STPosePipeline::nodes() const { return step_->stats().nodes; }
@@ -166,7 +199,7 @@ std::vector<STPoseImage> load_images(const STPoseTrainOptions& o, const std::str
         if (info.visib_fract < o.min_visib_fract) continue;
         std::array<int, 4> box = info.bbox_obj[2] > 0 ? info.bbox_obj : info.bbox_visib;
         if (box[2] <= 0 || box[3] <= 0) continue;
-        im.instances.push_back({instances[k].obj_id, 0, {instances[k].R_m2c, instances[k].t_m2c_m},
+        im.instances.push_back({instances[k].obj_id, 0, 0.0, {instances[k].R_m2c, instances[k].t_m2c_m},
                                 {double(box[0]), double(box[1]), double(box[2]), double(box[3])}});
       }
       if (im.instances.empty()) continue;
@@ -240,25 +273,33 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
   for (int id : obj_ids) class_of.emplace(id, int(class_of.size()));
   STPoseConfig model = o.model;
   model.classes = int64_t(class_of.size());
+  std::map<int, double> diameter;
+  for (const metrics::ObjectModel& m : objects.models) diameter[m.obj_id] = m.diameter_m;
   size_t test_instances = 0;
   for (auto* set : {&train, &test})
     for (STPoseImage& im : *set)
-      for (STPoseInstance& inst : im.instances) inst.class_index = class_of.at(inst.obj_id);
+      for (STPoseInstance& inst : im.instances) {
+        inst.class_index = class_of.at(inst.obj_id);
+        inst.diameter_m = diameter.at(inst.obj_id);
+      }
   for (const STPoseImage& im : test) test_instances += im.instances.size();
 
-  // The translation head's standardization, from the training instances.
+  // The translation head's standardization, from the training instances' targets in their ground-truth boxes.
   Eigen::Vector3d t_mean = Eigen::Vector3d::Zero(), t_var = Eigen::Vector3d::Zero();
   size_t train_instances = 0;
   MeanPoseBaseline mean_pose;
+  auto target_of = [&](const STPoseImage& im, const STPoseInstance& inst) {
+    return stpose_translation_target(model.translation, im, inst, normalized_box(inst.box_px, im));
+  };
   for (const STPoseImage& im : train)
     for (const STPoseInstance& inst : im.instances) {
-      t_mean += inst.gt.t_m;
+      t_mean += target_of(im, inst);
       ++train_instances;
       mean_pose.add(inst.obj_id, inst.gt);
     }
   t_mean /= double(train_instances);
   for (const STPoseImage& im : train)
-    for (const STPoseInstance& inst : im.instances) t_var += (inst.gt.t_m - t_mean).cwiseAbs2();
+    for (const STPoseInstance& inst : im.instances) t_var += (target_of(im, inst) - t_mean).cwiseAbs2();
   const Eigen::Vector3d t_std = (t_var / double(train_instances)).cwiseSqrt().cwiseMax(1e-3);
   for (int k = 0; k < 3; ++k) model.translation_mean[size_t(k)] = float(t_mean[k]), model.translation_std[size_t(k)] = float(t_std[k]);
   say(fmt::format("stpose: {} training images ({} instances), {} held-out images ({} instances, {}) at {}x{} from {} "
@@ -308,27 +349,19 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
     if (missing) say(fmt::format("stpose: {} held-out instances have no detector box; they use the ground truth", missing));
   }
 
-  {  // The box prior, on the boxes the held-out queries use; a box's code is taken in a square of its larger side.
-    std::map<int, double> diameter;
-    for (const metrics::ObjectModel& m : objects.models) diameter[m.obj_id] = m.diameter_m;
-    auto square = [](const std::array<double, 4>& px) {
-      return std::pair{Eigen::Vector2d(px[0] + px[2] / 2, px[1] + px[3] / 2), std::max(px[2], px[3])};
-    };
+  {  // The box prior, on the boxes the held-out queries use; a box's code is taken in its query square.
     BoxPrior prior;
     for (const STPoseImage& im : train)
-      for (const STPoseInstance& inst : im.instances) {
-        const auto [c, side] = square(inst.box_px);
-        prior.add(inst.obj_id, inst.gt, box_translation_code(inst.gt.t_m, im.K, c, side, diameter.at(inst.obj_id)));
-      }
+      for (const STPoseInstance& inst : im.instances)
+        prior.add(inst.obj_id, inst.gt,
+                  stpose_translation_target(STPoseTranslation::BoxCode, im, inst, normalized_box(inst.box_px, im)));
     metrics::PoseEvaluator evaluator(objects.models, objects.config);
     for (const STPoseQueries& q : test_queries)
       for (size_t j = 0; j < q.image->instances.size(); ++j) {
         const STPoseInstance& inst = q.image->instances[j];
-        const std::array<float, 4>& b = q.boxes[j];  // cx, cy, w, h normalized
-        const double w = b[2] * q.image->width_px, h = b[3] * q.image->height_px;
-        const auto [c, side] =
-            square({b[0] * q.image->width_px - w / 2, b[1] * q.image->height_px - h / 2, w, h});
-        evaluator.add(inst.obj_id, inst.gt, prior.predict(inst.obj_id, q.image->K, c, side, diameter.at(inst.obj_id)),
+        const QuerySquare sq = query_square(q.boxes[j], *q.image);
+        evaluator.add(inst.obj_id, inst.gt, prior.predict(inst.obj_id, q.image->K, sq.centre_px, sq.side_px,
+                                                          inst.diameter_m),
                       q.image->K);
       }
     score_frames(evaluator, objects, result.box_prior);

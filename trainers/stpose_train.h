@@ -6,7 +6,9 @@
 // rest of the queries padded and masked). Query boxes (cx, cy, w, h of bbox_obj, else bbox_visib) come from the
 // ground truth (PoET's "gt" mode), the ground truth with a uniform jitter of the centre and size (training only), or
 // a detector file. Targets are the instance's R and t in metres; the loss is PoET's, summed over decoder layers:
-// translation = mean Euclidean distance, rotation = mean geodesic angle (MATH.md) over the real queries.
+// translation = mean Euclidean distance, rotation = mean geodesic angle (MATH.md) over the real queries. With the
+// box-code translation (STPoseTranslation::BoxCode) the translation target is the code in the query's box (the
+// jittered box when training on jittered boxes) and its distance is taken in standardized units.
 // Evaluation scores the held-out instances (last decoder layer) with data/metrics.h next to the mean-pose baseline
 // (trainers/bop_pose_common.h).
 #include <Eigen/Core>
@@ -27,6 +29,7 @@ class Optimizer;
 
 struct STPoseInstance {
   int obj_id = 0, class_index = 0;
+  double diameter_m = 0;  // the object's (the box code's scale)
   metrics::Pose gt;
   std::array<double, 4> box_px{};  // x, y, w, h
 };
@@ -46,6 +49,22 @@ struct STPoseQueries {
   std::vector<std::array<float, 4>> boxes;  // cx, cy, w, h in [0, 1], one per instance (first config.queries)
 };
 
+// The square a query box's code is taken in: the box's centre and its larger side, in pixels of the image.
+struct QuerySquare {
+  Eigen::Vector2d centre_px;
+  double side_px = 0;
+};
+QuerySquare query_square(const std::array<float, 4>& box, const STPoseImage& image);
+
+// The translation target of an instance under its query box (normalized cx, cy, w, h), before standardization:
+// t in metres, or under BoxCode its box_translation_code in the query's square. stpose_translation_from_target
+// inverts it.
+Eigen::Vector3d stpose_translation_target(STPoseTranslation kind, const STPoseImage& image,
+                                          const STPoseInstance& instance, const std::array<float, 4>& box);
+Eigen::Vector3d stpose_translation_from_target(STPoseTranslation kind, const Eigen::Vector3d& target,
+                                               const STPoseImage& image, const STPoseInstance& instance,
+                                               const std::array<float, 4>& box);
+
 // A compiled step over a shared ParameterStore: training (forward, backward, AdamW with clipping) or evaluation.
 class STPosePipeline {
  public:
@@ -53,7 +72,8 @@ class STPosePipeline {
                  bool training);
   ~STPosePipeline();
   float run(const std::vector<STPoseQueries>& batch);  // config.batch images; the loss when training
-  // Last run's poses of the last decoder layer, [batch][query].
+  // Last run's poses of the last decoder layer, [batch][query], translations in metres (box codes decoded in the
+  // last run's query boxes; padded queries keep the raw output).
   std::vector<std::vector<metrics::Pose>> poses() const;
   size_t nodes() const;
   const STPoseOutputs& outputs() const { return outputs_; }
@@ -67,6 +87,7 @@ class STPosePipeline {
   std::unique_ptr<CompiledStep> step_;
   STPoseInputs inputs_;
   STPoseOutputs outputs_;
+  std::vector<STPoseQueries> last_batch_;
   Tensor target_t_, target_R_, weight_, loss_;
 };
 

@@ -15,7 +15,7 @@ namespace {
 // The options both commands share; `model` is filled from the flags by apply().
 struct STPoseFlags {
   STPoseTrainOptions o;
-  std::string device_selector, boxes = "gt";
+  std::string device_selector, boxes = "gt", translation;
   bool paper_size = false;
   int epochs = 0, batch = 0, image_size = 0, encoder_layers = 0, decoder_layers = 0, width_divisor = 0;
   double lr = 0, keep_ratio = 0;
@@ -35,6 +35,10 @@ struct STPoseFlags {
         ->check(CLI::IsMember({1, 2, 4, 8, 16}));
     cmd->add_option("--lr", lr, "AdamW learning rate (default: 2e-4)");
     cmd->add_option("--keep-ratio", keep_ratio, "TAS: the share k of tokens each encoder layer updates (default 0.1)");
+    cmd->add_option("--translation", translation,
+                    "Translation target: metres (PoET's) or box (the code relative to the query box, as PoseLecTr's "
+                    "crops; default: the config's)")
+        ->check(CLI::IsMember({"metres", "box"}));
     cmd->add_option("--boxes", boxes, "Query boxes: gt | jitter (training; gt at evaluation) | detector")
         ->capture_default_str();
     cmd->add_option("--jitter", o.jitter, "Box jitter, a fraction of the box size")->capture_default_str();
@@ -58,6 +62,8 @@ struct STPoseFlags {
     if (lr > 0) m.lr = lr;
     if (width_divisor > 0) m.backbone_width_divisor = width_divisor;
     if (keep_ratio > 0) m.keep_ratio = keep_ratio;
+    if (!translation.empty())
+      m.translation = translation == "box" ? STPoseTranslation::BoxCode : STPoseTranslation::Metres;
     if (boxes == "gt") o.boxes = STPoseBoxSource::GroundTruth;
     else if (boxes == "jitter") o.boxes = STPoseBoxSource::Jittered;
     else if (boxes == "detector") o.boxes = STPoseBoxSource::Detector;
@@ -69,11 +75,11 @@ struct STPoseFlags {
 std::string describe(const STPoseConfig& m) {
   return fmt::format(
       "{}x{} input, ResNet50{}, hidden {}, FFN {}, {} heads, {} levels, {} points, {} + {} layers, DCN {}, TAS {} (k {:g}), ECN "
-      "{}, {} heads, batch {}, AdamW lr {:g} wd {:g}, clip {:g}, {} epochs",
+      "{}, {} heads, translation target {}, batch {}, AdamW lr {:g} wd {:g}, clip {:g}, {} epochs",
       m.image_width, m.image_height,
       m.backbone_width_divisor > 1 ? fmt::format(" (widths / {})", m.backbone_width_divisor) : "", m.hidden, m.ffn, m.heads, m.levels, m.points, m.encoder_layers, m.decoder_layers,
       m.dcn ? "on" : "off", m.tas ? "on" : "off", m.keep_ratio, m.ecn ? "on" : "off",
-      m.class_specific ? "class-specific" : "class-agnostic", m.batch, m.lr, m.weight_decay, m.clip_grad_norm,
+      m.class_specific ? "class-specific" : "class-agnostic", stpose_translation_name(m.translation), m.batch, m.lr, m.weight_decay, m.clip_grad_norm,
       m.epochs);
 }
 

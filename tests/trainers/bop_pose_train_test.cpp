@@ -57,6 +57,35 @@ PoseLecTrItem jitter_test_item(const Eigen::Vector3d& t, double side_px) {
   return item;
 }
 
+TEST(STPoseTranslationTarget, BoxCodeIsTakenInTheQuerySquareAndDecodesToTheTranslation) {
+  STPoseImage im;
+  im.width_px = 320, im.height_px = 240;
+  im.K << 286.2, 0, 161.3, 0, 287.1, 119.6, 0, 0, 1;
+  STPoseInstance inst;
+  inst.diameter_m = 0.137;
+  inst.gt.t_m = {0.043, -0.027, 0.655};
+  const double u = 286.2 * 0.043 / 0.655 + 161.3, v = 287.1 * -0.027 / 0.655 + 119.6;
+  // Two query boxes (normalized cx, cy, w, h): one wider than tall, one moved and taller than wide.
+  for (const std::array<float, 4> box : {std::array<float, 4>{0.58f, 0.41f, 0.19f, 0.15f},
+                                         std::array<float, 4>{0.61f, 0.37f, 0.13f, 0.23f}}) {
+    const double cx = box[0] * 320.0, cy = box[1] * 240.0;
+    const double side = std::max(double(box[2]) * 320.0, double(box[3]) * 240.0);  // the larger side, in pixels
+    const QuerySquare sq = query_square(box, im);
+    EXPECT_NEAR(sq.centre_px.x(), cx, 1e-4);
+    EXPECT_NEAR(sq.centre_px.y(), cy, 1e-4);
+    EXPECT_NEAR(sq.side_px, side, 1e-4);
+    const Eigen::Vector3d code = stpose_translation_target(STPoseTranslation::BoxCode, im, inst, box);
+    EXPECT_NEAR(code.x(), (u - cx) / side, 1e-5);
+    EXPECT_NEAR(code.y(), (v - cy) / side, 1e-5);
+    EXPECT_NEAR(code.z(), 0.655 * side / (286.2 * 0.137), 1e-5);
+    const Eigen::Vector3d back = stpose_translation_from_target(STPoseTranslation::BoxCode, code, im, inst, box);
+    EXPECT_LT((back - inst.gt.t_m).norm(), 1e-9);
+    // PoET's target is the translation itself, whatever the box.
+    EXPECT_EQ(stpose_translation_target(STPoseTranslation::Metres, im, inst, box), inst.gt.t_m);
+    EXPECT_EQ(stpose_translation_from_target(STPoseTranslation::Metres, code, im, inst, box), code);
+  }
+}
+
 TEST(RayRotation, TakesTheOpticalAxisToThePixelsRay) {
   Eigen::Matrix3d K;
   K << 572.4, 0, 325.3, 0, 573.6, 242.0, 0, 0, 1;
@@ -122,7 +151,9 @@ TEST(PoseLecTrCropJitter, MovesTheBoxAndRecomputesTheTargetsFromIt) {
       for (double v : z[k]) mean += v / double(z[k].size());
       for (double v : z[k]) sq += (v - mean) * (v - mean) / double(z[k].size());
       EXPECT_NEAR(mean, 0.0, 0.15) << "target " << k;
-      if (targets.std[k] > 1e-5) EXPECT_NEAR(std::sqrt(sq), 1.0, 0.15) << "target " << k;
+      if (targets.std[k] > 1e-5) {
+        EXPECT_NEAR(std::sqrt(sq), 1.0, 0.15) << "target " << k;
+      }
     }
     // Without jitter the spread of the box centre's code is that of the two items' fixed boxes only: much smaller.
     const PoseLecTrTargets fixed = PoseLecTrTargets::fit(items, allocentric);
@@ -222,6 +253,22 @@ TEST_F(BopPoseTrain, STPoseTrainsScoresAndPrintsBothBaselines) {
   EXPECT_EQ(r.best_epoch, 1);
   EXPECT_EQ(r.estimates.size(), r.test_instances);
   expect_box_prior_beats_mean_translation(r.box_prior, r.baseline_report);
+}
+
+TEST_F(BopPoseTrain, STPoseTrainsOnJitteredBoxesWithBoxCodeTranslation) {
+  STPoseTrainOptions o;
+  o.data = root_ + "/bop";
+  o.model = STPoseConfig::tiny();
+  o.model.image_height = o.model.image_width = 64;
+  o.model.translation = STPoseTranslation::BoxCode;
+  o.model.epochs = 1;
+  o.steps_per_epoch = 2;
+  o.boxes = STPoseBoxSource::Jittered;
+  const STPoseTrainResult r = train_stpose(test::device(), o);
+  ASSERT_EQ(r.losses.size(), 2u);
+  for (float loss : r.losses) EXPECT_TRUE(std::isfinite(loss));
+  ASSERT_EQ(r.estimates.size(), r.test_instances);
+  for (const auto& e : r.estimates) EXPECT_TRUE(e.t_m.allFinite());  // decoded from the code in each query's box
 }
 
 }  // namespace
