@@ -36,6 +36,9 @@ STPoseConfig STPoseConfig::demo() {
   c.queries = 4;
   c.batch = 4;
   c.epochs = 8;
+  // At 64-96 px the objects are a few pixels wide: the head learns metres far slower than the box code (on D12 at
+  // 64 px, 1400 steps: 2.1% vs 11.3% ADD(-S), README).
+  c.translation = STPoseTranslation::BoxCode;
   return c;
 }
 

@@ -66,7 +66,7 @@ struct STPoseConfig {
   int epochs = 50;
 
   // A size lavapipe trains in minutes: 96x96 images (12x12, 6x6, 3x3, 2x2 tokens), hidden 64, FFN 128, 4 heads,
-  // 3 encoder layers (ECN needs three) and 2 decoder layers, 4 queries, no dropout.
+  // 3 encoder layers (ECN needs three) and 2 decoder layers, 4 queries, no dropout, the box-code translation.
   static STPoseConfig demo();
   // The smallest for shape and training tests: 32x32 images (4x4, 2x2, 1x1, 1x1 tokens), hidden 32, 2 heads, 2 points,
   // 3 + 1 layers.

@@ -151,6 +151,9 @@ QuerySquare query_square(const std::array<float, 4>& box, const STPoseImage& im)
 Eigen::Vector3d stpose_translation_target(STPoseTranslation kind, const STPoseImage& im, const STPoseInstance& inst,
                                           const std::array<float, 4>& box) {
   if (kind == STPoseTranslation::Metres) return inst.gt.t_m;
+  if (!(inst.diameter_m > 0))
+    fail("stpose: object {} in image {}/{} has diameter {} m; the box-code translation needs the object's diameter",
+         inst.obj_id, im.scene_id, im.im_id, inst.diameter_m);
   const QuerySquare sq = query_square(box, im);
   return box_translation_code(inst.gt.t_m, im.K, sq.centre_px, sq.side_px, inst.diameter_m);
 }

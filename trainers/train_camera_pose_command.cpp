@@ -19,7 +19,7 @@ struct CameraPoseOptions {
   std::string data, device, vgg_weights, model, predictions, optimizer, activation, metrics;
   bool demo = false;
   int epochs = 0, batch = 0, image_size = 0, max_train = 0;
-  int64_t components = 0;
+  int64_t components = 0, vgg_width_divisor = 0, classifier_width = 0;
   double lr = 0;
   uint64_t seed = 1;
 };
@@ -43,6 +43,12 @@ void run(const CameraPoseOptions& o) {
   if (o.batch > 0) c.batch = o.batch;
   if (o.image_size > 0) c.image_size = o.image_size;
   if (o.components > 0) c.lsa.components = o.components;
+  if (o.vgg_width_divisor > 0) c.vgg.width_divisor = o.vgg_width_divisor;
+  if (o.classifier_width > 0) c.vgg.classifier_width = o.classifier_width;
+  if (!o.vgg_weights.empty() && (c.vgg.width_divisor != 1 || c.vgg.classifier_width != 4096))
+    fail("train camera-pose: --vgg-weights are torchvision's full VGG19 (widths /1, classifier 4096), not widths /{} "
+         "classifier {}",
+         c.vgg.width_divisor, c.vgg.classifier_width);
   if (o.lr > 0) c.lr = o.lr;
   if (!o.optimizer.empty()) c.optimizer = parse_optimizer(o.optimizer);
   if (!o.activation.empty()) c.rotation.activation = c.translation.activation = parse_head_activation(o.activation);
@@ -134,6 +140,11 @@ void register_train_camera_pose(CLI::App& train) {
   cmd->add_option("--activation", o.activation, "CNN activation: tanh (default), linear, relu");
   cmd->add_option("--image-size", o.image_size, "Square VGG19 input (paper 224)")->check(CLI::PositiveNumber);
   cmd->add_option("--components", o.components, "LSA components (paper 1000)")->check(CLI::PositiveNumber);
+  cmd->add_option("--vgg-width-divisor", o.vgg_width_divisor,
+                  "VGG19 with every convolution's width divided by this (paper 1, demo 8)")
+      ->check(CLI::IsMember({1, 2, 4, 8, 16}));
+  cmd->add_option("--classifier-width", o.classifier_width, "fc6 / fc7 outputs (paper 4096, demo 512)")
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--max-train", o.max_train, "Use at most N training images (evenly spread)");
   cmd->add_option("--vgg-weights", o.vgg_weights, "torchvision vgg19 weights (safetensors); else random init");
   cmd->add_option("--model", o.model, "Write the trained model (LSA + both CNNs) here (safetensors)");

@@ -161,6 +161,7 @@ TEST(STPose, ShortTrainingRunLossFalls) {
   c.classes = 2;
   c.lr = 1e-3;
   c.clip_grad_norm = 1.0;
+  c.translation = STPoseTranslation::Metres;  // PoET's target, standardized by these:
   c.translation_mean = {0.0f, 0.0f, 0.6f};
   c.translation_std = {0.1f, 0.1f, 0.1f};
   std::vector<STPoseImage> images(2);

@@ -255,12 +255,13 @@ TEST_F(BopPoseTrain, STPoseTrainsScoresAndPrintsBothBaselines) {
   expect_box_prior_beats_mean_translation(r.box_prior, r.baseline_report);
 }
 
-TEST_F(BopPoseTrain, STPoseTrainsOnJitteredBoxesWithBoxCodeTranslation) {
+TEST_F(BopPoseTrain, STPoseTrainsOnJitteredBoxesWithPoETsMetreTranslation) {
   STPoseTrainOptions o;
   o.data = root_ + "/bop";
-  o.model = STPoseConfig::tiny();
+  o.model = STPoseConfig::tiny();  // the box code, like the demo config: PoET's metres here
+  ASSERT_EQ(o.model.translation, STPoseTranslation::BoxCode);
   o.model.image_height = o.model.image_width = 64;
-  o.model.translation = STPoseTranslation::BoxCode;
+  o.model.translation = STPoseTranslation::Metres;
   o.model.epochs = 1;
   o.steps_per_epoch = 2;
   o.boxes = STPoseBoxSource::Jittered;
@@ -268,7 +269,7 @@ TEST_F(BopPoseTrain, STPoseTrainsOnJitteredBoxesWithBoxCodeTranslation) {
   ASSERT_EQ(r.losses.size(), 2u);
   for (float loss : r.losses) EXPECT_TRUE(std::isfinite(loss));
   ASSERT_EQ(r.estimates.size(), r.test_instances);
-  for (const auto& e : r.estimates) EXPECT_TRUE(e.t_m.allFinite());  // decoded from the code in each query's box
+  for (const auto& e : r.estimates) EXPECT_TRUE(e.t_m.allFinite());
 }
 
 }  // namespace
