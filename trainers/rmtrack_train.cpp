@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
@@ -83,6 +84,22 @@ void dump_inputs(RmtrackPipeline& pipeline, const std::string& dir) {
     write_png((std::filesystem::path(dir) / fmt::format("input_{:03d}.png", b)).string(),
               planar_to_rgb8(pair, 2 * S, S));
   }
+}
+
+// One step's frame crops, renderings and labels appended to `out` (RmtrackTrainConfig::export_samples).
+void export_step(RmtrackPipeline& pipeline, const std::vector<RmtrackItem>& items, std::ofstream& out,
+                 const std::string& path) {
+  auto put = [&](const std::vector<float>& v) {
+    out.write(reinterpret_cast<const char*>(v.data()), std::streamsize(v.size() * sizeof(float)));
+  };
+  put(pipeline.step().read(pipeline.frame_crop()));
+  put(pipeline.step().read(pipeline.rendered()));
+  std::vector<float> labels;
+  for (const RmtrackItem& it : items)
+    for (double v : rmtrack::relative_pose_label(it.source, *it.target)) labels.push_back(float(v));
+  put(labels);
+  out.flush();
+  if (!out) fail("rmtrack: writing the exported samples '{}' failed (disk full?)", path);
 }
 
 uint64_t parse_u64(const std::map<std::string, std::string>& extra, const std::string& key, const std::string& path) {
@@ -273,6 +290,11 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
     excluded_ms += ms_since(begin);
   };
 
+  std::ofstream exported;
+  if (!c.export_samples.empty()) {
+    exported.open(c.export_samples, std::ios::binary | (result.first_step > 0 ? std::ios::app : std::ios::trunc));
+    if (!exported) fail("rmtrack: cannot write the exported samples '{}'", c.export_samples);
+  }
   double device_ms = 0;
   const auto start = Clock::now();
   auto last_report = start;
@@ -292,6 +314,7 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
     if (!std::isfinite(loss)) fail("rmtrack: loss became {} at step {}", loss, s);
     result.losses.push_back(loss);
     if (s == result.first_step && !c.dump_inputs_dir.empty()) dump_inputs(pipeline, c.dump_inputs_dir);
+    if (exported) export_step(pipeline, items, exported, c.export_samples);
     if (c.profile) device_ms += pipeline.step().device_ms();
     const auto now = Clock::now();
     if (callbacks.progress && (s + 1 == c.steps || std::chrono::duration<double>(now - last_report).count() > 1.0)) {

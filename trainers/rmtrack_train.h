@@ -55,6 +55,11 @@ struct RmtrackTrainConfig {
   // Written after the first step: one PNG per batch item, the frame crop next to the rendering (what the network
   // sees), for checking data and geometry by eye. Empty: none.
   std::string dump_inputs_dir;
+  // Every training step's network inputs and labels appended to this file, for training another implementation on
+  // exactly the same stream (scripts/rmtrack_torch_reference.py). Per step: the frame crops [B, 3, S, S] and the
+  // renderings [B, 3, S, S] as float32, then per item 6 float32, the label (rotation vector, translation change /
+  // tz, translation_output_scale not applied). Little-endian. Empty: none.
+  std::string export_samples;
 
   std::string checkpoint;  // written every checkpoint_every steps (0: only after the last) and at the end
   int checkpoint_every = 0;

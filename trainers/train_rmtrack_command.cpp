@@ -99,6 +99,10 @@ void register_train_rmtrack(CLI::App& train) {
   add_rmtrack_train_options(*cmd, options);
   cmd->add_option("--dump-inputs", config.dump_inputs_dir,
                   "Write the first step's network inputs (frame crop | rendering) as PNGs to this directory");
+  cmd->add_option("--export-samples", config.export_samples,
+                  "Append every step's frame crops, renderings (float32 [B, 3, S, S] each) and labels (float32 [B, 6]) "
+                  "to this file, to train another implementation on the same stream "
+                  "(scripts/rmtrack_torch_reference.py)");
   cmd->add_flag("--profile", config.profile, "Timestamp every node and print a per-op time table");
   cmd->add_option("--device", device_selector, "Device index or name substring");
   cmd->add_option("--metrics", metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)");

@@ -9,6 +9,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 
 #include "data/bop.h"
@@ -289,6 +290,9 @@ TEST(RmtrackSchedule, WarmsUpLinearlyThenFollowsHalfACosineToOnePercent) {
   EXPECT_DOUBLE_EQ(rmtrack_learning_rate(c, 0), 1e-3);
 }
 
+// Also the exported samples (--export-samples): the resumed run appends to the interrupted run's file, which then
+// equals the uninterrupted run's byte for byte; and the labels in it are the ones trained on (their mean square,
+// with the translation scale, is the zero-prediction loss the run reports).
 TEST_F(RmtrackTrain, ResumeRepeatsTheUninterruptedRunBitForBit) {
   write_tiny_dataset(path("bop"), 10);
   RmtrackTrainConfig c = config();
@@ -298,9 +302,11 @@ TEST_F(RmtrackTrain, ResumeRepeatsTheUninterruptedRunBitForBit) {
   c.lr_schedule = RmtrackTrainConfig::LrSchedule::Constant;
   c.warmup_steps = 4;
   c.steps = 12;
+  c.export_samples = path("whole.f32");
   const RmtrackTrainResult whole = train_rmtrack(device(), c);
   c.steps = 6;
   c.checkpoint = path("ck.safetensors");
+  c.export_samples = path("resumed.f32");
   const RmtrackTrainResult half = train_rmtrack(device(), c);
   c.steps = 12;
   c.checkpoint.clear();
@@ -312,6 +318,32 @@ TEST_F(RmtrackTrain, ResumeRepeatsTheUninterruptedRunBitForBit) {
     ASSERT_EQ(std::memcmp(&half.losses[i], &whole.losses[i], sizeof(float)), 0) << "step " << i;
     ASSERT_EQ(std::memcmp(&resumed.losses[i], &whole.losses[6 + i], sizeof(float)), 0) << "step " << 6 + i;
   }
+  auto read_floats = [](const std::string& file) {
+    std::ifstream in(file, std::ios::binary);
+    std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::vector<float> out(bytes.size() / sizeof(float));
+    std::memcpy(out.data(), bytes.data(), out.size() * sizeof(float));
+    return out;
+  };
+  const std::vector<float> exported = read_floats(path("whole.f32"));
+  const size_t image = 4 * 3 * 32 * 32, per_step = 2 * image + 4 * 6;
+  ASSERT_EQ(exported.size(), 12 * per_step);
+  EXPECT_TRUE(read_floats(path("resumed.f32")) == exported);
+  double zero_loss = 0;
+  for (size_t s = 0; s < 12; ++s) {
+    const float* step = exported.data() + s * per_step;
+    for (size_t i = 0; i < image; ++i) ASSERT_TRUE(step[i] >= 0.0f && step[i] <= 1.0f) << "frame crop, step " << s;
+    double drawn = 0;
+    for (size_t i = 0; i < image; ++i) drawn += step[image + i] > 0.0f;
+    EXPECT_GT(drawn, 0.05 * double(image)) << "rendering, step " << s;
+    double sq = 0;
+    for (size_t k = 0; k < 24; ++k) {
+      const double v = step[2 * image + k] * (k % 6 < 3 ? 1.0 : c.model.translation_output_scale);
+      sq += v * v;
+    }
+    zero_loss += sq / 24 / 12;
+  }
+  EXPECT_NEAR(zero_loss, whole.zero_prediction_loss, 1e-5 * whole.zero_prediction_loss);
   // A different perturbation spread is a different run: resuming with it is refused.
   c.perturbation.rotation_deg = 10;
   expect_error([&] { train_rmtrack(device(), c); }, {"rotation_deg"});
