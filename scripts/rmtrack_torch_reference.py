@@ -143,7 +143,8 @@ def main():
             k += 1
             if k % 300 == 0:
                 report(k)
-    report(k)
+    if k % 300:
+        report(k)
 
 
 if __name__ == "__main__":
