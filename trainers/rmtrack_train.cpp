@@ -314,7 +314,7 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
     if (!std::isfinite(loss)) fail("rmtrack: loss became {} at step {}", loss, s);
     result.losses.push_back(loss);
     if (s == result.first_step && !c.dump_inputs_dir.empty()) dump_inputs(pipeline, c.dump_inputs_dir);
-    if (exported) export_step(pipeline, items, exported, c.export_samples);
+    if (exported.is_open()) export_step(pipeline, items, exported, c.export_samples);
     if (c.profile) device_ms += pipeline.step().device_ms();
     const auto now = Clock::now();
     if (callbacks.progress && (s + 1 == c.steps || std::chrono::duration<double>(now - last_report).count() > 1.0)) {
