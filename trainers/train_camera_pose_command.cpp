@@ -45,10 +45,6 @@ void run(const CameraPoseOptions& o) {
   if (o.components > 0) c.lsa.components = o.components;
   if (o.vgg_width_divisor > 0) c.vgg.width_divisor = o.vgg_width_divisor;
   if (o.classifier_width > 0) c.vgg.classifier_width = o.classifier_width;
-  if (!o.vgg_weights.empty() && (c.vgg.width_divisor != 1 || c.vgg.classifier_width != 4096))
-    fail("train camera-pose: --vgg-weights are torchvision's full VGG19 (widths /1, classifier 4096), not widths /{} "
-         "classifier {}",
-         c.vgg.width_divisor, c.vgg.classifier_width);
   if (o.lr > 0) c.lr = o.lr;
   if (!o.optimizer.empty()) c.optimizer = parse_optimizer(o.optimizer);
   if (!o.activation.empty()) c.rotation.activation = c.translation.activation = parse_head_activation(o.activation);
