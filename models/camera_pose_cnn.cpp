@@ -47,6 +47,7 @@ CameraPoseCnnConfig CameraPoseCnnConfig::demo() {
   c.vgg.classifier_width = 512;
   c.image_size = 64;
   c.feature_batch = 16;
+  c.vgg_finetune.epochs = 30;
   c.rotation.filters = {16, 16, 16, 16};
   c.translation.filters = {16, 16, 16, 16};
   c.rotation.dense_hidden = c.translation.dense_hidden = 32;
@@ -63,6 +64,10 @@ std::string camera_pose_cnn_config_json(const CameraPoseCnnConfig& c) {
   };
   return nlohmann::json{{"vgg", {{"width_divisor", c.vgg.width_divisor}, {"classifier_width", c.vgg.classifier_width}}},
                         {"image_size", c.image_size},
+                        {"vgg_finetune",
+                         {{"epochs", c.vgg_finetune.epochs},
+                          {"lr", c.vgg_finetune.lr},
+                          {"batch", c.vgg_finetune.batch}}},
                         {"lsa_components", c.lsa.components},
                         {"rotation", head(c.rotation)},
                         {"translation", head(c.translation)},

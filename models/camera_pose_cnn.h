@@ -39,6 +39,15 @@ struct CameraPoseCnnConfig {
   Vgg19Config vgg{.stop_after = Vgg19Stage::Fc7};
   int image_size = 224;  // square input of VGG19 (paper: "a 224x224 input image")
   int feature_batch = 4; // images per VGG19 forward
+  // Training VGG19 on the training images' poses before fc7 is extracted: a linear 7-output head on fc7 (dropped
+  // afterwards), MSE on the regressors' own targets (standardized translation, quaternion), Adam. The paper keeps
+  // ImageNet's VGG19 fixed (epochs 0). Without ImageNet weights a random VGG19's fc7 carries little of the pose,
+  // so the demo config fine-tunes: a stated departure from the paper.
+  struct VggFinetune {
+    int epochs = 0;
+    double lr = 1e-4;
+    int batch = 16;
+  } vgg_finetune;
   LsaConfig lsa;
   PoseCnnConfig rotation{.filters = {128, 128, 64, 64}, .outputs = 4, .prefix = "rotation."};
   PoseCnnConfig translation{.filters = {128, 128, 128, 64}, .outputs = 3, .prefix = "translation."};
@@ -48,7 +57,8 @@ struct CameraPoseCnnConfig {
   int epochs = 500;
   uint64_t seed = 1;
 
-  // Reduced for lavapipe: 64x64 images, VGG widths / 8, a 512-wide classifier, narrow regressors, 150 epochs.
+  // Reduced for lavapipe: 64x64 images, VGG widths / 8, a 512-wide classifier fine-tuned for 30 epochs, narrow
+  // regressors, 150 epochs.
   static CameraPoseCnnConfig demo();
 };
 

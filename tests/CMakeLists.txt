@@ -34,6 +34,11 @@ set_tests_properties(models.torch_agreement PROPERTIES ENVIRONMENT "VKPOSE_VALID
 add_test(NAME cli.sweep_mlp
          COMMAND sh -c "rm -rf sweep_mlp && $<TARGET_FILE:vkpose_cli> sweep --grid lr=0.01,0.001 --grid hidden=8,16 --metric final_loss --out sweep_mlp -- train mlp --steps 30 && $<TARGET_FILE:vkpose_cli> sweep --grid lr=0.01,0.001 --grid hidden=8,16 --metric final_loss --out sweep_mlp -- train mlp --steps 30 | grep -q '4 run(s), 4 reused, 0 failed'")
 set_tests_properties(cli.sweep_mlp PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1")
+# `vkpose train camera-pose` end to end on a small synthetic scene, VGG19 fine-tuned first: the table, and the model
+# file holding the fine-tuned VGG19 next to the LSA and both regressors.
+add_test(NAME cli.camera_pose_finetune
+         COMMAND sh -c "rm -rf camera_pose_ft && $<TARGET_FILE:vkpose_cli> synth landmarks --out camera_pose_ft --frames 12 --train-sequences 1 --test-sequences 1 --size 96x64 && $<TARGET_FILE:vkpose_cli> train camera-pose --data camera_pose_ft --demo --image-size 32 --epochs 3 --vgg-finetune-epochs 2 --model camera_pose_ft/model.safetensors | tee camera_pose_ft/report.txt && grep -q 'vgg19 fine-tuning epoch   2' camera_pose_ft/report.txt && grep -q 'training-set mean pose' camera_pose_ft/report.txt && head -c 20000 camera_pose_ft/model.safetensors | grep -q 'vgg19.features.0.weight' && head -c 20000 camera_pose_ft/model.safetensors | grep -q 'lsa.basis'")
+set_tests_properties(cli.camera_pose_finetune PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1")
 # `vkpose synth rgbd-sequence` + `vkpose label` end to end: a small sequence labelled from its first frame and
 # scored against its ground truth (the table's last row is the bundle adjustment; errors.csv: 24 frames x 3 stages).
 add_test(NAME cli.label_sequence

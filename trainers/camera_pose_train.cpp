@@ -12,8 +12,10 @@
 #include <opencv2/imgproc.hpp>
 
 #include "data/metrics.h"
+#include "layers/ops/dropout.h"
 #include "layers/ops/eltwise.h"
 #include "layers/ops/loss.h"
+#include "layers/ops/matmul.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
@@ -50,32 +52,154 @@ std::array<float, 4> quaternion_target(const Eigen::Quaterniond& q, const Eigen:
   return {float(s * u.w()), float(s * u.x()), float(s * u.y()), float(s * u.z())};
 }
 
-}  // namespace
+// The regressors' (and the VGG19 fine-tuning's) targets: translation standardized per axis (metres are
+// scene-dependent), the quaternion as is, on the hemisphere of the training set's mean rotation.
+struct PoseTargets {
+  Eigen::Vector3d translation_mean = Eigen::Vector3d::Zero(), translation_std = Eigen::Vector3d::Ones();
+  std::vector<float> rotation;     // [n, 4]
+  std::vector<float> translation;  // [n, 3]
+};
 
-std::vector<float> load_vgg_image(const std::string& path, int size) {
+PoseTargets pose_targets(const std::vector<CameraPoseLabel>& labels) {
+  const size_t n = labels.size();
+  PoseTargets t;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero(), sq = Eigen::Vector3d::Zero();
+  for (const auto& l : labels) sum += l.position_m;
+  t.translation_mean = sum / double(n);
+  for (const auto& l : labels) sq += (l.position_m - t.translation_mean).cwiseAbs2();
+  t.translation_std = (sq / double(n)).cwiseSqrt();
+  for (int a = 0; a < 3; ++a)
+    if (t.translation_std[a] < 1e-9) t.translation_std[a] = 1.0;
+  const CameraPoseLabel reference = mean_pose(labels);
+  t.rotation.resize(n * 4);
+  t.translation.resize(n * 3);
+  for (size_t i = 0; i < n; ++i) {
+    auto q = quaternion_target(labels[i].q, reference.q);
+    std::copy(q.begin(), q.end(), t.rotation.begin() + std::ptrdiff_t(i * 4));
+    Eigen::Vector3d v = (labels[i].position_m - t.translation_mean).cwiseQuotient(t.translation_std);
+    for (int a = 0; a < 3; ++a) t.translation[i * 3 + size_t(a)] = float(v[a]);
+  }
+  return t;
+}
+
+// An image file resized to size x size, 8-bit BGR as decoded.
+cv::Mat read_resized(const std::string& path, int size) {
   cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
   if (bgr.empty()) fail("camera-pose: cannot read image '{}'", path);
   cv::Mat resized;
   cv::resize(bgr, resized, cv::Size(size, size), 0, 0, cv::INTER_AREA);
+  return resized;
+}
+
+// [3, size, size] RGB, ImageNet mean / std normalized, into `chw`.
+void normalize_into(const cv::Mat& bgr, float* chw) {
   const float mean_rgb[3] = {0.485f, 0.456f, 0.406f}, std_rgb[3] = {0.229f, 0.224f, 0.225f};  // ImageNet
-  std::vector<float> chw(size_t(3) * size_t(size) * size_t(size));
-  for (int y = 0; y < size; ++y)
-    for (int x = 0; x < size; ++x) {
-      const cv::Vec3b p = resized.at<cv::Vec3b>(y, x);
-      for (int c = 0; c < 3; ++c)
-        chw[(size_t(c) * size_t(size) + size_t(y)) * size_t(size) + size_t(x)] =
-            (float(p[2 - c]) / 255.0f - mean_rgb[c]) / std_rgb[c];
+  const size_t h = size_t(bgr.rows), w = size_t(bgr.cols);
+  for (size_t y = 0; y < h; ++y)
+    for (size_t x = 0; x < w; ++x) {
+      const cv::Vec3b p = bgr.at<cv::Vec3b>(int(y), int(x));
+      for (size_t c = 0; c < 3; ++c) chw[(c * h + y) * w + x] = (float(p[2 - c]) / 255.0f - mean_rgb[c]) / std_rgb[c];
     }
+}
+
+// torchvision vgg19 weights into VGG19's parameters; the fine-tuning head is not in such a file.
+void load_vgg19_weights(ParameterStore& store, const std::string& path) {
+  if (path.empty()) return;
+  LoadReport report = load_parameters(store, SafeTensorsFile::read(path), {.strict = false});
+  std::erase_if(report.missing, [](const std::string& name) { return name.starts_with("pose_head."); });
+  if (!report.missing.empty() || !report.mismatched.empty())
+    fail("camera-pose: VGG19 weights '{}' do not match the model: {}", path, report.problems());
+}
+
+}  // namespace
+
+std::vector<float> load_vgg_image(const std::string& path, int size) {
+  std::vector<float> chw(size_t(3) * size_t(size) * size_t(size));
+  normalize_into(read_resized(path, size), chw.data());
   return chw;
 }
 
+std::shared_ptr<ParameterStore> prepare_vgg19(const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& c,
+                                              const std::vector<std::string>& train_image_paths,
+                                              const std::vector<CameraPoseLabel>& train_labels,
+                                              const std::string& vgg_weights,
+                                              const std::function<void(const VggFinetuneEpoch&)>& progress) {
+  const auto& f = c.vgg_finetune;
+  const int64_t size = c.image_size;
+  Vgg19Config vc = c.vgg;
+  vc.stop_after = Vgg19Stage::Fc7;
+  auto store = std::make_shared<ParameterStore>(c.seed);
+  if (f.epochs <= 0) {
+    Graph g(device, Graph::Mode::Capture, store);  // declares VGG19's parameters; never compiled
+    g.training = false;
+    build_vgg19(g, g.input("image", {1, 3, size, size}), vc);
+    store->materialize(*device);
+    load_vgg19_weights(*store, vgg_weights);
+    return store;
+  }
+  const int64_t n = int64_t(train_labels.size());
+  if (n == 0 || train_image_paths.size() != train_labels.size())
+    fail("camera-pose: VGG19 fine-tuning needs one pose per training image ({} images, {} poses)",
+         train_image_paths.size(), train_labels.size());
+  if (f.batch <= 0 || f.lr <= 0)
+    fail("camera-pose: VGG19 fine-tuning batch {} and lr {} must be positive", f.batch, f.lr);
+  const int64_t batch = std::min<int64_t>(f.batch, n);  // drop_last
+  const PoseTargets targets = pose_targets(train_labels);
+
+  Graph g(device, Graph::Mode::Capture, store);
+  g.seed = c.seed;
+  Tensor image = g.input("image", {batch, 3, size, size});
+  Tensor target = g.input("pose_target", {batch, 7});
+  Tensor fc7 = build_vgg19(g, image, vc).fc7;
+  Tensor head_w = g.parameter("pose_head.weight", {7, fc7.dim(1)}, Init::normal(0.0, 0.01));
+  Tensor head_b = g.parameter("pose_head.bias", {7}, Init::zeros());
+  Tensor loss = mse_loss(linear(dropout(fc7, vc.dropout), head_w, head_b), target);
+  g.retain(loss);
+  g.backward(loss);
+  Optimizer optimizer(g, {.kind = OptimizerKind::Adam, .lr = f.lr});
+  CompiledStep step = g.compile();
+  load_vgg19_weights(*store, vgg_weights);
+
+  std::vector<cv::Mat> images;  // decoded once, 8-bit: the epochs reread them from memory
+  images.reserve(size_t(n));
+  for (const auto& path : train_image_paths) images.push_back(read_resized(path, int(size)));
+  const size_t pixels = size_t(3 * size * size);
+  std::vector<float> input(size_t(batch) * pixels), y(size_t(batch * 7));
+  Rng rng(c.seed, "camera_pose.vgg_finetune");
+  std::vector<int64_t> order(static_cast<size_t>(n));
+  std::iota(order.begin(), order.end(), 0);
+  const int64_t steps = n / batch;
+  auto start = Clock::now();
+  for (int epoch = 1; epoch <= f.epochs; ++epoch) {
+    for (size_t i = order.size(); i-- > 1;) std::swap(order[i], order[rng.below(i + 1)]);
+    double sum = 0;
+    for (int64_t s = 0; s < steps; ++s) {
+      for (int64_t b = 0; b < batch; ++b) {
+        const size_t i = size_t(order[size_t(s * batch + b)]);
+        normalize_into(images[i], input.data() + size_t(b) * pixels);
+        std::copy_n(targets.translation.begin() + std::ptrdiff_t(i * 3), 3, y.begin() + b * 7);
+        std::copy_n(targets.rotation.begin() + std::ptrdiff_t(i * 4), 4, y.begin() + b * 7 + 3);
+      }
+      step.upload(image, input);
+      step.upload(target, y);
+      step.run();
+      const float value = step.read_scalar(loss);
+      if (!std::isfinite(value)) fail("camera-pose: VGG19 fine-tuning loss became {} in epoch {}", value, epoch);
+      sum += value;
+    }
+    if (progress) progress({epoch, sum / double(steps), seconds_since(start)});
+  }
+  return store;
+}
+
 std::vector<float> extract_vgg19_fc7(const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& c,
-                                     const std::vector<std::string>& image_paths, const std::string& vgg_weights,
+                                     const std::shared_ptr<ParameterStore>& vgg,
+                                     const std::vector<std::string>& image_paths,
                                      const std::function<void(size_t, size_t)>& progress) {
   if (image_paths.empty()) fail("camera-pose: no images to extract VGG19 features from");
   if (c.feature_batch <= 0) fail("camera-pose: feature_batch {} must be positive", c.feature_batch);
   const int64_t batch = c.feature_batch, size = c.image_size;
-  Graph g(device, Graph::Mode::Capture, std::make_shared<ParameterStore>(c.seed));
+  Graph g(device, Graph::Mode::Capture, vgg);
   g.training = false;
   Tensor image = g.input("image", {batch, 3, size, size});
   Vgg19Config vc = c.vgg;
@@ -83,12 +207,6 @@ std::vector<float> extract_vgg19_fc7(const std::shared_ptr<Device>& device, cons
   Tensor fc7 = build_vgg19(g, image, vc).fc7;
   g.retain(fc7);
   CompiledStep step = g.compile();
-  if (!vgg_weights.empty()) {
-    SafeTensorsFile file = SafeTensorsFile::read(vgg_weights);
-    LoadReport report = load_parameters(g.parameters(), file, {.strict = false});
-    if (!report.missing.empty() || !report.mismatched.empty())
-      fail("camera-pose: VGG19 weights '{}' do not match the model: {}", vgg_weights, report.problems());
-  }
   const int64_t width = fc7.shape()[1];
   const size_t pixels = size_t(3 * size * size);
   std::vector<float> features(image_paths.size() * size_t(width));
@@ -97,8 +215,7 @@ std::vector<float> extract_vgg19_fc7(const std::shared_ptr<Device>& device, cons
     const size_t count = std::min(size_t(batch), image_paths.size() - first);
     std::fill(input.begin(), input.end(), 0.0f);  // a short last batch is padded with zeros
     for (size_t i = 0; i < count; ++i) {
-      std::vector<float> chw = load_vgg_image(image_paths[first + i], int(size));
-      std::copy(chw.begin(), chw.end(), input.begin() + std::ptrdiff_t(i * pixels));
+      normalize_into(read_resized(image_paths[first + i], int(size)), input.data() + i * pixels);
     }
     step.upload(image, input);
     step.run();
@@ -113,7 +230,8 @@ CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, c
                                         const std::vector<float>& train_features, int64_t dim,
                                         const std::vector<CameraPoseLabel>& train_labels,
                                         const std::vector<float>& predict_features, const std::string& model_path,
-                                        const std::function<void(const CameraPoseEpoch&)>& progress) {
+                                        const std::function<void(const CameraPoseEpoch&)>& progress,
+                                        const ParameterStore* feature_extractor) {
   const int64_t n = int64_t(train_labels.size());
   if (n == 0) fail("camera-pose: no training samples");
   if (int64_t(train_features.size()) != n * dim)
@@ -128,23 +246,11 @@ CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, c
   const int64_t k = result.lsa.components;
   std::vector<float> z = result.lsa.transform(train_features, n);
 
-  // Targets: translation standardized per axis (metres are scene-dependent), quaternion as is.
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero(), sq = Eigen::Vector3d::Zero();
-  for (const auto& l : train_labels) sum += l.position_m;
-  result.translation_mean = sum / double(n);
-  for (const auto& l : train_labels) sq += (l.position_m - result.translation_mean).cwiseAbs2();
-  result.translation_std = (sq / double(n)).cwiseSqrt();
-  for (int a = 0; a < 3; ++a)
-    if (result.translation_std[a] < 1e-9) result.translation_std[a] = 1.0;
-  const CameraPoseLabel reference = mean_pose(train_labels);  // the rotation targets' hemisphere
-  std::vector<float> rot_targets(size_t(n) * 4), trans_targets(size_t(n) * 3);
-  for (int64_t i = 0; i < n; ++i) {
-    auto q = quaternion_target(train_labels[size_t(i)].q, reference.q);
-    std::copy(q.begin(), q.end(), rot_targets.begin() + i * 4);
-    Eigen::Vector3d t =
-        (train_labels[size_t(i)].position_m - result.translation_mean).cwiseQuotient(result.translation_std);
-    for (int a = 0; a < 3; ++a) trans_targets[size_t(i * 3 + a)] = float(t[a]);
-  }
+  PoseTargets targets = pose_targets(train_labels);
+  result.translation_mean = targets.translation_mean;
+  result.translation_std = targets.translation_std;
+  const std::vector<float>& rot_targets = targets.rotation;
+  const std::vector<float>& trans_targets = targets.translation;
 
   const int64_t batch = std::min<int64_t>(c.batch, n);  // drop_last; fewer samples than a batch: one step
   result.batch = int(batch);
@@ -241,6 +347,12 @@ CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, c
     for (size_t i = 0; i < store->entries().size(); ++i)
       file.tensors[store->entry(int(i)).name] =
           SafeTensor::from_f32(store->entry(int(i)).shape, store->read_values(int(i)));
+    if (feature_extractor)
+      for (size_t i = 0; i < feature_extractor->entries().size(); ++i) {
+        const ParameterStore::Entry& e = feature_extractor->entry(int(i));
+        if (!e.name.starts_with("pose_head."))
+          file.tensors["vgg19." + e.name] = SafeTensor::from_f32(e.shape, feature_extractor->read_values(int(i)));
+      }
     file.metadata["config"] = camera_pose_cnn_config_json(c);
     file.write(model_path);  // temp file + rename
   }

@@ -14,6 +14,7 @@
 namespace vkp {
 
 class Device;
+class ParameterStore;
 
 struct CameraPoseLabel {
   Eigen::Vector3d position_m = Eigen::Vector3d::Zero();
@@ -23,11 +24,27 @@ struct CameraPoseLabel {
 // An image file as VGG19 takes it: resized to size x size, RGB, ImageNet mean / std normalized, [3, size, size].
 std::vector<float> load_vgg_image(const std::string& path, int size);
 
-// VGG19 (eval mode) fc7 features of every image, [images, fc7 width] row-major. `vgg_weights`: a torchvision
-// vgg19 state dict as safetensors (classifier.6 may be there and is ignored); empty: random initialization from
-// config.seed. `progress(done, total)` after each batch.
+struct VggFinetuneEpoch {
+  int epoch = 0;
+  double loss = 0;     // mean MSE over the epoch's steps (the 7 normalized targets)
+  double seconds = 0;  // since fine-tuning started
+};
+
+// VGG19's parameters as the fc7 features use them: `vgg_weights` (a torchvision vgg19 state dict as safetensors;
+// classifier.6 may be there and is ignored) or, without them, random initialization from config.seed; then, with
+// config.vgg_finetune.epochs > 0, trained with a linear pose head on the training images' poses (the head is left
+// in the store, "pose_head.*", and unused by the features). `progress` after each fine-tuning epoch.
+std::shared_ptr<ParameterStore> prepare_vgg19(const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& config,
+                                              const std::vector<std::string>& train_image_paths,
+                                              const std::vector<CameraPoseLabel>& train_labels,
+                                              const std::string& vgg_weights,
+                                              const std::function<void(const VggFinetuneEpoch&)>& progress = {});
+
+// VGG19 (eval mode) fc7 features of every image, [images, fc7 width] row-major, with the parameters of `vgg`
+// (prepare_vgg19). `progress(done, total)` after each batch.
 std::vector<float> extract_vgg19_fc7(const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& config,
-                                     const std::vector<std::string>& image_paths, const std::string& vgg_weights,
+                                     const std::shared_ptr<ParameterStore>& vgg,
+                                     const std::vector<std::string>& image_paths,
                                      const std::function<void(size_t, size_t)>& progress = {});
 
 struct CameraPoseEpoch {
@@ -48,12 +65,14 @@ struct CameraPoseTrainResult {
 // Fits the LSA on `train_features` ([n, dim]), trains both regressors (translations standardized per axis,
 // quaternions on the hemisphere of the training set's mean rotation), then predicts a pose for every row of
 // `predict_features`. Writes the model (LSA, target statistics, both regressors' parameters, config in the metadata) to
-// `model_path` if given.
+// `model_path` if given, with `feature_extractor`'s parameters under "vgg19." when given (a fine-tuned VGG19: the
+// model's features cannot be computed without it).
 CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& config,
                                         const std::vector<float>& train_features, int64_t dim,
                                         const std::vector<CameraPoseLabel>& train_labels,
                                         const std::vector<float>& predict_features, const std::string& model_path = "",
-                                        const std::function<void(const CameraPoseEpoch&)>& progress = {});
+                                        const std::function<void(const CameraPoseEpoch&)>& progress = {},
+                                        const ParameterStore* feature_extractor = nullptr);
 
 // Translation (m) and rotation 2 acos(|<q, q^>|) (degrees) errors.
 struct RelocalizationErrors {

@@ -18,7 +18,8 @@ namespace {
 struct CameraPoseOptions {
   std::string data, device, vgg_weights, model, predictions, optimizer, activation, metrics;
   bool demo = false;
-  int epochs = 0, batch = 0, image_size = 0, max_train = 0;
+  int epochs = 0, batch = 0, image_size = 0, max_train = 0, vgg_finetune_epochs = -1;
+  double vgg_finetune_lr = 0;
   int64_t components = 0, vgg_width_divisor = 0, classifier_width = 0;
   double lr = 0;
   uint64_t seed = 1;
@@ -46,6 +47,8 @@ void run(const CameraPoseOptions& o) {
   if (o.vgg_width_divisor > 0) c.vgg.width_divisor = o.vgg_width_divisor;
   if (o.classifier_width > 0) c.vgg.classifier_width = o.classifier_width;
   if (o.lr > 0) c.lr = o.lr;
+  if (o.vgg_finetune_epochs >= 0) c.vgg_finetune.epochs = o.vgg_finetune_epochs;
+  if (o.vgg_finetune_lr > 0) c.vgg_finetune.lr = o.vgg_finetune_lr;
   if (!o.optimizer.empty()) c.optimizer = parse_optimizer(o.optimizer);
   if (!o.activation.empty()) c.rotation.activation = c.translation.activation = parse_head_activation(o.activation);
   c.seed = o.seed;
@@ -71,6 +74,10 @@ void run(const CameraPoseOptions& o) {
              o.demo ? "demo" : "paper", train_frames.size(), test_frames.size(), c.image_size, c.image_size,
              c.vgg.width_divisor, c.vgg.classifier_width,
              o.vgg_weights.empty() ? " (random init: no --vgg-weights)" : "");
+  if (c.vgg_finetune.epochs > 0)
+    fmt::print("vgg19 fine-tuned on the training poses first: {} epochs, Adam lr {}, batch {} (the paper keeps "
+               "ImageNet's VGG19 fixed: --vgg-finetune-epochs 0)\n",
+               c.vgg_finetune.epochs, c.vgg_finetune.lr, c.vgg_finetune.batch);
   fmt::print("regressors: rotation filters {}, translation filters {}, {} {} lr {}, batch {}, {} epochs\n",
              fmt::join(c.rotation.filters, ","), fmt::join(c.translation.filters, ","),
              activation_name(c.rotation.activation), optimizer_name(c.optimizer), c.lr, c.batch, c.epochs);
@@ -90,11 +97,18 @@ void run(const CameraPoseOptions& o) {
       std::fflush(stdout);
     };
   };
-  std::vector<float> train_features = extract_vgg19_fc7(device, c, paths(train_frames), o.vgg_weights, report("train"));
-  std::vector<float> test_features = extract_vgg19_fc7(device, c, paths(test_frames), o.vgg_weights, report("test"));
+  const auto train_labels = labels_of(train_frames), test_labels = labels_of(test_frames);
+  const int finetune_every = std::max(1, c.vgg_finetune.epochs / 10);
+  auto vgg = prepare_vgg19(device, c, paths(train_frames), train_labels, o.vgg_weights, [&](const VggFinetuneEpoch& e) {
+    if (e.epoch == 1 || e.epoch % finetune_every == 0 || e.epoch == c.vgg_finetune.epochs) {
+      fmt::print("vgg19 fine-tuning epoch {:>3}  loss {:.5f}  {:.1f} s\n", e.epoch, e.loss, e.seconds);
+      std::fflush(stdout);
+    }
+  });
+  std::vector<float> train_features = extract_vgg19_fc7(device, c, vgg, paths(train_frames), report("train"));
+  std::vector<float> test_features = extract_vgg19_fc7(device, c, vgg, paths(test_frames), report("test"));
   const int64_t dim = int64_t(train_features.size() / train_frames.size());
 
-  const auto train_labels = labels_of(train_frames), test_labels = labels_of(test_frames);
   const int every = std::max(1, c.epochs / 20);
   CameraPoseTrainResult r = train_camera_pose(
       device, c, train_features, dim, train_labels, test_features, o.model, [&](const CameraPoseEpoch& e) {
@@ -103,7 +117,8 @@ void run(const CameraPoseOptions& o) {
                      e.translation_loss, e.seconds);
           std::fflush(stdout);
         }
-      });
+      },
+      c.vgg_finetune.epochs > 0 ? vgg.get() : nullptr);
   fmt::print("lsa: {} -> {} components ({} requested) in {:.2f} s; {} steps/epoch of batch {}; training {:.1f} s\n",
              dim, r.lsa.components, c.lsa.components, r.lsa_seconds, r.steps_per_epoch, r.batch, r.train_seconds);
 
@@ -128,7 +143,8 @@ void register_train_camera_pose(CLI::App& train) {
   static CameraPoseOptions o;
   cmd->add_option("--metrics", o.metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)");
   cmd->add_option("--data", o.data, "Scene directory (dataset_train.txt, dataset_test.txt, images)")->required();
-  cmd->add_flag("--demo", o.demo, "Reduced config for lavapipe: 64x64 images, VGG widths /8, narrow CNNs, 150 epochs");
+  cmd->add_flag("--demo", o.demo,
+                "Reduced config for lavapipe: 64x64 images, VGG widths /8 fine-tuned 30 epochs, narrow CNNs, 150 epochs");
   cmd->add_option("--epochs", o.epochs, "Epochs (paper 500)")->check(CLI::PositiveNumber);
   cmd->add_option("--batch", o.batch, "Batch size (paper 32)")->check(CLI::PositiveNumber);
   cmd->add_option("--lr", o.lr, "Learning rate (1e-3)")->check(CLI::PositiveNumber);
@@ -141,9 +157,15 @@ void register_train_camera_pose(CLI::App& train) {
       ->check(CLI::IsMember({1, 2, 4, 8, 16}));
   cmd->add_option("--classifier-width", o.classifier_width, "fc6 / fc7 outputs (paper 4096, demo 512)")
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--vgg-finetune-epochs", o.vgg_finetune_epochs,
+                  "Train VGG19 on the training poses this many epochs before extracting fc7 (paper 0: fixed ImageNet "
+                  "features; demo 30)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--vgg-finetune-lr", o.vgg_finetune_lr, "Adam learning rate of the VGG19 fine-tuning (1e-4)")
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--max-train", o.max_train, "Use at most N training images (evenly spread)");
   cmd->add_option("--vgg-weights", o.vgg_weights, "torchvision vgg19 weights (safetensors); else random init");
-  cmd->add_option("--model", o.model, "Write the trained model (LSA + both CNNs) here (safetensors)");
+  cmd->add_option("--model", o.model, "Write the trained model (LSA + both CNNs, a fine-tuned VGG19 too) here (safetensors)");
   cmd->add_option("--predictions", o.predictions, "Write test predictions in dataset_test.txt's format");
   cmd->add_option("--seed", o.seed, "Seed (initialization, order, LSA sketch)")->capture_default_str();
   cmd->add_option("--device", o.device, "Device index or name substring");

@@ -7,10 +7,14 @@
 #include <Eigen/Geometry>
 #include <cmath>
 
+#include "render/image_io.h"
 #include "runtime/graph.h"
+#include "runtime/parameters.h"
+#include "runtime/random.h"
 #include "runtime/step.h"
 #include "test_support.h"
 #include "trainers/camera_pose_train.h"
+#include "trainers/checkpoint.h"
 
 namespace vkp {
 namespace {
@@ -74,6 +78,94 @@ TEST(CameraPoseCnn, ShortTrainingRunLossFallsAndBeatsTheMeanPose) {
   RelocalizationErrors mean = relocalization_errors(labels, std::vector<CameraPoseLabel>(size_t(n), mean_pose(labels)));
   EXPECT_LT(model.median_translation_m(), 0.5 * mean.median_translation_m());
   EXPECT_LT(model.median_rotation_deg(), 0.5 * mean.median_rotation_deg());
+}
+
+// VGG19 fine-tuning before fc7 (the demo's departure): images of a bright square whose colour is the camera's x
+// and its rotation about z, and whose size is its y (the place is random); a tiny VGG19 at 32x32, where five
+// max-pools leave one cell, so what it can read is what survives global pooling.
+class CameraPoseVgg19 : public test::TempDirTest {
+ protected:
+  void SetUp() override {
+    TempDirTest::SetUp();
+    Rng rng(3, "camera_pose.vgg_images");
+    for (int i = 0; i < 32; ++i) {
+      const double a = rng.uniform(-1, 1), b = rng.uniform(-1, 1);
+      RgbImage im{41, 37, std::vector<uint8_t>(41 * 37 * 3, 20)};
+      const int side = int(std::lround(13 + 9 * b));
+      const int x0 = int(rng.below(uint64_t(41 - side))), y0 = int(rng.below(uint64_t(37 - side)));
+      for (int y = y0; y < y0 + side; ++y)
+        for (int x = x0; x < x0 + side; ++x) {
+          uint8_t* p = &im.rgb[size_t((y * 41 + x) * 3)];
+          p[0] = uint8_t(std::lround(127 + 120 * a));
+          p[1] = 230;
+          p[2] = uint8_t(std::lround(127 - 120 * a));
+        }
+      paths.push_back(path(fmt::format("{:02}.png", i)));
+      write_png(paths.back(), im);
+      CameraPoseLabel l;
+      l.position_m = Eigen::Vector3d(2 * a, 3 * b, 0.5);
+      l.q = Eigen::Quaterniond(Eigen::AngleAxisd(0.5 * a, Eigen::Vector3d::UnitZ()));
+      labels.push_back(l);
+    }
+    config.vgg.width_divisor = 16;
+    config.vgg.classifier_width = 32;
+    config.vgg.dropout = 0.1f;
+    config.image_size = 32;
+    config.feature_batch = 8;
+    config.vgg_finetune = {.epochs = 0, .lr = 1e-3, .batch = 8};
+  }
+  std::vector<std::string> paths;
+  std::vector<CameraPoseLabel> labels;
+  CameraPoseCnnConfig config;
+};
+
+TEST_F(CameraPoseVgg19, WeightsFromAFileAreLoadedWithOrWithoutTheFineTuningHead) {
+  config.seed = 7;
+  auto saved = prepare_vgg19(test::device(), config, paths, labels, "");
+  save_parameters(*saved, path("vgg.safetensors"));
+  config.seed = 1;
+  auto loaded = prepare_vgg19(test::device(), config, paths, labels, path("vgg.safetensors"));
+  const int conv0 = loaded->find("features.0.weight");
+  ASSERT_GE(conv0, 0);
+  EXPECT_EQ(loaded->read_values(conv0), saved->read_values(saved->find("features.0.weight")));
+  EXPECT_NE(loaded->read_values(conv0), loaded->initial_values(conv0));  // seed 1 would have drawn others
+  // Fine-tuning starts from the file: its head is not there and is not asked for.
+  config.vgg_finetune.epochs = 1;
+  auto tuned = prepare_vgg19(test::device(), config, paths, labels, path("vgg.safetensors"));
+  EXPECT_GE(tuned->find("pose_head.weight"), 0);
+  // Weights of another width are refused, naming the file.
+  config.vgg.width_divisor = 8;
+  test::expect_error([&] { prepare_vgg19(test::device(), config, paths, labels, path("vgg.safetensors")); },
+                     {"vgg.safetensors", "do not match"});
+}
+
+// VGG19 without BatchNorm trains from scratch only after a plateau at the targets' mean (PyTorch does the same on
+// these images); a quarter width and 60 epochs get past it. Passing means the loss ends well under what predicting
+// the mean pose gives, so the gradients reach the convolutions and fc7 reads the pose.
+TEST_F(CameraPoseVgg19, FineTuningOnTheTrainingPosesLowersItsLossBelowTheMeanPose) {
+  config.vgg.width_divisor = 4;
+  config.vgg.classifier_width = 128;
+  config.vgg_finetune = {.epochs = 60, .lr = 3e-4, .batch = 8};
+  std::vector<VggFinetuneEpoch> epochs;
+  auto vgg = prepare_vgg19(test::device(), config, paths, labels, "",
+                           [&](const VggFinetuneEpoch& e) { epochs.push_back(e); });
+  ASSERT_EQ(epochs.size(), size_t(config.vgg_finetune.epochs));
+  // Predicting the mean: the 7 targets' variance, averaged. x and y are standardized (1 each), z is constant, and
+  // the quaternion (cos(r/2), 0, 0, sin(r/2)) varies with the rotation r about z.
+  double w_mean = 0, z_mean = 0, w_sq = 0, z_sq = 0;
+  for (const auto& l : labels) {
+    const Eigen::Quaterniond q = l.q.w() < 0 ? Eigen::Quaterniond(-l.q.coeffs()) : l.q;
+    w_mean += q.w(), z_mean += q.z(), w_sq += q.w() * q.w(), z_sq += q.z() * q.z();
+  }
+  const double n = double(labels.size());
+  const double mean_floor =
+      (2.0 + (w_sq / n - std::pow(w_mean / n, 2)) + (z_sq / n - std::pow(z_mean / n, 2))) / 7.0;
+  const size_t e = epochs.size();
+  const double last = (epochs[e - 1].loss + epochs[e - 2].loss + epochs[e - 3].loss) / 3;
+  EXPECT_LT(last, 0.75 * mean_floor) << "predicting the mean: " << mean_floor << ", last three epochs " << last;
+  std::vector<float> fc7 = extract_vgg19_fc7(test::device(), config, vgg, paths);
+  ASSERT_EQ(fc7.size(), paths.size() * 128);
+  for (float v : fc7) ASSERT_TRUE(std::isfinite(v));
 }
 
 TEST(CameraPoseEval, MeanPoseAndErrorsByHand) {
