@@ -124,7 +124,9 @@ ErrorStats error_stats(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   const size_t n = v.size();
   const double median = n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-  return {median, std::accumulate(v.begin(), v.end(), 0.0) / double(n)};
+  double squares = 0;
+  for (double x : v) squares += x * x;
+  return {median, std::accumulate(v.begin(), v.end(), 0.0) / double(n), std::sqrt(squares / double(n))};
 }
 
 std::set<int> ycbv_symmetric_ids_bop() { return {1, 13, 14, 16, 18, 19, 20, 21}; }
@@ -276,9 +278,11 @@ PoseReport PoseEvaluator::report() const {
   r.mean.auc_add_s = mean_of([](const ObjectReport& o) { return o.auc_add_s; });
   r.mean.accuracy_5cm5deg = mean_of([](const ObjectReport& o) { return o.accuracy_5cm5deg; });
   r.mean.translation_m = {mean_of([](const ObjectReport& o) { return o.translation_m.median; }),
-                          mean_of([](const ObjectReport& o) { return o.translation_m.mean; })};
+                          mean_of([](const ObjectReport& o) { return o.translation_m.mean; }),
+                          mean_of([](const ObjectReport& o) { return o.translation_m.rms; })};
   r.mean.rotation_deg = {mean_of([](const ObjectReport& o) { return o.rotation_deg.median; }),
-                         mean_of([](const ObjectReport& o) { return o.rotation_deg.mean; })};
+                         mean_of([](const ObjectReport& o) { return o.rotation_deg.mean; }),
+                         mean_of([](const ObjectReport& o) { return o.rotation_deg.rms; })};
   r.mean.add_m = {mean_of([](const ObjectReport& o) { return o.add_m.median; }),
                   mean_of([](const ObjectReport& o) { return o.add_m.mean; })};
   return r;

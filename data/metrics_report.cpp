@@ -56,8 +56,12 @@ json row_json(const ObjectReport& o) {
       {"auc_adds", number(o.auc_adds)},
       {"auc_add_s", number(o.auc_add_s)},
       {"accuracy_5cm5deg", number(o.accuracy_5cm5deg)},
-      {"translation_error_m", {{"median", number(o.translation_m.median)}, {"mean", number(o.translation_m.mean)}}},
-      {"rotation_error_deg", {{"median", number(o.rotation_deg.median)}, {"mean", number(o.rotation_deg.mean)}}},
+      {"translation_error_m",
+       {{"median", number(o.translation_m.median)},
+        {"mean", number(o.translation_m.mean)},
+        {"rms", number(o.translation_m.rms)}}},
+      {"rotation_error_deg",
+       {{"median", number(o.rotation_deg.median)}, {"mean", number(o.rotation_deg.mean)}, {"rms", number(o.rotation_deg.rms)}}},
       {"add_m", {{"median", number(o.add_m.median)}, {"mean", number(o.add_m.mean)}}}};
   if (o.name != "mean" && o.name != "all") {
     j["obj_id"] = o.obj_id;

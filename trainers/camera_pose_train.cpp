@@ -363,6 +363,8 @@ double RelocalizationErrors::median_translation_m() const { return median(transl
 double RelocalizationErrors::median_rotation_deg() const { return median(rotation_deg); }
 double RelocalizationErrors::mean_translation_m() const { return mean(translation_m); }
 double RelocalizationErrors::mean_rotation_deg() const { return mean(rotation_deg); }
+double RelocalizationErrors::rmse_translation_m() const { return metrics::error_stats(translation_m).rms; }
+double RelocalizationErrors::rmse_rotation_deg() const { return metrics::error_stats(rotation_deg).rms; }
 
 void report_relocalization(const std::string& model_name, const std::vector<CameraPoseLabel>& truth,
                            const std::vector<CameraPoseLabel>& predicted,
@@ -370,17 +372,21 @@ void report_relocalization(const std::string& model_name, const std::vector<Came
   const RelocalizationErrors model = relocalization_errors(truth, predicted);
   const RelocalizationErrors mean =
       relocalization_errors(truth, std::vector<CameraPoseLabel>(truth.size(), mean_pose(train_labels)));
-  fmt::print("held-out ({} images)       median translation  median rotation  mean translation  mean rotation\n",
+  fmt::print("held-out ({} images)       median translation  median rotation  mean translation  mean rotation"
+             "  RMSE translation  RMSE rotation\n",
              truth.size());
   for (const auto& [name, e] : {std::pair{model_name, &model}, std::pair{std::string("training-set mean pose"), &mean}})
-    fmt::print("  {:<26} {:>10.3f} m  {:>12.2f} deg  {:>14.3f} m  {:>10.2f} deg\n", name, e->median_translation_m(),
-               e->median_rotation_deg(), e->mean_translation_m(), e->mean_rotation_deg());
+    fmt::print("  {:<26} {:>10.3f} m  {:>12.2f} deg  {:>14.3f} m  {:>10.2f} deg  {:>14.3f} m  {:>10.2f} deg\n", name,
+               e->median_translation_m(), e->median_rotation_deg(), e->mean_translation_m(), e->mean_rotation_deg(),
+               e->rmse_translation_m(), e->rmse_rotation_deg());
   fmt::print("rotation error is 2 acos(|<q, q^>|)\n");
   if (!metrics_path.empty())
     write_run_metrics(metrics_path, {{"median_translation_m", model.median_translation_m()},
                                      {"median_rotation_deg", model.median_rotation_deg()},
                                      {"mean_translation_m", model.mean_translation_m()},
                                      {"mean_rotation_deg", model.mean_rotation_deg()},
+                                     {"rmse_translation_m", model.rmse_translation_m()},
+                                     {"rmse_rotation_deg", model.rmse_rotation_deg()},
                                      {"baseline_median_translation_m", mean.median_translation_m()},
                                      {"baseline_median_rotation_deg", mean.median_rotation_deg()}});
 }

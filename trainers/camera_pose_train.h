@@ -81,6 +81,8 @@ struct RelocalizationErrors {
   double median_rotation_deg() const;
   double mean_translation_m() const;
   double mean_rotation_deg() const;
+  double rmse_translation_m() const;  // sqrt(mean of squared errors): paper 001's table 1
+  double rmse_rotation_deg() const;
 };
 RelocalizationErrors relocalization_errors(const std::vector<CameraPoseLabel>& truth,
                                            const std::vector<CameraPoseLabel>& predicted);

@@ -44,9 +44,10 @@ void run_eval_relocalization(const EvalRelocOptions& o) {
   fmt::print("{}: {} ground-truth poses, {} predicted, {} missed\n", o.ground_truth, s.ground_truth, s.matched,
              s.missed);
   const metrics::ObjectReport& r = s.report.all;
-  fmt::print("translation error (m): median {:.4f}, mean {:.4f}\n", r.translation_m.median, r.translation_m.mean);
-  fmt::print("rotation error 2*acos(|<q,q^>|) (deg): median {:.3f}, mean {:.3f}\n", r.rotation_deg.median,
-             r.rotation_deg.mean);
+  fmt::print("translation error (m): median {:.4f}, mean {:.4f}, RMSE {:.4f}\n", r.translation_m.median,
+             r.translation_m.mean, r.translation_m.rms);
+  fmt::print("rotation error 2*acos(|<q,q^>|) (deg): median {:.3f}, mean {:.3f}, RMSE {:.3f}\n", r.rotation_deg.median,
+             r.rotation_deg.mean, r.rotation_deg.rms);
   if (!o.out.empty()) {
     std::filesystem::create_directories(o.out);
     s.report.write_json((std::filesystem::path(o.out) / "report.json").string());
@@ -83,7 +84,7 @@ void register_eval(CLI::App& app) {
   {
     static EvalRelocOptions o;
     auto* cmd = eval_cmd->add_subcommand(
-        "relocalization", "Camera poses vs ground truth (same file format): median / mean translation and rotation");
+        "relocalization", "Camera poses vs ground truth (same file format): median / mean / RMSE translation and rotation");
     cmd->add_option("--gt", o.ground_truth, "Ground truth: dataset_test.txt or groundtruth.txt")->required();
     cmd->add_option("--pred", o.predicted, "Predictions in the same format")->required();
     cmd->add_option("--format", o.format, "cambridge (match by image) or events (match by timestamp)")

@@ -152,6 +152,7 @@ TEST(Metrics, HandComputedErrorsAucAndStats) {
   const metrics::ErrorStats s = metrics::error_stats({10, 1, 3, 2});
   EXPECT_DOUBLE_EQ(s.median, 2.5);
   EXPECT_DOUBLE_EQ(s.mean, 4.0);
+  EXPECT_DOUBLE_EQ(s.rms, std::sqrt((100.0 + 1.0 + 9.0 + 4.0) / 4.0));
   EXPECT_DOUBLE_EQ(metrics::error_stats({5, 1, 3}).median, 3.0);
   EXPECT_TRUE(std::isnan(metrics::error_stats({}).median));
 }

@@ -185,6 +185,8 @@ TEST(CameraPoseEval, MeanPoseAndErrorsByHand) {
   EXPECT_NEAR(e.rotation_deg[0], 45.0, 1e-6);
   EXPECT_NEAR(e.rotation_deg[1], 45.0, 1e-6);
   EXPECT_NEAR(e.median_translation_m(), std::sqrt(5.0), 1e-9);
+  EXPECT_NEAR(e.rmse_translation_m(), std::sqrt(5.0), 1e-9);  // both poses are sqrt(5) m from the mean
+  EXPECT_NEAR(e.rmse_rotation_deg(), 45.0, 1e-6);
 }
 
 }  // namespace
