@@ -44,7 +44,8 @@ std::string rmtrack_config_json(const RmtrackConfig& c) {
                         {"vit_mlp_dim", c.vit.mlp_dim},
                         {"vit_heads", c.vit.heads},
                         {"vit_dropout", c.vit.dropout},
-                        {"translation_output_scale", c.translation_output_scale}}
+                        {"translation_output_scale", c.translation_output_scale},
+                        {"flow_head", c.flow_head}}
       .dump();
 }
 
@@ -62,6 +63,7 @@ RmtrackConfig rmtrack_config_from_json(const std::string& text) {
     c.vit.heads = j.at("vit_heads").get<int64_t>();
     c.vit.dropout = j.at("vit_dropout").get<float>();
     c.translation_output_scale = j.at("translation_output_scale").get<double>();
+    c.flow_head = j.value("flow_head", false);  // checkpoints before the flow branch have none
   } catch (const nlohmann::json::exception& e) {
     fail("rmtrack: model config {}: {}", text, e.what());
   }
@@ -76,7 +78,9 @@ Rmtrack::Rmtrack(Graph& g, const RmtrackConfig& c)
       bn1(g, "stem.bn1", c.stem_channels[0]),
       bn2(g, "stem.bn2", c.stem_channels[1]),
       vit(g, "vit", c.vit),
-      head(g, "head", c.vit.width, 6) {}
+      head(g, "head", c.vit.width, 6) {
+  if (c.flow_head) flow.emplace(g, "flow_head", c.vit.width, 2);
+}
 
 Tensor Rmtrack::stem(Tensor x) const {
   if (!x.valid() || x.rank() != 4 || x.dim(1) != config.in_channels || x.dim(2) != config.input_size ||
@@ -89,6 +93,17 @@ Tensor Rmtrack::stem(Tensor x) const {
   return transpose(flatten(h, 2), 1, 2);  // [N, S^2/64, C]
 }
 
-Tensor Rmtrack::operator()(Tensor x) const { return head(vit(stem(x)).cls); }
+Tensor Rmtrack::operator()(Tensor x) const { return forward(x).pose; }
+
+Rmtrack::Outputs Rmtrack::forward(Tensor x) const {
+  const VitOutputs v = vit(stem(x));
+  Outputs out{head(v.cls), {}};
+  if (flow) {
+    const int64_t side = config.input_size / 8;
+    const Tensor patches = slice(v.tokens, 1, 1, 1 + side * side);                       // [N, T, C]
+    out.flow = reshape(transpose((*flow)(patches), 1, 2), {x.dim(0), 2, side, side});  // [N, 2, S/8, S/8]
+  }
+  return out;
+}
 
 }  // namespace vkp

@@ -9,9 +9,11 @@
 // The stem, as the paper leaves kernel sizes open: conv 3x3/2 + BatchNorm + ReLU twice, then conv 3x3/2 with bias
 // and no activation, the token embedding (the paper notes ViT's patch mapping is such a convolution without an
 // activation). Parameter names: stem.conv{1,2,3}.weight, stem.conv3.bias, stem.bn{1,2}.{weight, bias,
-// running_mean, running_var}, vit.* (models/vit.h), head.{weight, bias}.
+// running_mean, running_var}, vit.* (models/vit.h), head.{weight, bias}, and flow_head.{weight, bias} with
+// the auxiliary flow branch.
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include "layers/conv2d_module.h"
@@ -30,6 +32,10 @@ struct RmtrackConfig {
   // The head predicts label_t * this for the translation part, so both halves of the label have similar spread
   // under the training perturbation.
   double translation_output_scale = 10.0;
+  // DeepIM's auxiliary flow branch (off in the paper's config): a linear map from each patch token to the mean
+  // optical flow (x, y, in crop pixels / flow_scale) of the rendering's object pixels under that patch, trained
+  // against the flow the renderer's object coordinates give (trainers/rmtrack_pipeline.h). Only training reads it.
+  bool flow_head = false;
 
   static RmtrackConfig paper() { return {}; }
   // The demo and quick-training shape: 64x64 crops (8x8 tokens), 4 blocks of width 128, MLP 384, 4 heads.
@@ -46,6 +52,11 @@ class Rmtrack {
   Rmtrack(Graph& g, const RmtrackConfig& config = {});
   // x [N, 6, S, S] -> [N, 6]: rotation vector, translation label * translation_output_scale.
   Tensor operator()(Tensor x) const;
+  // The relative pose and, with config.flow_head, the flow of each patch: [N, 2, S/8, S/8] (else invalid).
+  struct Outputs {
+    Tensor pose, flow;
+  };
+  Outputs forward(Tensor x) const;
   // [N, C, S/8, S/8] -> tokens [N, S^2/64, C].
   Tensor stem(Tensor x) const;
 
@@ -54,6 +65,7 @@ class Rmtrack {
   BatchNorm2d bn1, bn2;
   VisionTransformer vit;
   Linear head;
+  std::optional<Linear> flow;  // flow_head.{weight, bias} with config.flow_head
 };
 
 }  // namespace vkp

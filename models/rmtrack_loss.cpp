@@ -4,6 +4,9 @@
 
 #include "layers/ops/eltwise.h"
 #include "layers/ops/loss.h"
+#include "layers/ops/matmul.h"
+#include "layers/ops/pool.h"
+#include "layers/ops/reduce.h"
 #include "layers/ops/shape.h"
 #include "render/mesh.h"
 #include "runtime/error.h"
@@ -99,6 +102,37 @@ double point_matching_error(const rmtrack::Pose& source, const rmtrack::Label& l
   for (const Eigen::Vector3d& p : points_m)
     sum += ((moved.R * p + moved.t_m) - (target.R * p + target.t_m)).squaredNorm();
   return sum / (3.0 * double(points_m.size()) * diameter_m * diameter_m);
+}
+
+FlowTarget flow_target(const FlowInputs& in, Tensor xyz_mm, Tensor mask) {
+  Graph& g = xyz_mm.graph();
+  const int64_t B = xyz_mm.dim(0), S = xyz_mm.dim(2), P = S * S;
+  if (xyz_mm.rank() != 4 || xyz_mm.dim(1) != 3 || xyz_mm.dim(3) != S || S % 8 != 0)
+    fail("rmtrack flow: xyz '{}' has shape {}, expected [B, 3, S, S] with S a multiple of 8", xyz_mm.name(),
+         shape_str(xyz_mm.shape()));
+  std::vector<float> grid(size_t(2 * P));
+  for (int64_t p = 0; p < P; ++p) grid[size_t(p)] = float(p % S), grid[size_t(P + p)] = float(p / S);
+  const Tensor pixels = g.constant("rmtrack.flow_pixel_grid", {1, 2, P}, std::move(grid));
+  const Tensor camera = add(matmul(in.rotation, reshape(xyz_mm, {B, 3, P})), in.translation);  // [B, 3, P]
+  const Tensor projected = add(mul(in.focal, div(slice(camera, 1, 0, 2), slice(camera, 1, 2, 3))), in.centre);
+  const Tensor m = reshape(mask, {B, 1, P});
+  const Tensor masked_flow = reshape(mul(sub(projected, pixels), m), {B, 2, S, S});
+  const Tensor weight = avg_pool2d(mask, 8, 8);  // the share of object pixels per patch
+  const Tensor mean_flow = div(avg_pool2d(masked_flow, 8, 8), scale(weight, 1.0f, 1e-6f));
+  return {scale(mean_flow, float(1.0 / kFlowScale)), weight};
+}
+
+Tensor flow_loss(Tensor predicted, const FlowTarget& t) {
+  if (predicted.shape() != t.flow.shape())
+    fail("rmtrack flow: prediction '{}' {} does not match the target {}", predicted.name(),
+         shape_str(predicted.shape()), shape_str(t.flow.shape()));
+  const Tensor error = sub(predicted, t.flow);
+  return div(sum(mul(t.weight, mul(error, error))), scale(sum(t.weight), 1.0f, 1e-6f));
+}
+
+std::array<double, 4> crop_intrinsics(const Eigen::Matrix3d& K, const std::array<double, 4>& w, int side) {
+  const double sx = side / w[2], sy = side / w[3];
+  return {K(0, 0) * sx, K(1, 1) * sy, (K(0, 2) - w[0] + 0.5) * sx - 0.5, (K(1, 2) - w[1] + 0.5) * sy - 0.5};
 }
 
 }  // namespace vkp

@@ -8,6 +8,7 @@
 //                  MSE weighs a radian of rotation like a tenth of tz of translation whatever the object's size.
 //   Both:          their sum.
 #include <Eigen/Core>
+#include <array>
 #include <string>
 #include <vector>
 
@@ -39,6 +40,28 @@ struct PointMatchingInputs {
 // (R = exp(r) R_src, t = t_src + tz_src * label_t), then the mean over points and axes of the squared distance
 // to the target points.
 Tensor point_matching_loss(Tensor prediction, const PointMatchingInputs& inputs, double translation_output_scale);
+
+// DeepIM's auxiliary flow loss. The rendering at the source pose carries each object pixel's model point X (the
+// renderer's xyz, mm); the ground truth moves it to K_crop (R_tgt X + t_tgt), so its flow is that projection minus
+// the pixel. Per patch of 8 x 8 crop pixels, the target is the mean flow over the patch's object pixels divided by
+// kFlowScale, and the loss is the mean over patches, weighted by the share of object pixels in each, of the squared
+// error summed over x and y.
+struct FlowInputs {
+  Tensor rotation;     // [B, 3, 3] R_tgt
+  Tensor translation;  // [B, 3, 1] t_tgt, mm
+  Tensor focal;        // [B, 2, 1] the crop's fx', fy' (renderer convention: K adjusted to the window)
+  Tensor centre;       // [B, 2, 1] the crop's cx', cy'
+};
+constexpr double kFlowScale = 8.0;  // one patch
+// The flow target [B, 2, S/8, S/8] and its weights [B, 1, S/8, S/8] from xyz [B, 3, S, S] and mask [B, 1, S, S].
+struct FlowTarget {
+  Tensor flow, weight;
+};
+FlowTarget flow_target(const FlowInputs& inputs, Tensor xyz_mm, Tensor mask);
+Tensor flow_loss(Tensor predicted_flow, const FlowTarget& target);
+// The crop's K' for the renderer's window convention (shaders/render/setup.comp): fx' = fx S / w,
+// cx' = (cx - x0 + 0.5) S / w - 0.5, and the same in y.
+std::array<double, 4> crop_intrinsics(const Eigen::Matrix3d& K, const std::array<double, 4>& window, int side);
 
 // `count` vertices spread evenly over the mesh's vertex list, in metres (meshes are in mm): the loss's points.
 std::vector<Eigen::Vector3d> sample_model_points(const Mesh& mesh, int count);

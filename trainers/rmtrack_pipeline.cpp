@@ -39,7 +39,8 @@ RmtrackPipeline::RmtrackPipeline(std::shared_ptr<Device> device, std::shared_ptr
   intrinsics_ = g.input("rmtrack.intrinsics", {B, 4});
   crops_ = g.input("rmtrack.crop_windows", {B, 4});
   // The rendering at the source pose, drawn directly as the crop (K adjusted), and the frame at the same window.
-  rendered_ = render(mesh_tensors, mesh_ids_, poses_, intrinsics_, crops_, int(S), int(S)).rgb;
+  const RenderTensors source = render(mesh_tensors, mesh_ids_, poses_, intrinsics_, crops_, int(S), int(S));
+  rendered_ = source.rgb;
   frame_crop_ = crop_resize(frames_, crops_, S, S);
   if (o.synthetic_frames) {
     if (!o.training) fail("rmtrack: synthetic frames are for training steps only");
@@ -56,7 +57,8 @@ RmtrackPipeline::RmtrackPipeline(std::shared_ptr<Device> device, std::shared_ptr
     frame_crop_ = add(frame_crop_, mul(synthetic_select_, sub(synthetic, frame_crop_)));
   }
   model_ = std::make_unique<Rmtrack>(g, model);
-  prediction_ = (*model_)(concat({frame_crop_, rendered_}, 1));
+  const Rmtrack::Outputs outputs = model_->forward(concat({frame_crop_, rendered_}, 1));
+  prediction_ = outputs.pose;
   g.retain(prediction_);
   g.retain(rendered_);  // readable after a run: overlays, debugging, tests
   g.retain(frame_crop_);
@@ -75,8 +77,16 @@ RmtrackPipeline::RmtrackPipeline(std::shared_ptr<Device> device, std::shared_ptr
       for (int m = 0; m < meshes.size(); ++m) model_points_m_.push_back(sample_model_points(meshes.mesh(m), P));
     }
     loss_ = !label_loss.valid() ? pm_loss : !pm_loss.valid() ? label_loss : add(label_loss, pm_loss);
-    g.retain(loss_);
-    g.backward(loss_);
+    if (o.flow_loss_weight != 0) {
+      if (!outputs.flow.valid()) fail("rmtrack: --flow-loss-weight needs a model with the flow head (flow_head)");
+      if (!(o.flow_loss_weight > 0)) fail("rmtrack: flow loss weight {} must be positive", o.flow_loss_weight);
+      flow_inputs_ = {g.input("rmtrack.flow_rotation", {B, 3, 3}), g.input("rmtrack.flow_translation_mm", {B, 3, 1}),
+                      g.input("rmtrack.flow_focal", {B, 2, 1}), g.input("rmtrack.flow_centre", {B, 2, 1})};
+      flow_loss_ = vkp::flow_loss(outputs.flow, flow_target(flow_inputs_, source.xyz, source.mask));
+      g.retain(flow_loss_);
+    }
+    g.retain(loss_);  // run() returns the pose loss; the flow loss is read on its own
+    g.backward(flow_loss_.valid() ? add(loss_, scale(flow_loss_, float(o.flow_loss_weight))) : loss_);
     optimizer_ = std::make_unique<Optimizer>(g, o.optimizer);
   }
   step_ = std::make_unique<CompiledStep>(g.compile(o.profile));
@@ -95,6 +105,7 @@ float RmtrackPipeline::run(const std::vector<RmtrackItem>& items) {
   const size_t P = model_points_m_.empty() ? 0 : size_t(options_.loss_points);
   std::vector<float> pm_source(B * P * 3), pm_translation(B * 3), pm_depth(B), pm_target(B * P * 3);
   std::vector<float> target_poses(B * 12), background_windows(B * 4), light(B * 3, 1.0f), select(B, 0.0f);
+  std::vector<float> flow_rotation(B * 9), flow_translation(B * 3), flow_focal(B * 2), flow_centre(B * 2);
   bool frames_changed = false;
   for (size_t b = 0; b < B; ++b) {
     const RmtrackItem& it = items[b];
@@ -139,6 +150,15 @@ float RmtrackPipeline::run(const std::vector<RmtrackItem>& items) {
       if (!it.target) fail("rmtrack: training item {} has no target pose", b);
       const rmtrack::Label label = network_label(it, model_config_.translation_output_scale);
       for (size_t k = 0; k < 6; ++k) labels[b * 6 + k] = float(label[k]);
+      if (flow_loss_.valid()) {
+        const std::array<double, 4> k =
+            crop_intrinsics(it.K, {w.x0, w.y0, w.width, w.height}, int(model_config_.input_size));
+        for (int r = 0; r < 3; ++r) {
+          for (int c = 0; c < 3; ++c) flow_rotation[b * 9 + size_t(r) * 3 + size_t(c)] = float(it.target->R(r, c));
+          flow_translation[b * 3 + size_t(r)] = float(it.target->t_m(r) * 1e3);
+        }
+        for (size_t a = 0; a < 2; ++a) flow_focal[b * 2 + a] = float(k[a]), flow_centre[b * 2 + a] = float(k[2 + a]);
+      }
       if (P > 0) {
         if (it.mesh < 0 || size_t(it.mesh) >= model_points_m_.size()) fail("rmtrack: item {} has mesh {}", b, it.mesh);
         if (!(it.diameter_m > 0)) fail("rmtrack: item {} has diameter {} m", b, it.diameter_m);
@@ -171,6 +191,12 @@ float RmtrackPipeline::run(const std::vector<RmtrackItem>& items) {
     step_->upload(point_matching_.source_depth, pm_depth);
     step_->upload(point_matching_.target_points, pm_target);
   }
+  if (flow_loss_.valid()) {
+    step_->upload(flow_inputs_.rotation, flow_rotation);
+    step_->upload(flow_inputs_.translation, flow_translation);
+    step_->upload(flow_inputs_.focal, flow_focal);
+    step_->upload(flow_inputs_.centre, flow_centre);
+  }
   step_->run();
   return options_.training ? step_->read_scalar(loss_) : 0.0f;
 }
@@ -190,6 +216,8 @@ double RmtrackPipeline::zero_prediction_loss(const std::vector<RmtrackItem>& ite
   }
   return loss;
 }
+
+float RmtrackPipeline::flow_loss() const { return flow_loss_.valid() ? step_->read_scalar(flow_loss_) : 0.0f; }
 
 std::vector<rmtrack::Label> RmtrackPipeline::predictions() const {
   const std::vector<float> raw = step_->read(prediction_);

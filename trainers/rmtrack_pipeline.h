@@ -31,6 +31,9 @@ struct RmtrackPipelineOptions {
   // Training only: items may carry a synthetic frame (RmtrackItem::synthetic), rendered inside the step.
   bool synthetic_frames = false;
   int loss_points = 64;                   // model points per object of the point-matching loss
+  // Training only: weight of DeepIM's auxiliary flow loss (models/rmtrack_loss.h); needs the model's flow_head.
+  // 0: none, the paper's.
+  double flow_loss_weight = 0;
 };
 
 // A frame made inside the step: the object rendered at the item's target pose into the same window as the
@@ -73,6 +76,8 @@ class RmtrackPipeline {
   Optimizer* optimizer() { return optimizer_.get(); }
   const RmtrackPipelineOptions& options() const { return options_; }
   const RmtrackConfig& model_config() const { return model_config_; }
+  // The last training run's auxiliary flow loss (before its weight); 0 without the flow loss.
+  float flow_loss() const;
   // The last run's network inputs, [B, 3, S, S] each (retained: step().read() them).
   Tensor rendered() const { return rendered_; }
   Tensor frame_crop() const { return frame_crop_; }
@@ -87,6 +92,8 @@ class RmtrackPipeline {
   Tensor frames_, mesh_ids_, poses_, intrinsics_, crops_, labels_, prediction_, loss_, rendered_, frame_crop_;
   Tensor target_poses_, background_windows_, light_, synthetic_select_;  // synthetic frames
   PointMatchingInputs point_matching_;
+  FlowInputs flow_inputs_;
+  Tensor flow_loss_;
   std::vector<std::vector<Eigen::Vector3d>> model_points_m_;  // per mesh id, for the point-matching loss
   std::vector<float> frame_data_;
 };

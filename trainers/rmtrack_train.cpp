@@ -183,6 +183,7 @@ std::string rmtrack_train_config_json(const RmtrackTrainConfig& c) {
       {"loss", rmtrack_loss_name(c.loss)},
       {"loss_points", c.loss_points},
       {"synthetic_fraction", c.synthetic_fraction},
+      {"flow_loss_weight", c.flow_loss_weight},
       {"seed", c.seed}}
       .dump();
 }
@@ -195,8 +196,11 @@ double rmtrack_learning_rate(const RmtrackTrainConfig& c, int step) {
   return c.lr * warm * (kFinal + (1.0 - kFinal) * 0.5 * (1.0 + std::cos(kPi * progress)));
 }
 
-RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTrainConfig& c,
+RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTrainConfig& config,
                                  const RmtrackTrainCallbacks& callbacks) {
+  RmtrackTrainConfig c = config;
+  if (c.flow_loss_weight < 0) fail("rmtrack: flow loss weight {} must not be negative", c.flow_loss_weight);
+  if (c.flow_loss_weight > 0) c.model.flow_head = true;  // saved with the model config, so the tracker loads it
   if (c.batch < 1) fail("rmtrack: batch {} must be positive", c.batch);
   if (c.steps < 1) fail("rmtrack: steps {} must be positive", c.steps);
   if (c.warmup_steps < 0) fail("rmtrack: warmup steps {} must not be negative", c.warmup_steps);
@@ -243,12 +247,14 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
   po.loss = c.loss;
   po.loss_points = c.loss_points;
   po.synthetic_frames = c.synthetic_fraction > 0;
+  po.flow_loss_weight = c.flow_loss_weight;
   RmtrackPipeline pipeline(device, store, data.meshes(), c.model, po);
   std::unique_ptr<RmtrackPipeline> val_pipeline;
   if (!val.empty()) {
     RmtrackPipelineOptions vo = po;
     vo.training = false;
     vo.synthetic_frames = false;
+    vo.flow_loss_weight = 0;
     vo.profile = false;
     vo.frame_width = vdata.width();
     vo.frame_height = vdata.height();
@@ -313,6 +319,7 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
     const float loss = pipeline.run(items);
     if (!std::isfinite(loss)) fail("rmtrack: loss became {} at step {}", loss, s);
     result.losses.push_back(loss);
+    if (c.flow_loss_weight > 0) result.flow_losses.push_back(pipeline.flow_loss());
     if (s == result.first_step && !c.dump_inputs_dir.empty()) dump_inputs(pipeline, c.dump_inputs_dir);
     if (exported.is_open()) export_step(pipeline, items, exported, c.export_samples);
     if (c.profile) device_ms += pipeline.step().device_ms();

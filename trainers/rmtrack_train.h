@@ -45,6 +45,9 @@ struct RmtrackTrainConfig {
   RmtrackLoss loss = RmtrackLoss::Label;  // label MSE (the paper's), DeepIM's point matching, or both
   int loss_points = 64;                   // model points per object of the point-matching loss
   double crop_scale = 1.4;
+  // DeepIM's auxiliary flow loss (models/rmtrack_loss.h) at this weight; > 0 also gives the model its flow head
+  // (model.flow_head). 0: none, the paper's setting.
+  double flow_loss_weight = 0.0;
   // The share of samples whose frame is made inside the step (RmtrackSyntheticFrame, trainers/rmtrack_pipeline.h):
   // the sample's object at a uniformly random rotation (its translation kept), lit by a random gain (0.7-1.3)
   // and tint (0.88-1.12) per channel, over a random window of the sample's frame of the crop's size. 0: only
@@ -87,6 +90,7 @@ struct RmtrackValidation {
 struct RmtrackTrainResult {
   int first_step = 0;
   std::vector<float> losses;
+  std::vector<float> flow_losses;  // with flow_loss_weight > 0: the flow loss of each step (before its weight)
   // The loss of predicting "no change" (a zero label) on the same batches, under the same loss: the level a model
   // must get below.
   double zero_prediction_loss = 0;

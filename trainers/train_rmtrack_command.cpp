@@ -64,6 +64,12 @@ void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
   cmd.add_option("--crop-scale", config.crop_scale, "Crop side / projected object diameter")->capture_default_str();
+  cmd.add_option("--flow-loss-weight", config.flow_loss_weight,
+                 "Weight of DeepIM's auxiliary flow loss: a flow head on the patch tokens learns the optical flow of "
+                 "the rendering's object pixels to the frame (from the renderer's object coordinates); 0: none, as "
+                 "the paper")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd.add_option("--min-visib", config.min_visib_fract, "Skip instances less visible than this")->capture_default_str();
   cmd.add_option("--seed", config.seed, "Seed for initialization, sampling and perturbations")->capture_default_str();
 }
@@ -74,9 +80,11 @@ void print_rmtrack_train_setup(const RmtrackTrainConfig& config) {
       "rmtrack: {}x{} crops, stem {}-{}-{}, ViT depth {} width {} MLP {} heads {}; batch {}, {} steps, Adam lr {}\n",
       m.input_size, m.input_size, m.stem_channels[0], m.stem_channels[1], m.vit.width, m.vit.depth, m.vit.width,
       m.vit.mlp_dim, m.vit.heads, config.batch, config.steps, config.lr);
-  fmt::print("perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}; loss {}; synthetic frames {:.0f}%\n",
+  fmt::print("perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}; loss {}{}; synthetic frames {:.0f}%\n",
              config.perturbation.rotation_deg, config.perturbation.xy_m, config.perturbation.z_m, config.crop_scale,
-             rmtrack_loss_name(config.loss), 100 * config.synthetic_fraction);
+             rmtrack_loss_name(config.loss),
+             config.flow_loss_weight > 0 ? fmt::format(" + {} x flow", config.flow_loss_weight) : "",
+             100 * config.synthetic_fraction);
 }
 
 void register_train_rmtrack(CLI::App& train) {
@@ -141,6 +149,13 @@ void register_train_rmtrack(CLI::App& train) {
     for (size_t i = r.losses.size() - tail; i < r.losses.size(); ++i) tail_mean += r.losses[i] / double(tail);
     fmt::print("loss: {} {:.6f}, final {:.6f}, mean of the last {} steps {:.6f} (predicting no change: {:.6f})\n",
                first_name, r.losses.front(), r.losses.back(), tail, tail_mean, r.zero_prediction_loss);
+    if (!r.flow_losses.empty()) {
+      double flow_tail = 0;
+      for (size_t i = r.flow_losses.size() - tail; i < r.flow_losses.size(); ++i)
+        flow_tail += r.flow_losses[i] / double(tail);
+      fmt::print("flow loss (before its weight): {} {:.6f}, mean of the last {} steps {:.6f}\n", first_name,
+                 r.flow_losses.front(), tail, flow_tail);
+    }
     if (!config.checkpoint.empty()) fmt::print("checkpoint: {} (step {})\n", config.checkpoint, config.steps);
     fmt::print("time per step: {:.1f} ms wall", r.wall_ms_per_step);
     if (config.profile)

@@ -1,6 +1,6 @@
 // RMTrack's point-matching loss: the Rodrigues rotation and the loss through the op harness against float64
 // references that use std::sin / std::cos (not the series the graph evaluates), and the graph loss against the
-// host's point_matching_error on real poses.
+// host's point_matching_error on real poses; the auxiliary flow loss and its target from real renderings.
 #include "models/rmtrack_loss.h"
 
 #include <gtest/gtest.h>
@@ -8,6 +8,9 @@
 #include <cmath>
 
 #include "op_harness.h"
+#include "render/mesh.h"
+#include "render/renderer.h"
+#include "runtime/step.h"
 #include "test_support.h"
 
 namespace vkp::test {
@@ -74,11 +77,126 @@ OpCase point_matching_case(int64_t B, int64_t P) {
   return c;
 }
 
+// flow_loss(prediction, {target, weight}) = sum w (p - t)^2 / (sum w + 1e-6), w broadcast over x and y.
+OpCase flow_loss_case(int64_t B, int64_t side) {
+  OpCase c;
+  c.name = fmt::format("flow_loss/{}x{}", B, side);
+  c.input_shapes = {{B, 2, side, side}, {B, 2, side, side}, {B, 1, side, side}};
+  c.build = [](Graph&, const std::vector<Tensor>& in) { return flow_loss(in[0], {in[1], in[2]}); };
+  c.reference = [B, side](const std::vector<Values>& in) {
+    const int64_t cells = side * side;
+    double sum = 0, weights = 0;
+    for (int64_t b = 0; b < B; ++b)
+      for (int64_t k = 0; k < cells; ++k) {
+        const double w = in[2][size_t(b * cells + k)];
+        weights += w;
+        for (int64_t a = 0; a < 2; ++a) {
+          const size_t i = size_t((b * 2 + a) * cells + k);
+          sum += w * (in[0][i] - in[1][i]) * (in[0][i] - in[1][i]);
+        }
+      }
+    return Values{sum / (weights + 1e-6)};
+  };
+  c.adjust_input = [](int input, std::vector<float>& v) {
+    if (input == 2)
+      for (float& x : v) x = 0.5f + 0.5f * x;  // a share of object pixels: in [0, 1]
+  };
+  return c;
+}
+
 }  // namespace
 
 VKPOSE_OP_CASES(rmtrack_loss) {
   return {rotate_case(1, 1, 0.0), rotate_case(3, 7, 1.0), rotate_case(2, 5, 1.15),
-          point_matching_case(1, 1), point_matching_case(3, 11)};
+          point_matching_case(1, 1), point_matching_case(3, 11), flow_loss_case(1, 1), flow_loss_case(2, 3)};
+}
+
+// The flow target against float64 on the host: the rendering's xyz read back, each object pixel's model point
+// moved by the target pose and projected with the crop's K', minus the pixel, averaged per 8 x 8 patch. With the
+// target at the source pose the flow must vanish: that checks the pixel-centre convention of the grid and of
+// crop_intrinsics against the renderer's own, which the host formula alone would not.
+TEST(RmtrackFlow, TargetIsTheRenderedPointsReprojectedAtTheTargetPose) {
+  constexpr int S = 40, side = S / 8;  // 5 x 5 patches
+  MeshLibrary lib;
+  lib.add(make_box(60, 40, 30));
+  rmtrack::Pose source;
+  source.R = rmtrack::rotation_from_vector(Eigen::Vector3d(0.5, -0.3, 0.4));
+  source.t_m = Eigen::Vector3d(0.03, -0.02, 0.5);
+  Eigen::Matrix3d K;
+  K << 300, 0, 81.3, 0, 310, 62.1, 0, 0, 1;
+  const rmtrack::ViewFieldWindow w = rmtrack::view_field_crop(source.t_m, K, 0.078, 1.4);
+  const std::array<double, 4> kc = crop_intrinsics(K, {w.x0, w.y0, w.width, w.height}, S);
+
+  Graph g(device());
+  MeshTensors meshes = lib.to_graph(g);
+  Tensor ids = g.input("ids", {1}, DType::I32), poses = g.input("poses", {1, 3, 4}), k = g.input("k", {1, 4}),
+         crops = g.input("crops", {1, 4});
+  const RenderTensors r = render(meshes, ids, poses, k, crops, S, S);
+  FlowInputs in{g.input("R", {1, 3, 3}), g.input("t", {1, 3, 1}), g.input("f", {1, 2, 1}), g.input("c", {1, 2, 1})};
+  const FlowTarget target = flow_target(in, r.xyz, r.mask);
+  for (Tensor t : {r.xyz, r.mask, target.flow, target.weight}) g.retain(t);
+  CompiledStep step = g.compile();
+  step.upload_int(ids, {0});
+  std::vector<float> pose(12);
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) pose[size_t(4 * i + j)] = float(source.R(i, j));
+    pose[size_t(4 * i + 3)] = float(1e3 * source.t_m[i]);
+  }
+  step.upload(poses, pose);
+  step.upload(k, std::vector<float>{float(K(0, 0)), float(K(1, 1)), float(K(0, 2)), float(K(1, 2))});
+  step.upload(crops, std::vector<float>{float(w.x0), float(w.y0), float(w.width), float(w.height)});
+  step.upload(in.focal, std::vector<float>{float(kc[0]), float(kc[1])});
+  step.upload(in.centre, std::vector<float>{float(kc[2]), float(kc[3])});
+
+  auto run = [&](const rmtrack::Pose& tgt) {
+    std::vector<float> R(9), t(3);
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) R[size_t(3 * i + j)] = float(tgt.R(i, j));
+      t[size_t(i)] = float(1e3 * tgt.t_m[i]);
+    }
+    step.upload(in.rotation, R);
+    step.upload(in.translation, t);
+    step.run();
+  };
+  // At the source pose itself: no flow anywhere (a twentieth of a pixel of float error at most).
+  run(source);
+  std::vector<float> weight = step.read(target.weight), flow = step.read(target.flow);
+  double covered = 0;
+  for (float v : weight) covered += v;
+  ASSERT_GT(covered, 6.0);  // the box covers a good part of the 25 patches
+  for (size_t i = 0; i < flow.size(); ++i)
+    if (weight[i % size_t(side * side)] > 0) EXPECT_NEAR(flow[i] * kFlowScale, 0.0, 0.05) << "cell " << i;
+
+  rmtrack::Pose tgt;
+  tgt.R = rmtrack::rotation_from_vector(Eigen::Vector3d(0.08, 0.12, -0.1)) * source.R;
+  tgt.t_m = source.t_m + Eigen::Vector3d(0.006, -0.004, 0.02);
+  run(tgt);
+  const std::vector<float> xyz = step.read(r.xyz), mask = step.read(r.mask);
+  weight = step.read(target.weight);
+  flow = step.read(target.flow);
+  double largest = 0;
+  for (int py = 0; py < side; ++py)
+    for (int px = 0; px < side; ++px) {
+      double sum[2] = {0, 0}, count = 0;
+      for (int y = 8 * py; y < 8 * py + 8; ++y)
+        for (int x = 8 * px; x < 8 * px + 8; ++x) {
+          const size_t p = size_t(y * S + x);
+          if (mask[p] == 0) continue;
+          const Eigen::Vector3d X(xyz[p], xyz[size_t(S * S) + p], xyz[size_t(2 * S * S) + p]);
+          const Eigen::Vector3d c = tgt.R * X + 1e3 * tgt.t_m;
+          sum[0] += kc[0] * c.x() / c.z() + kc[2] - x;
+          sum[1] += kc[1] * c.y() / c.z() + kc[3] - y;
+          count += 1;
+        }
+      const size_t cell = size_t(py * side + px);
+      EXPECT_NEAR(weight[cell], count / 64.0, 1e-6);
+      for (int a = 0; a < 2; ++a) {
+        const double expected = count > 0 ? sum[a] / count / kFlowScale : 0.0;
+        largest = std::max(largest, std::abs(expected));
+        EXPECT_NEAR(flow[size_t(a * side * side) + cell], expected, 2e-4) << "patch " << px << ", " << py;
+      }
+    }
+  EXPECT_GT(largest * kFlowScale, 2.0);  // the motion moves some patch by pixels: the check is not of zeros
 }
 
 TEST(RmtrackLoss, GraphLossMatchesTheHostErrorOnRealPoses) {
