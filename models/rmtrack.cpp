@@ -15,12 +15,14 @@ const RmtrackConfig& checked(const RmtrackConfig& c) {
   if (c.in_channels < 1 || c.stem_channels[0] < 1 || c.stem_channels[1] < 1)
     fail("Rmtrack: in_channels {} and stem channels {}, {} must be positive", c.in_channels, c.stem_channels[0],
          c.stem_channels[1]);
+  for (int64_t k : c.stem_kernels)
+    if (k < 1 || k % 2 == 0) fail("Rmtrack: stem kernel {} must be a positive odd number", k);
   if (!(c.translation_output_scale > 0))
     fail("Rmtrack: translation_output_scale {} must be positive", c.translation_output_scale);
   return c;
 }
 
-const Conv2dOptions kStride2 = Conv2dOptions::square(2, 1);
+Conv2dOptions stride2(int64_t kernel) { return Conv2dOptions::square(2, int(kernel / 2)); }
 
 }  // namespace
 
@@ -39,6 +41,7 @@ std::string rmtrack_config_json(const RmtrackConfig& c) {
   return nlohmann::json{{"input_size", c.input_size},
                         {"in_channels", c.in_channels},
                         {"stem_channels", c.stem_channels},
+                        {"stem_kernels", c.stem_kernels},
                         {"vit_depth", c.vit.depth},
                         {"vit_width", c.vit.width},
                         {"vit_mlp_dim", c.vit.mlp_dim},
@@ -57,6 +60,7 @@ RmtrackConfig rmtrack_config_from_json(const std::string& text) {
     c.input_size = j.at("input_size").get<int64_t>();
     c.in_channels = j.at("in_channels").get<int64_t>();
     c.stem_channels = j.at("stem_channels").get<std::array<int64_t, 2>>();
+    c.stem_kernels = j.value("stem_kernels", std::array<int64_t, 3>{3, 3, 3});  // older checkpoints: 3 x 3
     c.vit.depth = j.at("vit_depth").get<int64_t>();
     c.vit.width = j.at("vit_width").get<int64_t>();
     c.vit.mlp_dim = j.at("vit_mlp_dim").get<int64_t>();
@@ -72,9 +76,10 @@ RmtrackConfig rmtrack_config_from_json(const std::string& text) {
 
 Rmtrack::Rmtrack(Graph& g, const RmtrackConfig& c)
     : config(checked(c)),
-      conv1(g, "stem.conv1", c.in_channels, c.stem_channels[0], 3, kStride2, false),
-      conv2(g, "stem.conv2", c.stem_channels[0], c.stem_channels[1], 3, kStride2, false),
-      conv3(g, "stem.conv3", c.stem_channels[1], c.vit.width, 3, kStride2, true),
+      conv1(g, "stem.conv1", c.in_channels, c.stem_channels[0], c.stem_kernels[0], stride2(c.stem_kernels[0]), false),
+      conv2(g, "stem.conv2", c.stem_channels[0], c.stem_channels[1], c.stem_kernels[1], stride2(c.stem_kernels[1]),
+            false),
+      conv3(g, "stem.conv3", c.stem_channels[1], c.vit.width, c.stem_kernels[2], stride2(c.stem_kernels[2]), true),
       bn1(g, "stem.bn1", c.stem_channels[0]),
       bn2(g, "stem.bn2", c.stem_channels[1]),
       vit(g, "vit", c.vit),

@@ -6,7 +6,7 @@
 // relative pose: a rotation vector (3) and the translation change divided by the previous tz (3), the latter
 // multiplied by `translation_output_scale` (models/rmtrack_geometry.h has the label convention).
 //
-// The stem, as the paper leaves kernel sizes open: conv 3x3/2 + BatchNorm + ReLU twice, then conv 3x3/2 with bias
+// The stem, as the paper leaves kernel sizes open: conv k x k/2 + BatchNorm + ReLU twice, then conv k x k/2 with bias
 // and no activation, the token embedding (the paper notes ViT's patch mapping is such a convolution without an
 // activation). Parameter names: stem.conv{1,2,3}.weight, stem.conv3.bias, stem.bn{1,2}.{weight, bias,
 // running_mean, running_var}, vit.* (models/vit.h), head.{weight, bias}, and flow_head.{weight, bias} with
@@ -28,6 +28,9 @@ struct RmtrackConfig {
   int64_t input_size = 112;                          // S: the crop side; a multiple of 8
   int64_t in_channels = 6;                           // frame crop RGB + rendering RGB
   std::array<int64_t, 2> stem_channels = {96, 192};  // conv1, conv2; conv3 gives vit.width
+  // Kernel sides of conv1-3 (odd; padding k / 2, stride 2). The paper leaves them open: 3 x 3 throughout by
+  // default; larger first kernels (FlowNetS's 7 and 5) see farther across the two stacked images.
+  std::array<int64_t, 3> stem_kernels = {3, 3, 3};
   VitConfig vit;                                     // depth 14, width 384, MLP 1152, 6 heads (section 3.2)
   // The head predicts label_t * this for the translation part, so both halves of the label have similar spread
   // under the training perturbation.

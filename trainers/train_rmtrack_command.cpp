@@ -18,6 +18,10 @@ void RmtrackTrainOptions::resolve_model() {
     config.model.vit.heads = std::max<int64_t>(1, width / 64);
   }
   if (input_size > 0) config.model.input_size = input_size;
+  if (!stem_kernels.empty()) {
+    if (stem_kernels.size() != 3) fail("--stem-kernels takes three kernel sides (conv1-3), not {}", stem_kernels.size());
+    for (size_t i = 0; i < 3; ++i) config.model.stem_kernels[i] = stem_kernels[i];
+  }
 }
 
 void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
@@ -28,6 +32,8 @@ void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
   cmd.add_option("--depth", o.depth, "Override the ViT depth");
   cmd.add_option("--width", o.width, "Override the ViT width (MLP = 3 x width, 64-wide heads)");
   cmd.add_option("--input-size", o.input_size, "Override the crop side (multiple of 8)");
+  cmd.add_option("--stem-kernels", o.stem_kernels, "Override the stem's kernel sides, conv1-3 (odd; e.g. 7 5 3)")
+      ->expected(3);
   cmd.add_option("--batch", config.batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
   cmd.add_option("--steps", config.steps, "Training steps (total, when resuming)")
       ->capture_default_str()
@@ -77,8 +83,9 @@ void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
 void print_rmtrack_train_setup(const RmtrackTrainConfig& config) {
   const RmtrackConfig& m = config.model;
   fmt::print(
-      "rmtrack: {}x{} crops, stem {}-{}-{}, ViT depth {} width {} MLP {} heads {}; batch {}, {} steps, Adam lr {}\n",
-      m.input_size, m.input_size, m.stem_channels[0], m.stem_channels[1], m.vit.width, m.vit.depth, m.vit.width,
+      "rmtrack: {}x{} crops, stem {}-{}-{} (kernels {}-{}-{}), ViT depth {} width {} MLP {} heads {}; batch {}, {} steps, Adam lr {}\n",
+      m.input_size, m.input_size, m.stem_channels[0], m.stem_channels[1], m.vit.width, m.stem_kernels[0],
+      m.stem_kernels[1], m.stem_kernels[2], m.vit.depth, m.vit.width,
       m.vit.mlp_dim, m.vit.heads, config.batch, config.steps, config.lr);
   fmt::print("perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}; loss {}{}; synthetic frames {:.0f}%\n",
              config.perturbation.rotation_deg, config.perturbation.xy_m, config.perturbation.z_m, config.crop_scale,

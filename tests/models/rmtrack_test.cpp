@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <map>
+#include <nlohmann/json.hpp>
 
 #include "models/rmtrack_geometry.h"
 #include "test_support.h"
@@ -71,6 +72,49 @@ TEST(RmtrackModel, ConfigJsonRoundTripsAndDefaultsArePapers) {
   RmtrackConfig bad = tiny_config();
   bad.input_size = 20;
   expect_error([&] { Rmtrack(g, bad); }, {"input_size 20", "multiple of 8"});
+  RmtrackConfig even = tiny_config();
+  even.stem_kernels = {7, 4, 3};
+  expect_error([&] { Rmtrack(g, even); }, {"stem kernel 4", "odd"});
+  // Checkpoints written before the kernel and flow-head fields read as 3 x 3 stems without the flow head.
+  nlohmann::json old = nlohmann::json::parse(rmtrack_config_json(demo));
+  old.erase("stem_kernels");
+  old.erase("flow_head");
+  const RmtrackConfig legacy = rmtrack_config_from_json(old.dump());
+  EXPECT_EQ(legacy.stem_kernels, (std::array<int64_t, 3>{3, 3, 3}));
+  EXPECT_FALSE(legacy.flow_head);
+}
+
+// Larger stem kernels keep the token grid (padding k / 2) and change only the stem's weights; the flow head maps
+// each patch token to two numbers laid out on the token grid.
+TEST(RmtrackModel, StemKernelsAndTheFlowHead) {
+  Graph g(device(), Graph::Mode::Eager);
+  RmtrackConfig c = tiny_config();
+  c.input_size = 24;  // 3 x 3 tokens: not a power of two
+  c.stem_kernels = {7, 5, 3};
+  c.flow_head = true;
+  Rmtrack net(g, c);
+  Tensor x = g.input("x", {2, 6, 24, 24});
+  g.write(x, random_floats(2 * 6 * 24 * 24, 9, 0.0, 1.0));
+  const Rmtrack::Outputs out = net.forward(x);
+  EXPECT_EQ(out.pose.shape(), (Shape{2, 6}));
+  ASSERT_TRUE(out.flow.valid());
+  EXPECT_EQ(out.flow.shape(), (Shape{2, 2, 3, 3}));
+  std::map<std::string, Shape> params;
+  for (Tensor p : g.parameter_tensors()) params[p.name()] = p.shape();
+  EXPECT_EQ(params.at("stem.conv1.weight"), (Shape{4, 6, 7, 7}));
+  EXPECT_EQ(params.at("stem.conv2.weight"), (Shape{8, 4, 5, 5}));
+  EXPECT_EQ(params.at("flow_head.weight"), (Shape{2, 16}));
+  // The flow at token (row 1, column 2) of item 1 is flow_head applied to that token, sequence position 1 + 5.
+  const std::vector<float> tokens = g.read(net.vit(net.stem(x)).tokens), flow = g.read(out.flow);
+  const std::vector<float> w = g.read(net.flow->weight), b = g.read(net.flow->bias);
+  for (int a = 0; a < 2; ++a) {
+    double expected = b[size_t(a)];
+    for (int k = 0; k < 16; ++k) expected += double(w[size_t(a * 16 + k)]) * tokens[size_t((1 * 10 + 6) * 16 + k)];
+    EXPECT_NEAR(flow[size_t(((1 * 2 + a) * 3 + 1) * 3 + 2)], expected, 1e-5) << "axis " << a;
+  }
+  c.flow_head = false;
+  Graph g2(device(), Graph::Mode::Eager);
+  EXPECT_FALSE(Rmtrack(g2, c).forward(g2.input("x", {1, 6, 24, 24})).flow.valid());
 }
 
 // Rodrigues' formula R = I + sin(a) [k]x + (1 - cos(a)) [k]x^2, written out.
