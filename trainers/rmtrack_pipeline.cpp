@@ -82,8 +82,11 @@ RmtrackPipeline::RmtrackPipeline(std::shared_ptr<Device> device, std::shared_ptr
       if (!(o.flow_loss_weight > 0)) fail("rmtrack: flow loss weight {} must be positive", o.flow_loss_weight);
       flow_inputs_ = {g.input("rmtrack.flow_rotation", {B, 3, 3}), g.input("rmtrack.flow_translation_mm", {B, 3, 1}),
                       g.input("rmtrack.flow_focal", {B, 2, 1}), g.input("rmtrack.flow_centre", {B, 2, 1})};
-      flow_loss_ = vkp::flow_loss(outputs.flow, flow_target(flow_inputs_, source.xyz, source.mask));
+      const FlowTarget target = flow_target(flow_inputs_, source.xyz, source.mask);
+      flow_loss_ = vkp::flow_loss(outputs.flow, target);
+      zero_flow_loss_ = vkp::flow_loss(scale(target.flow, 0.0f), target);
       g.retain(flow_loss_);
+      g.retain(zero_flow_loss_);
     }
     g.retain(loss_);  // run() returns the pose loss; the flow loss is read on its own
     g.backward(flow_loss_.valid() ? add(loss_, scale(flow_loss_, float(o.flow_loss_weight))) : loss_);
@@ -218,6 +221,10 @@ double RmtrackPipeline::zero_prediction_loss(const std::vector<RmtrackItem>& ite
 }
 
 float RmtrackPipeline::flow_loss() const { return flow_loss_.valid() ? step_->read_scalar(flow_loss_) : 0.0f; }
+
+float RmtrackPipeline::zero_flow_loss() const {
+  return zero_flow_loss_.valid() ? step_->read_scalar(zero_flow_loss_) : 0.0f;
+}
 
 std::vector<rmtrack::Label> RmtrackPipeline::predictions() const {
   const std::vector<float> raw = step_->read(prediction_);

@@ -76,8 +76,10 @@ class RmtrackPipeline {
   Optimizer* optimizer() { return optimizer_.get(); }
   const RmtrackPipelineOptions& options() const { return options_; }
   const RmtrackConfig& model_config() const { return model_config_; }
-  // The last training run's auxiliary flow loss (before its weight); 0 without the flow loss.
+  // The last training run's auxiliary flow loss (before its weight), and what predicting no flow would have
+  // scored on the same targets; 0 without the flow loss.
   float flow_loss() const;
+  float zero_flow_loss() const;
   // The last run's network inputs, [B, 3, S, S] each (retained: step().read() them).
   Tensor rendered() const { return rendered_; }
   Tensor frame_crop() const { return frame_crop_; }
@@ -93,7 +95,7 @@ class RmtrackPipeline {
   Tensor target_poses_, background_windows_, light_, synthetic_select_;  // synthetic frames
   PointMatchingInputs point_matching_;
   FlowInputs flow_inputs_;
-  Tensor flow_loss_;
+  Tensor flow_loss_, zero_flow_loss_;
   std::vector<std::vector<Eigen::Vector3d>> model_points_m_;  // per mesh id, for the point-matching loss
   std::vector<float> frame_data_;
 };

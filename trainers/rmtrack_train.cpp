@@ -319,7 +319,10 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
     const float loss = pipeline.run(items);
     if (!std::isfinite(loss)) fail("rmtrack: loss became {} at step {}", loss, s);
     result.losses.push_back(loss);
-    if (c.flow_loss_weight > 0) result.flow_losses.push_back(pipeline.flow_loss());
+    if (c.flow_loss_weight > 0) {
+      result.flow_losses.push_back(pipeline.flow_loss());
+      result.zero_flow_loss += pipeline.zero_flow_loss() / double(c.steps - result.first_step);
+    }
     if (s == result.first_step && !c.dump_inputs_dir.empty()) dump_inputs(pipeline, c.dump_inputs_dir);
     if (exported.is_open()) export_step(pipeline, items, exported, c.export_samples);
     if (c.profile) device_ms += pipeline.step().device_ms();

@@ -90,7 +90,10 @@ struct RmtrackValidation {
 struct RmtrackTrainResult {
   int first_step = 0;
   std::vector<float> losses;
-  std::vector<float> flow_losses;  // with flow_loss_weight > 0: the flow loss of each step (before its weight)
+  // With flow_loss_weight > 0: the flow loss of each step (before its weight), and the mean over the steps of
+  // what predicting no flow would score.
+  std::vector<float> flow_losses;
+  double zero_flow_loss = 0;
   // The loss of predicting "no change" (a zero label) on the same batches, under the same loss: the level a model
   // must get below.
   double zero_prediction_loss = 0;

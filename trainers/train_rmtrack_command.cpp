@@ -160,8 +160,9 @@ void register_train_rmtrack(CLI::App& train) {
       double flow_tail = 0;
       for (size_t i = r.flow_losses.size() - tail; i < r.flow_losses.size(); ++i)
         flow_tail += r.flow_losses[i] / double(tail);
-      fmt::print("flow loss (before its weight): {} {:.6f}, mean of the last {} steps {:.6f}\n", first_name,
-                 r.flow_losses.front(), tail, flow_tail);
+      fmt::print("flow loss (before its weight): {} {:.6f}, mean of the last {} steps {:.6f} (predicting no flow: "
+                 "{:.6f})\n",
+                 first_name, r.flow_losses.front(), tail, flow_tail, r.zero_flow_loss);
     }
     if (!config.checkpoint.empty()) fmt::print("checkpoint: {} (step {})\n", config.checkpoint, config.steps);
     fmt::print("time per step: {:.1f} ms wall", r.wall_ms_per_step);

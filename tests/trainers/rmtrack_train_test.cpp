@@ -400,6 +400,41 @@ TEST_F(RmtrackTrain, TrackerChainsTheNetworkFrameToFrameAndScoresTheHeldPose) {
   expect_error([&] { track_rmtrack(device(), path("missing.safetensors"), data, 0, o); }, {"missing.safetensors"});
 }
 
+// DeepIM's auxiliary flow loss: training with it learns the flow of the rendering's pixels to the frame (the loss
+// ends well under what predicting no flow scores on the same steps), the checkpoint records the flow head, and
+// the tracker, which never reads the flow, rebuilds the model from it and loads every tensor.
+TEST_F(RmtrackTrain, FlowLossLearnsTheFlowAndTheTrackerLoadsTheFlowHead) {
+  write_tiny_dataset(path("bop"), 10);
+  RmtrackTrainConfig c = config();
+  c.steps = 600;
+  c.flow_loss_weight = 1.0;
+  c.model.stem_kernels = {5, 3, 3};
+  c.val_every_nth_image = 0;
+  c.checkpoint = path("flow.safetensors");
+  const RmtrackTrainResult r = train_rmtrack(device(), c);
+  ASSERT_EQ(r.flow_losses.size(), 600u);
+  double last = 0;
+  for (size_t i = 500; i < 600; ++i) last += r.flow_losses[i] / 100;
+  EXPECT_GT(r.zero_flow_loss, 0.05);  // the perturbations move the object by pixels: the target is not zeros
+  EXPECT_LT(last, 0.6 * r.zero_flow_loss) << "last hundred " << last << ", no flow " << r.zero_flow_loss;
+  const RmtrackCheckpointConfig saved = read_rmtrack_checkpoint_config(c.checkpoint);
+  EXPECT_TRUE(saved.model.flow_head);
+  EXPECT_EQ(saved.model.stem_kernels, (std::array<int64_t, 3>{5, 3, 3}));
+  RmtrackDataset data({.root = path("bop"), .split = "train", .scenes = {0}, .min_visib_fract = 0.0});
+  RmtrackTrackOptions o;
+  o.iterations = 1;
+  EXPECT_EQ(track_rmtrack(device(), c.checkpoint, data, 0, o).poses.size(), 10u);
+  RmtrackTrainConfig no_head = config();
+  no_head.steps = 1;
+  RmtrackPipelineOptions po;
+  po.batch = 1;
+  po.frame_width = po.frame_height = kFrame;
+  po.training = true;
+  po.flow_loss_weight = 1.0;
+  expect_error([&] { RmtrackPipeline(device(), std::make_shared<ParameterStore>(1), data.meshes(), no_head.model, po); },
+               {"flow head"});
+}
+
 // Leave-one-out on synthetic sequences of three objects (train) and two (test): the model that never saw an object
 // trained on exactly the scenes without it (its checkpoint's config says so), both models tracked every frame of
 // the object's test scene, a second run reuses the finished checkpoints, and objects without a test scene or
