@@ -59,6 +59,12 @@ RmtrackPipeline::RmtrackPipeline(std::shared_ptr<Device> device, std::shared_ptr
   model_ = std::make_unique<Rmtrack>(g, model);
   const Rmtrack::Outputs outputs = model_->forward(concat({frame_crop_, rendered_}, 1));
   prediction_ = outputs.pose;
+  if (outputs.flow.valid() && !o.training) {  // the tracker's flow solver reads them
+    predicted_flow_ = outputs.flow;
+    rendered_xyz_ = source.xyz;
+    rendered_mask_ = source.mask;
+    for (Tensor t : {predicted_flow_, rendered_xyz_, rendered_mask_}) g.retain(t);
+  }
   g.retain(prediction_);
   g.retain(rendered_);  // readable after a run: overlays, debugging, tests
   g.retain(frame_crop_);

@@ -82,6 +82,10 @@ class RmtrackPipeline {
   float zero_flow_loss() const;
   // The last run's network inputs, [B, 3, S, S] each (retained: step().read() them).
   Tensor rendered() const { return rendered_; }
+  // With the model's flow head: its output [B, 2, S/8, S/8] and the rendering's xyz (mm) and mask (retained).
+  Tensor predicted_flow() const { return predicted_flow_; }
+  Tensor rendered_xyz() const { return rendered_xyz_; }
+  Tensor rendered_mask() const { return rendered_mask_; }
   Tensor frame_crop() const { return frame_crop_; }
 
  private:
@@ -95,7 +99,7 @@ class RmtrackPipeline {
   Tensor target_poses_, background_windows_, light_, synthetic_select_;  // synthetic frames
   PointMatchingInputs point_matching_;
   FlowInputs flow_inputs_;
-  Tensor flow_loss_, zero_flow_loss_;
+  Tensor flow_loss_, zero_flow_loss_, predicted_flow_, rendered_xyz_, rendered_mask_;
   std::vector<std::vector<Eigen::Vector3d>> model_points_m_;  // per mesh id, for the point-matching loss
   std::vector<float> frame_data_;
 };

@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "models/rmtrack_flow_pose.h"
+#include "models/rmtrack_loss.h"
 #include "render/image_io.h"
 #include "render/mesh.h"
 #include "render/renderer.h"
@@ -90,6 +92,8 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
   po.frame_width = data.width();
   po.frame_height = data.height();
   po.crop_scale = trained.crop_scale;
+  if (o.solver != RmtrackTrackOptions::Solver::Regression && !trained.model.flow_head)
+    fail("track: the flow solver needs a checkpoint trained with the flow loss; '{}' has no flow head", weights);
   RmtrackPipeline pipeline(device, store, data.meshes(), trained.model, po);
   load_checkpoint(weights, *store, nullptr);
 
@@ -121,7 +125,24 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
     for (int k = 0; k < o.iterations; ++k) {
       item.source = estimate;
       pipeline.run({item});
-      const rmtrack::Pose next = pipeline.refined({item})[0];
+      rmtrack::Pose next = pipeline.refined({item})[0];
+      if (o.solver != RmtrackTrackOptions::Solver::Regression) {
+        const rmtrack::ViewFieldWindow w =
+            rmtrack::view_field_crop(item.source.t_m, item.K, item.diameter_m, po.crop_scale);
+        const int S = int(trained.model.input_size);
+        const rmtrack::FlowPoseResult f = rmtrack::pose_from_flow(
+            item.source, crop_intrinsics(item.K, {w.x0, w.y0, w.width, w.height}, S),
+            pipeline.step().read(pipeline.predicted_flow()), pipeline.step().read(pipeline.rendered_xyz()),
+            pipeline.step().read(pipeline.rendered_mask()), S);
+        if (!f.solved) {
+          ++r.unsolved;  // the pose head's estimate stands
+        } else if (o.solver == RmtrackTrackOptions::Solver::FlowPnp) {
+          next = f.pose;
+        } else {  // the fit's rotation and line of sight, the pose head's depth
+          next.R = f.pose.R;
+          next.t_m = f.pose.t_m * (next.t_m.z() / f.pose.t_m.z());
+        }
+      }
       item.frame = nullptr;  // uploaded once per frame
       // A prediction that puts the object behind the camera (or nearly at it) cannot be rendered: keep the previous.
       if (next.t_m.z() > 0.1 * estimate.t_m.z())

@@ -28,6 +28,11 @@ struct RmtrackTrackOptions {
   rmtrack::Perturbation init_noise{5.0, 0.005, 0.01, 0.5};  // DeepIM-style sigmas of the first frame's pose
   uint64_t seed = 0;
   std::string overlays_dir;  // one PNG per frame (the estimate's contour on the frame); empty: none
+  // Regression: apply the pose head's relative pose (the paper's). The others fit a pose to the flow head's
+  // per-patch flow by PnP (models/rmtrack_flow_pose.h; checkpoints trained with the flow loss): Flow takes its
+  // rotation and the object's image position (the direction of t) from the fit and the depth from the pose head,
+  // as depth from the scale of 8-pixel patches is poorly conditioned; FlowPnp takes all of the fit.
+  enum class Solver { Regression, Flow, FlowPnp } solver = Solver::Regression;
 };
 
 struct RmtrackTrackResult {
@@ -40,6 +45,7 @@ struct RmtrackTrackResult {
   std::vector<double> error_m, error_fixed_m, proj2d_px, proj2d_fixed_px;
   double seconds = 0;   // upload + render + crop + network, all frames
   size_t rejected = 0;  // refinements that put the object behind the camera (the previous estimate was kept)
+  size_t unsolved = 0;  // flow solvers: iterations with too few patches or no PnP solution (the pose head's pose used)
 
   // Fraction of frames with ADD(-S) below `fraction` of the diameter (tracked or held fixed).
   double accuracy(double fraction, bool fixed = false) const;

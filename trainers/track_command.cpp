@@ -21,6 +21,7 @@ struct TrackOptions {
   std::vector<double> init_noise = {5.0, 0.005, 0.01};  // rotation deg, xy m, z m
   uint64_t seed = 0;
   bool overlays = true;
+  RmtrackTrackOptions::Solver solver = RmtrackTrackOptions::Solver::Regression;
 };
 
 void run_track(const TrackOptions& o) {
@@ -35,11 +36,15 @@ void run_track(const TrackOptions& o) {
   to.iterations = o.iterations;
   to.init_noise = {o.init_noise[0], o.init_noise[1], o.init_noise[2]};
   to.seed = o.seed;
+  to.solver = o.solver;
   if (o.overlays) to.overlays_dir = (fs::path(o.out) / "overlays").string();
   fs::create_directories(o.out);
   const RmtrackTrackResult r = track_rmtrack(device, o.weights, data, o.obj_id, to);
-  fmt::print("scene {} object {}: {} frames, {} iteration(s) per frame\n", o.scene, r.obj_id, r.poses.size(),
-             o.iterations);
+  fmt::print("scene {} object {}: {} frames, {} iteration(s) per frame, pose from the {}\n", o.scene, r.obj_id,
+             r.poses.size(), o.iterations,
+             o.solver == RmtrackTrackOptions::Solver::Regression ? "pose head"
+             : o.solver == RmtrackTrackOptions::Solver::Flow   ? "flow head by PnP (depth from the pose head)"
+                                                               : "flow head by PnP");
   const std::string csv =
       (fs::path(o.out) / fmt::format("rmtrack_{}-{}.csv", fs::path(o.dataset).filename().string(), o.split)).string();
   bop::write_results_csv(csv, r.poses);
@@ -50,6 +55,7 @@ void run_track(const TrackOptions& o) {
   const double frames = double(r.poses.size());
   fmt::print("tracking: {:.1f} frames/s ({:.1f} ms per refinement iteration: upload, render, crop, network)\n",
              frames / r.seconds, 1e3 * r.seconds / (frames * o.iterations));
+  if (r.unsolved) fmt::print("{} iteration(s) used the pose head: too few patches for PnP or no solution\n", r.unsolved);
   if (r.rejected) fmt::print("{} refinement(s) rejected: they put the object behind the camera\n", r.rejected);
   fmt::print("wrote {}{}\n", csv, o.overlays ? " and " + to.overlays_dir + "/*.png" : "");
 }
@@ -72,6 +78,16 @@ void register_track(CLI::App& app) {
       ->expected(3)
       ->capture_default_str();
   cmd->add_option("--seed", o.seed, "Seed of the initial noise")->capture_default_str();
+  cmd->add_option("--solver", o.solver,
+                  "regression (apply the pose head's relative pose, the paper's); flow (fit a pose to the flow head's "
+                  "per-patch flow by PnP, keep its rotation and line of sight, the pose head's depth) or flow-pnp (all "
+                  "of the fit); the flow solvers need a checkpoint trained with --flow-loss-weight")
+      ->transform(CLI::CheckedTransformer(std::map<std::string, RmtrackTrackOptions::Solver>{
+                                              {"regression", RmtrackTrackOptions::Solver::Regression},
+                                              {"flow", RmtrackTrackOptions::Solver::Flow},
+                                              {"flow-pnp", RmtrackTrackOptions::Solver::FlowPnp}},
+                                          CLI::ignore_case))
+      ->capture_default_str();
   cmd->add_option("--out", o.out, "Output directory (results CSV, overlays/)")->required();
   cmd->add_flag("!--no-overlays", o.overlays, "Skip the overlay PNGs");
   cmd->add_option("--device", o.device, "Device index or name substring");

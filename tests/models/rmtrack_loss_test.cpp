@@ -7,6 +7,7 @@
 
 #include <cmath>
 
+#include "models/rmtrack_flow_pose.h"
 #include "op_harness.h"
 #include "render/mesh.h"
 #include "render/renderer.h"
@@ -247,6 +248,65 @@ TEST(RmtrackLoss, NamesParseAndBadShapesAreNamed) {
   Tensor r = g.constant("r", {2, 3}, std::vector<float>(6, 0.0f));
   Tensor q = g.constant("q", {2, 4, 3}, std::vector<float>(24, 0.0f));
   expect_error([&] { rotate_points_by_vector(r, q); }, {"rotate_points_by_vector", "[2, 3]"});
+}
+
+// The flow solver inverts the flow target: the exact per-patch flow of a rendering to a known target pose, fed to
+// pose_from_flow, gives the target pose back (up to the patch means' approximation: the mean of projected points
+// is not quite the projection of their mean), far closer than the source it starts from; a crop with too few
+// object patches keeps the source and says so.
+TEST(RmtrackFlow, PnpOnTheExactFlowRecoversTheTargetPose) {
+  constexpr int S = 64;
+  MeshLibrary lib;
+  lib.add(make_bumpy_sphere(3, 45.0, 0.2, 11));  // asymmetric bumps: the rotation is observable
+  rmtrack::Pose source;
+  source.R = rmtrack::rotation_from_vector(Eigen::Vector3d(0.3, 1.1, -0.5));
+  source.t_m = Eigen::Vector3d(-0.02, 0.015, 0.45);
+  Eigen::Matrix3d K;
+  K << 290, 0, 160.4, 0, 291, 119.7, 0, 0, 1;
+  const rmtrack::ViewFieldWindow w = rmtrack::view_field_crop(source.t_m, K, 0.1, 1.4);
+  const std::array<double, 4> kc = crop_intrinsics(K, {w.x0, w.y0, w.width, w.height}, S);
+  rmtrack::Pose target;
+  target.R = rmtrack::rotation_from_vector(Eigen::Vector3d(0.07, -0.1, 0.06)) * source.R;
+  target.t_m = source.t_m + Eigen::Vector3d(0.004, -0.003, 0.01);
+
+  Graph g(device(), Graph::Mode::Eager);
+  MeshTensors meshes = lib.to_graph(g);
+  std::vector<float> pose(12), R(9), t(3);
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) pose[size_t(4 * i + j)] = float(source.R(i, j)), R[size_t(3 * i + j)] = float(target.R(i, j));
+    pose[size_t(4 * i + 3)] = float(1e3 * source.t_m[i]);
+    t[size_t(i)] = float(1e3 * target.t_m[i]);
+  }
+  const RenderTensors r = render(
+      meshes, g.constant_int("ids", {1}, {0}),
+      g.constant("poses", {1, 3, 4}, pose),
+      g.constant("k", {1, 4}, std::vector<float>{float(K(0, 0)), float(K(1, 1)), float(K(0, 2)), float(K(1, 2))}),
+      g.constant("crops", {1, 4}, std::vector<float>{float(w.x0), float(w.y0), float(w.width), float(w.height)}), S, S);
+  const FlowTarget flow =
+      flow_target({g.constant("R", {1, 3, 3}, R), g.constant("t", {1, 3, 1}, t),
+                   g.constant("f", {1, 2, 1}, std::vector<float>{float(kc[0]), float(kc[1])}),
+                   g.constant("c", {1, 2, 1}, std::vector<float>{float(kc[2]), float(kc[3])})},
+                  r.xyz, r.mask);
+  const std::vector<float> f = g.read(flow.flow), xyz = g.read(r.xyz), mask = g.read(r.mask);
+  auto angle_deg = [](const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+    return rmtrack::rotation_vector(a * b.transpose()).norm() * 180.0 / 3.14159265358979323846;
+  };
+  const rmtrack::FlowPoseResult fit = rmtrack::pose_from_flow(source, kc, f, xyz, mask, S);
+  ASSERT_TRUE(fit.solved);
+  EXPECT_GT(fit.patches, 12);
+  const double start_deg = angle_deg(source.R, target.R), start_mm = 1e3 * (source.t_m - target.t_m).norm();
+  EXPECT_GT(start_deg, 7.0);
+  EXPECT_LT(angle_deg(fit.pose.R, target.R), 0.5);  // 0.05 deg here
+  EXPECT_LT(1e3 * (fit.pose.t_m - target.t_m).norm(), 2.0);  // 0.54 mm here
+
+  std::vector<float> one_patch(mask.size(), 0.0f);
+  for (int y = 0; y < 8; ++y)
+    for (int x = 0; x < 8; ++x) one_patch[size_t(y * S + x)] = 1.0f;
+  const rmtrack::FlowPoseResult none = rmtrack::pose_from_flow(source, kc, f, xyz, one_patch, S);
+  EXPECT_FALSE(none.solved);
+  EXPECT_EQ(none.patches, 1);
+  EXPECT_EQ(none.pose.t_m, source.t_m);
+  expect_error([&] { rmtrack::pose_from_flow(source, kc, f, xyz, mask, 60); }, {"crop side 60"});
 }
 
 }  // namespace vkp::test
