@@ -424,8 +424,20 @@ TEST_F(RmtrackTrain, FlowLossLearnsTheFlowAndTheTrackerLoadsTheFlowHead) {
   RmtrackTrackOptions o;
   o.iterations = 1;
   EXPECT_EQ(track_rmtrack(device(), c.checkpoint, data, 0, o).poses.size(), 10u);
+  // The flow solvers track with it; each iteration is solved or counted as falling back to the pose head.
+  for (auto solver : {RmtrackTrackOptions::Solver::Flow, RmtrackTrackOptions::Solver::FlowPnp}) {
+    o.solver = solver;
+    const RmtrackTrackResult t = track_rmtrack(device(), c.checkpoint, data, 0, o);
+    ASSERT_EQ(t.poses.size(), 10u);
+    for (double e : t.error_m) EXPECT_TRUE(std::isfinite(e));
+    EXPECT_LE(t.unsolved, 10u);
+  }
   RmtrackTrainConfig no_head = config();
   no_head.steps = 1;
+  no_head.val_every_nth_image = 0;
+  no_head.checkpoint = path("plain.safetensors");
+  train_rmtrack(device(), no_head);
+  expect_error([&] { track_rmtrack(device(), no_head.checkpoint, data, 0, o); }, {"flow solver", "no flow head"});
   RmtrackPipelineOptions po;
   po.batch = 1;
   po.frame_width = po.frame_height = kFrame;
