@@ -37,7 +37,8 @@ struct RmtrackConfig {
   double translation_output_scale = 10.0;
   // DeepIM's auxiliary flow branch (off in the paper's config): a linear map from each patch token to the mean
   // optical flow (x, y, in crop pixels / flow_scale) of the rendering's object pixels under that patch, trained
-  // against the flow the renderer's object coordinates give (trainers/rmtrack_pipeline.h). Only training reads it.
+  // against the flow the renderer's object coordinates give (trainers/rmtrack_pipeline.h); the tracker's flow
+  // solvers fit poses to it (models/rmtrack_flow_pose.h).
   bool flow_head = false;
 
   static RmtrackConfig paper() { return {}; }

@@ -4,7 +4,7 @@
 // head says where each 8 x 8 patch's object pixels went in the frame. Each patch with enough object pixels is one
 // 2-D/3-D correspondence: the mean model point of its object pixels, and their mean pixel moved by the predicted
 // flow. The pose is the least-squares reprojection fit to them (OpenCV's iterative PnP, Levenberg-Marquardt),
-// started at the source pose, in the crop's pixel frame (K' of models/rmtrack_loss.h's crop_intrinsics).
+// started at the source pose, in the crop's pixel frame (K' of crop_intrinsics, models/rmtrack_geometry.h).
 #include <array>
 #include <vector>
 

@@ -51,6 +51,11 @@ ViewFieldWindow view_field_crop(const Eigen::Vector3d& t, const Eigen::Matrix3d&
   return w;
 }
 
+std::array<double, 4> crop_intrinsics(const Eigen::Matrix3d& K, const ViewFieldWindow& w, int side) {
+  const double sx = side / w.width, sy = side / w.height;
+  return {K(0, 0) * sx, K(1, 1) * sy, (K(0, 2) - w.x0 + 0.5) * sx - 0.5, (K(1, 2) - w.y0 + 0.5) * sy - 0.5};
+}
+
 Pose perturb_pose(const Pose& gt, const Perturbation& p, Rng& rng) {
   constexpr double kDeg = 3.14159265358979323846 / 180.0;
   const double ax = rng.normal() * p.rotation_deg * kDeg, ay = rng.normal() * p.rotation_deg * kDeg,

@@ -34,6 +34,9 @@ struct ViewFieldWindow {
 };
 ViewFieldWindow view_field_crop(const Eigen::Vector3d& t_m, const Eigen::Matrix3d& K, double diameter_m,
                                 double crop_scale);
+// fx', fy', cx', cy' of the window rendered as a side x side crop, in the renderer's convention
+// (shaders/render/setup.comp): fx' = fx side / width, cx' = (cx - x0 + 0.5) side / width - 0.5, likewise in y.
+std::array<double, 4> crop_intrinsics(const Eigen::Matrix3d& K, const ViewFieldWindow& window, int side);
 
 // DeepIM's training perturbation (MATH.md): rotation by Euler angles each N(0, rotation_deg) about the camera
 // axes (R_src = Rz Ry Rx R_gt), translation + N(0, xy_m) in x and y and N(0, z_m) in z. The perturbed depth is

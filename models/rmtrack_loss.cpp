@@ -130,9 +130,4 @@ Tensor flow_loss(Tensor predicted, const FlowTarget& t) {
   return div(sum(mul(t.weight, mul(error, error))), scale(sum(t.weight), 1.0f, 1e-6f));
 }
 
-std::array<double, 4> crop_intrinsics(const Eigen::Matrix3d& K, const std::array<double, 4>& w, int side) {
-  const double sx = side / w[2], sy = side / w[3];
-  return {K(0, 0) * sx, K(1, 1) * sy, (K(0, 2) - w[0] + 0.5) * sx - 0.5, (K(1, 2) - w[1] + 0.5) * sy - 0.5};
-}
-
 }  // namespace vkp

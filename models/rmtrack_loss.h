@@ -8,7 +8,6 @@
 //                  MSE weighs a radian of rotation like a tenth of tz of translation whatever the object's size.
 //   Both:          their sum.
 #include <Eigen/Core>
-#include <array>
 #include <string>
 #include <vector>
 
@@ -59,9 +58,6 @@ struct FlowTarget {
 };
 FlowTarget flow_target(const FlowInputs& inputs, Tensor xyz_mm, Tensor mask);
 Tensor flow_loss(Tensor predicted_flow, const FlowTarget& target);
-// The crop's K' for the renderer's window convention (shaders/render/setup.comp): fx' = fx S / w,
-// cx' = (cx - x0 + 0.5) S / w - 0.5, and the same in y.
-std::array<double, 4> crop_intrinsics(const Eigen::Matrix3d& K, const std::array<double, 4>& window, int side);
 
 // `count` vertices spread evenly over the mesh's vertex list, in metres (meshes are in mm): the loss's points.
 std::vector<Eigen::Vector3d> sample_model_points(const Mesh& mesh, int count);

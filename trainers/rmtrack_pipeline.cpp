@@ -127,8 +127,7 @@ float RmtrackPipeline::run(const std::vector<RmtrackItem>& items) {
     intrinsics[b * 4 + 1] = float(it.K(1, 1));
     intrinsics[b * 4 + 2] = float(it.K(0, 2));
     intrinsics[b * 4 + 3] = float(it.K(1, 2));
-    const rmtrack::ViewFieldWindow w =
-        rmtrack::view_field_crop(it.source.t_m, it.K, it.diameter_m, options_.crop_scale);
+    const rmtrack::ViewFieldWindow w = window(it);
     crops[b * 4 + 0] = float(w.x0);
     crops[b * 4 + 1] = float(w.y0);
     crops[b * 4 + 2] = float(w.width);
@@ -160,8 +159,7 @@ float RmtrackPipeline::run(const std::vector<RmtrackItem>& items) {
       const rmtrack::Label label = network_label(it, model_config_.translation_output_scale);
       for (size_t k = 0; k < 6; ++k) labels[b * 6 + k] = float(label[k]);
       if (flow_loss_.valid()) {
-        const std::array<double, 4> k =
-            crop_intrinsics(it.K, {w.x0, w.y0, w.width, w.height}, int(model_config_.input_size));
+        const std::array<double, 4> k = rmtrack::crop_intrinsics(it.K, w, int(model_config_.input_size));
         for (int r = 0; r < 3; ++r) {
           for (int c = 0; c < 3; ++c) flow_rotation[b * 9 + size_t(r) * 3 + size_t(c)] = float(it.target->R(r, c));
           flow_translation[b * 3 + size_t(r)] = float(it.target->t_m(r) * 1e3);
@@ -224,6 +222,27 @@ double RmtrackPipeline::zero_prediction_loss(const std::vector<RmtrackItem>& ite
               double(items.size());
   }
   return loss;
+}
+
+rmtrack::ViewFieldWindow RmtrackPipeline::window(const RmtrackItem& item) const {
+  return rmtrack::view_field_crop(item.source.t_m, item.K, item.diameter_m, options_.crop_scale);
+}
+
+std::vector<rmtrack::FlowPoseResult> RmtrackPipeline::flow_fits(const std::vector<RmtrackItem>& items) const {
+  if (!predicted_flow_.valid()) fail("rmtrack: flow fits need an inference step of a model with the flow head");
+  const int S = int(model_config_.input_size);
+  const size_t cells = size_t(S / 8) * size_t(S / 8), plane = size_t(S) * size_t(S);
+  const std::vector<float> flow = step_->read(predicted_flow_), xyz = step_->read(rendered_xyz_),
+                           mask = step_->read(rendered_mask_);
+  auto part = [](const std::vector<float>& v, size_t b, size_t n) {
+    return std::vector<float>(v.begin() + std::ptrdiff_t(b * n), v.begin() + std::ptrdiff_t((b + 1) * n));
+  };
+  std::vector<rmtrack::FlowPoseResult> out;
+  for (size_t b = 0; b < items.size() && b < size_t(options_.batch); ++b)
+    out.push_back(rmtrack::pose_from_flow(items[b].source,
+                                          rmtrack::crop_intrinsics(items[b].K, window(items[b]), S),
+                                          part(flow, b, 2 * cells), part(xyz, b, 3 * plane), part(mask, b, plane), S));
+  return out;
 }
 
 float RmtrackPipeline::flow_loss() const { return flow_loss_.valid() ? step_->read_scalar(flow_loss_) : 0.0f; }

@@ -13,6 +13,7 @@
 
 #include "layers/optimizers.h"
 #include "models/rmtrack.h"
+#include "models/rmtrack_flow_pose.h"
 #include "models/rmtrack_geometry.h"
 #include "models/rmtrack_loss.h"
 #include "render/renderer.h"
@@ -70,6 +71,8 @@ class RmtrackPipeline {
   std::vector<rmtrack::Label> predictions() const;
   // The poses after applying them to the items' sources.
   std::vector<rmtrack::Pose> refined(const std::vector<RmtrackItem>& items) const;
+  // Inference with the model's flow head: the last run's flow fitted by PnP per item (models/rmtrack_flow_pose.h).
+  std::vector<rmtrack::FlowPoseResult> flow_fits(const std::vector<RmtrackItem>& items) const;
 
   Graph& graph() { return *graph_; }
   CompiledStep& step() { return *step_; }
@@ -82,15 +85,13 @@ class RmtrackPipeline {
   float zero_flow_loss() const;
   // The last run's network inputs, [B, 3, S, S] each (retained: step().read() them).
   Tensor rendered() const { return rendered_; }
-  // With the model's flow head: its output [B, 2, S/8, S/8] and the rendering's xyz (mm) and mask (retained).
-  Tensor predicted_flow() const { return predicted_flow_; }
-  Tensor rendered_xyz() const { return rendered_xyz_; }
-  Tensor rendered_mask() const { return rendered_mask_; }
   Tensor frame_crop() const { return frame_crop_; }
 
  private:
   RmtrackPipelineOptions options_;
   RmtrackConfig model_config_;
+  rmtrack::ViewFieldWindow window(const RmtrackItem& item) const;  // the item's crop, around its source pose
+
   std::unique_ptr<Graph> graph_;
   std::unique_ptr<Rmtrack> model_;
   std::unique_ptr<Optimizer> optimizer_;

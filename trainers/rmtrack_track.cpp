@@ -6,8 +6,6 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
-#include "models/rmtrack_flow_pose.h"
-#include "models/rmtrack_loss.h"
 #include "render/image_io.h"
 #include "render/mesh.h"
 #include "render/renderer.h"
@@ -127,13 +125,7 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
       pipeline.run({item});
       rmtrack::Pose next = pipeline.refined({item})[0];
       if (o.solver != RmtrackTrackOptions::Solver::Regression) {
-        const rmtrack::ViewFieldWindow w =
-            rmtrack::view_field_crop(item.source.t_m, item.K, item.diameter_m, po.crop_scale);
-        const int S = int(trained.model.input_size);
-        const rmtrack::FlowPoseResult f = rmtrack::pose_from_flow(
-            item.source, crop_intrinsics(item.K, {w.x0, w.y0, w.width, w.height}, S),
-            pipeline.step().read(pipeline.predicted_flow()), pipeline.step().read(pipeline.rendered_xyz()),
-            pipeline.step().read(pipeline.rendered_mask()), S);
+        const rmtrack::FlowPoseResult f = pipeline.flow_fits({item})[0];
         if (!f.solved) {
           ++r.unsolved;  // the pose head's estimate stands
         } else if (o.solver == RmtrackTrackOptions::Solver::FlowPnp) {

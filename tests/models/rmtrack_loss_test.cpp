@@ -126,7 +126,7 @@ TEST(RmtrackFlow, TargetIsTheRenderedPointsReprojectedAtTheTargetPose) {
   Eigen::Matrix3d K;
   K << 300, 0, 81.3, 0, 310, 62.1, 0, 0, 1;
   const rmtrack::ViewFieldWindow w = rmtrack::view_field_crop(source.t_m, K, 0.078, 1.4);
-  const std::array<double, 4> kc = crop_intrinsics(K, {w.x0, w.y0, w.width, w.height}, S);
+  const std::array<double, 4> kc = rmtrack::crop_intrinsics(K, w, S);
 
   Graph g(device());
   MeshTensors meshes = lib.to_graph(g);
@@ -264,7 +264,7 @@ TEST(RmtrackFlow, PnpOnTheExactFlowRecoversTheTargetPose) {
   Eigen::Matrix3d K;
   K << 290, 0, 160.4, 0, 291, 119.7, 0, 0, 1;
   const rmtrack::ViewFieldWindow w = rmtrack::view_field_crop(source.t_m, K, 0.1, 1.4);
-  const std::array<double, 4> kc = crop_intrinsics(K, {w.x0, w.y0, w.width, w.height}, S);
+  const std::array<double, 4> kc = rmtrack::crop_intrinsics(K, w, S);
   rmtrack::Pose target;
   target.R = rmtrack::rotation_from_vector(Eigen::Vector3d(0.07, -0.1, 0.06)) * source.R;
   target.t_m = source.t_m + Eigen::Vector3d(0.004, -0.003, 0.01);
