@@ -48,7 +48,8 @@ std::string rmtrack_config_json(const RmtrackConfig& c) {
                         {"vit_heads", c.vit.heads},
                         {"vit_dropout", c.vit.dropout},
                         {"translation_output_scale", c.translation_output_scale},
-                        {"flow_head", c.flow_head}}
+                        {"flow_head", c.flow_head},
+                        {"pose_from_patches", c.pose_from_patches}}
       .dump();
 }
 
@@ -68,6 +69,7 @@ RmtrackConfig rmtrack_config_from_json(const std::string& text) {
     c.vit.dropout = j.at("vit_dropout").get<float>();
     c.translation_output_scale = j.at("translation_output_scale").get<double>();
     c.flow_head = j.value("flow_head", false);  // checkpoints before the flow branch have none
+    c.pose_from_patches = j.value("pose_from_patches", false);
   } catch (const nlohmann::json::exception& e) {
     fail("rmtrack: model config {}: {}", text, e.what());
   }
@@ -83,7 +85,7 @@ Rmtrack::Rmtrack(Graph& g, const RmtrackConfig& c)
       bn1(g, "stem.bn1", c.stem_channels[0]),
       bn2(g, "stem.bn2", c.stem_channels[1]),
       vit(g, "vit", c.vit),
-      head(g, "head", c.vit.width, 6) {
+      head(g, "head", c.pose_from_patches ? c.tokens() * c.vit.width : c.vit.width, 6) {
   if (c.flow_head) flow.emplace(g, "flow_head", c.vit.width, 2);
 }
 
@@ -102,10 +104,12 @@ Tensor Rmtrack::operator()(Tensor x) const { return forward(x).pose; }
 
 Rmtrack::Outputs Rmtrack::forward(Tensor x) const {
   const VitOutputs v = vit(stem(x));
-  Outputs out{head(v.cls), {}};
+  const int64_t side = config.input_size / 8;
+  Tensor patches;  // [N, T, C]
+  if (flow || config.pose_from_patches) patches = slice(v.tokens, 1, 1, 1 + side * side);
+  Outputs out{head(config.pose_from_patches ? reshape(patches, {x.dim(0), side * side * config.vit.width}) : v.cls),
+              {}};
   if (flow) {
-    const int64_t side = config.input_size / 8;
-    const Tensor patches = slice(v.tokens, 1, 1, 1 + side * side);                       // [N, T, C]
     out.flow = reshape(transpose((*flow)(patches), 1, 2), {x.dim(0), 2, side, side});  // [N, 2, S/8, S/8]
   }
   return out;

@@ -9,7 +9,8 @@
 // The stem, as the paper leaves kernel sizes open: conv k x k/2 + BatchNorm + ReLU twice, then conv k x k/2 with bias
 // and no activation, the token embedding (the paper notes ViT's patch mapping is such a convolution without an
 // activation). Parameter names: stem.conv{1,2,3}.weight, stem.conv3.bias, stem.bn{1,2}.{weight, bias,
-// running_mean, running_var}, vit.* (models/vit.h), head.{weight, bias}, and flow_head.{weight, bias} with
+// running_mean, running_var}, vit.* (models/vit.h), head.{weight, bias} (on the class token, or on the flattened patch tokens with
+// pose_from_patches), and flow_head.{weight, bias} with
 // the auxiliary flow branch.
 #include <array>
 #include <cstdint>
@@ -40,6 +41,10 @@ struct RmtrackConfig {
   // against the flow the renderer's object coordinates give (trainers/rmtrack_pipeline.h); the tracker's flow
   // solvers fit poses to it (models/rmtrack_flow_pose.h).
   bool flow_head = false;
+  // Where the pose head reads: false, the class token (the paper's); true, all patch tokens flattened
+  // ([N, S^2/64 * C] -> 6), so each patch's weights can carry its place in the crop, as rotation from a motion
+  // field needs (a sum over patches of position x displacement).
+  bool pose_from_patches = false;
 
   static RmtrackConfig paper() { return {}; }
   // The demo and quick-training shape: 64x64 crops (8x8 tokens), 4 blocks of width 128, MLP 384, 4 heads.

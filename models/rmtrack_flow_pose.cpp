@@ -52,4 +52,19 @@ FlowPoseResult pose_from_flow(const Pose& source, const std::array<double, 4>& k
   return r;
 }
 
+const char* pose_solver_name(PoseSolver solver) {
+  switch (solver) {
+    case PoseSolver::Regression: return "regression";
+    case PoseSolver::Flow: return "flow";
+    case PoseSolver::FlowPnp: return "flow-pnp";
+  }
+  return "?";
+}
+
+Pose solved_pose(PoseSolver solver, const Pose& regressed, const FlowPoseResult& fit) {
+  if (solver == PoseSolver::Regression || !fit.solved) return regressed;
+  if (solver == PoseSolver::FlowPnp) return fit.pose;
+  return Pose{fit.pose.R, fit.pose.t_m * (regressed.t_m.z() / fit.pose.t_m.z())};
+}
+
 }  // namespace vkp::rmtrack

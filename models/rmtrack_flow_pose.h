@@ -29,4 +29,12 @@ FlowPoseResult pose_from_flow(const Pose& source, const std::array<double, 4>& c
                               const std::vector<float>& xyz_mm, const std::vector<float>& mask, int side,
                               const FlowPoseOptions& options = {});
 
+// How a refinement iteration turns the network's outputs into the next pose. Regression: the pose head's relative
+// pose applied to the source (the paper's). Flow: the PnP fit's rotation and the object's image position (the
+// direction of t) with the pose head's depth, as depth from the scale of 8-pixel patches is poorly conditioned.
+// FlowPnp: all of the fit. An unsolved fit leaves the pose head's pose.
+enum class PoseSolver { Regression, Flow, FlowPnp };
+const char* pose_solver_name(PoseSolver solver);  // regression | flow | flow-pnp
+Pose solved_pose(PoseSolver solver, const Pose& regressed, const FlowPoseResult& fit);
+
 }  // namespace vkp::rmtrack

@@ -72,4 +72,30 @@ Pose perturb_pose(const Pose& gt, const Perturbation& p, Rng& rng) {
   return out;
 }
 
+Pose closest_symmetric_pose(const Pose& gt, const Pose& source, const Symmetries& symmetries) {
+  if (symmetries.empty()) return gt;
+  std::vector<Pose> discrete{Pose{Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero()}};
+  discrete.insert(discrete.end(), symmetries.discrete.begin(), symmetries.discrete.end());
+  Pose best = gt;
+  double best_trace = -4;
+  for (const Pose& T : discrete) {
+    Pose candidate{gt.R * T.R, gt.R * T.t_m + gt.t_m};
+    if (!symmetries.continuous.empty()) {
+      const Symmetries::Continuous& c = symmetries.continuous.front();
+      const Eigen::Vector3d a = c.axis.normalized();
+      const Eigen::Matrix3d M = source.R.transpose() * candidate.R;
+      Eigen::Matrix3d ax;
+      ax << 0, -a.z(), a.y(), a.z(), 0, -a.x(), -a.y(), a.x(), 0;
+      const double A = M.trace() - a.dot(M * a), B = (M * ax).trace();
+      const Eigen::Matrix3d Ra = Eigen::AngleAxisd(std::atan2(B, A), a).toRotationMatrix();
+      // The rotation about the axis through the offset point o: p -> Ra (p - o) + o.
+      candidate.t_m += candidate.R * (c.offset_m - Ra * c.offset_m);
+      candidate.R = candidate.R * Ra;
+    }
+    const double trace = (source.R.transpose() * candidate.R).trace();
+    if (trace > best_trace) best_trace = trace, best = candidate;
+  }
+  return best;
+}
+
 }  // namespace vkp::rmtrack

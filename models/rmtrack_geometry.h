@@ -7,6 +7,7 @@
 // camera frame, and (t_tgt - t_src) / tz_src. Applying it: R_new = exp(r) R_src, t_new = t_src + tz_src * label_t.
 #include <Eigen/Core>
 #include <array>
+#include <vector>
 
 #include "data/metrics.h"
 #include "runtime/random.h"
@@ -48,5 +49,25 @@ struct Perturbation {
   double min_z_fraction = 0.5;
 };
 Pose perturb_pose(const Pose& gt, const Perturbation& p, Rng& rng);
+
+// An object's symmetries as BOP's models_info gives them (model frame, metres): discrete transforms T (the model
+// looks the same under p -> R_T p + t_T) and continuous rotations about an axis through an offset point.
+struct Symmetries {
+  struct Continuous {
+    Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();
+    Eigen::Vector3d offset_m = Eigen::Vector3d::Zero();
+  };
+  std::vector<Pose> discrete;  // the identity is implied
+  std::vector<Continuous> continuous;
+  bool empty() const { return discrete.empty() && continuous.empty(); }
+};
+
+// Of the poses that look like `gt` under the object's symmetries (gt composed with a symmetry: R_gt R_T,
+// R_gt t_T + t_gt), the one whose rotation is closest to `source`'s. For each discrete symmetry (and the identity)
+// the angle about the first continuous axis is solved in closed form: with M = R_src^T R_gt R_T, maximise
+// trace(M R_a(th)) = A cos th + B sin th + a^T M a, A = trace M - a^T M a, B = trace(M [a]x), so th = atan2(B, A).
+// A render-and-compare network sees only the symmetric appearance, so this is the change it can predict: training
+// towards gt itself would ask it for a rotation about the symmetry axis that nothing in the images shows.
+Pose closest_symmetric_pose(const Pose& gt, const Pose& source, const Symmetries& symmetries);
 
 }  // namespace vkp::rmtrack

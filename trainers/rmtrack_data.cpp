@@ -64,6 +64,10 @@ RmtrackDataset::RmtrackDataset(const RmtrackDatasetOptions& o) : options_(o) {
     obj.obj_id = s.obj_id;
     obj.diameter_m = it->second.diameter_m;
     obj.symmetric = it->second.symmetric();
+    for (const Eigen::Matrix4d& T : it->second.symmetries_discrete)
+      obj.symmetries.discrete.push_back({T.topLeftCorner<3, 3>(), T.topRightCorner<3, 1>()});
+    for (const bop::ContinuousSymmetry& c : it->second.symmetries_continuous)
+      obj.symmetries.continuous.push_back({c.axis, c.offset_m});
     Mesh mesh = load_mesh(bop::model_path(o.root, s.obj_id));
     const size_t vertices = mesh.vertex_count(), stride = std::max<size_t>(1, (vertices + 1999) / 2000);
     metrics::Points points;

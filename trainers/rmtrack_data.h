@@ -12,6 +12,7 @@
 
 #include "data/image.h"
 #include "data/metrics.h"
+#include "models/rmtrack_geometry.h"
 #include "render/renderer.h"
 
 namespace vkp {
@@ -28,6 +29,7 @@ struct RmtrackObject {
   int mesh = 0;  // id in RmtrackDataset::meshes
   double diameter_m = 0;
   bool symmetric = false;                        // models_info symmetries: ADD-S in ADD(-S)
+  rmtrack::Symmetries symmetries;                // ... and what they are (the training target's choice)
   std::shared_ptr<metrics::ModelPoints> points;  // at most 2000 mesh vertices, metres
 };
 

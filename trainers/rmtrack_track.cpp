@@ -126,14 +126,8 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
       rmtrack::Pose next = pipeline.refined({item})[0];
       if (o.solver != RmtrackTrackOptions::Solver::Regression) {
         const rmtrack::FlowPoseResult f = pipeline.flow_fits({item})[0];
-        if (!f.solved) {
-          ++r.unsolved;  // the pose head's estimate stands
-        } else if (o.solver == RmtrackTrackOptions::Solver::FlowPnp) {
-          next = f.pose;
-        } else {  // the fit's rotation and line of sight, the pose head's depth
-          next.R = f.pose.R;
-          next.t_m = f.pose.t_m * (next.t_m.z() / f.pose.t_m.z());
-        }
+        r.unsolved += !f.solved;  // the pose head's estimate stands
+        next = rmtrack::solved_pose(o.solver, next, f);
       }
       item.frame = nullptr;  // uploaded once per frame
       // A prediction that puts the object behind the camera (or nearly at it) cannot be rendered: keep the previous.

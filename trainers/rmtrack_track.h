@@ -9,6 +9,7 @@
 
 #include "data/bop.h"
 #include "models/rmtrack.h"
+#include "models/rmtrack_flow_pose.h"
 #include "models/rmtrack_geometry.h"
 
 namespace vkp {
@@ -28,11 +29,10 @@ struct RmtrackTrackOptions {
   rmtrack::Perturbation init_noise{5.0, 0.005, 0.01, 0.5};  // DeepIM-style sigmas of the first frame's pose
   uint64_t seed = 0;
   std::string overlays_dir;  // one PNG per frame (the estimate's contour on the frame); empty: none
-  // Regression: apply the pose head's relative pose (the paper's). The others fit a pose to the flow head's
-  // per-patch flow by PnP (models/rmtrack_flow_pose.h; checkpoints trained with the flow loss): Flow takes its
-  // rotation and the object's image position (the direction of t) from the fit and the depth from the pose head,
-  // as depth from the scale of 8-pixel patches is poorly conditioned; FlowPnp takes all of the fit.
-  enum class Solver { Regression, Flow, FlowPnp } solver = Solver::Regression;
+  // Regression: the pose head (the paper's); Flow, FlowPnp: PnP on the flow head's per-patch flow
+  // (rmtrack::PoseSolver, models/rmtrack_flow_pose.h; checkpoints trained with the flow loss).
+  using Solver = rmtrack::PoseSolver;
+  Solver solver = Solver::Regression;
 };
 
 struct RmtrackTrackResult {

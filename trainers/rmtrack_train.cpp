@@ -27,7 +27,10 @@ using Clock = std::chrono::steady_clock;
 
 double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
-RmtrackItem make_item(RmtrackDataset& data, const RmtrackSample& s, const rmtrack::Pose& source) {
+// The item of sample `s` refined from `source`; with `symmetric_target`, towards the symmetric equivalent of `target`
+// closest to the source (RmtrackTrainConfig::symmetric_target).
+RmtrackItem make_item(RmtrackDataset& data, const RmtrackSample& s, const rmtrack::Pose& source,
+                      const rmtrack::Pose& target, bool symmetric_target) {
   const RmtrackObject& obj = data.object(s.obj_id);
   RmtrackItem it;
   it.mesh = obj.mesh;
@@ -35,7 +38,7 @@ RmtrackItem make_item(RmtrackDataset& data, const RmtrackSample& s, const rmtrac
   it.K = s.K;
   it.diameter_m = obj.diameter_m;
   it.frame = data.frame(s.rgb_path);
-  it.target = s.gt;
+  it.target = symmetric_target ? rmtrack::closest_symmetric_pose(target, source, obj.symmetries) : target;
   return it;
 }
 
@@ -52,8 +55,7 @@ Eigen::Matrix3d uniform_rotation(Rng& rng) {
 RmtrackItem make_synthetic_item(RmtrackDataset& data, const RmtrackSample& s, const RmtrackTrainConfig& c, Rng& rng) {
   rmtrack::Pose target = s.gt;
   target.R = uniform_rotation(rng);
-  RmtrackItem it = make_item(data, s, rmtrack::perturb_pose(target, c.perturbation, rng));
-  it.target = target;
+  RmtrackItem it = make_item(data, s, rmtrack::perturb_pose(target, c.perturbation, rng), target, c.symmetric_target);
   const rmtrack::ViewFieldWindow w = rmtrack::view_field_crop(it.source.t_m, it.K, it.diameter_m, c.crop_scale);
   RmtrackSyntheticFrame f;
   const double width = std::min(w.width, double(data.width())), height = std::min(w.height, double(data.height()));
@@ -122,20 +124,35 @@ RmtrackValidation validate(RmtrackPipeline& pipeline, RmtrackDataset& data, cons
   const size_t B = size_t(pipeline.options().batch);
   double add_initial = 0, add_refined = 0;
   size_t correct_initial = 0, correct_refined = 0;
+  const bool flow = pipeline.model_config().flow_head;
+  if (flow)
+    for (rmtrack::PoseSolver solver : {rmtrack::PoseSolver::Flow, rmtrack::PoseSolver::FlowPnp})
+      v.flow_solvers.push_back({.solver = solver});
   for (size_t first = 0; first < samples.size(); first += B) {
     std::vector<RmtrackItem> items;
     for (size_t b = 0; b < B; ++b) {
       const RmtrackSample& s = data.samples()[samples[std::min(first + b, samples.size() - 1)]];
-      items.push_back(make_item(data, s, rmtrack::perturb_pose(s.gt, c.perturbation, rng)));
+      items.push_back(make_item(data, s, rmtrack::perturb_pose(s.gt, c.perturbation, rng), s.gt, false));
     }
     pipeline.run(items);
     const std::vector<rmtrack::Pose> refined = pipeline.refined(items);
+    std::vector<rmtrack::FlowPoseResult> fits;
+    if (flow) fits = pipeline.flow_fits(items);
     for (size_t b = 0; b < B && first + b < samples.size(); ++b) {
       const RmtrackSample& s = data.samples()[samples[first + b]];
       const RmtrackObject& obj = data.object(s.obj_id);
       auto error = [&](const rmtrack::Pose& est) {
         return obj.symmetric ? obj.points->adds_m(s.gt, est) : metrics::add_m(obj.points->points(), s.gt, est);
       };
+      for (RmtrackValidation::SolverScore& f : v.flow_solvers) {
+        const rmtrack::Pose est = rmtrack::solved_pose(f.solver, refined[b], fits[b]);
+        const double e = error(est);
+        f.accuracy += e < 0.1 * obj.diameter_m;
+        f.mean_add_m += e;
+        f.mean_rotation_deg += metrics::rotation_error_deg(est.R, s.gt.R);
+        f.mean_translation_m += (est.t_m - s.gt.t_m).norm();
+        f.unsolved += !fits[b].solved;
+      }
       const double e0 = error(items[b].source), e1 = error(refined[b]);
       v.mean_rotation_initial_deg += metrics::rotation_error_deg(items[b].source.R, s.gt.R);
       v.mean_rotation_refined_deg += metrics::rotation_error_deg(refined[b].R, s.gt.R);
@@ -156,6 +173,8 @@ RmtrackValidation validate(RmtrackPipeline& pipeline, RmtrackDataset& data, cons
     for (double* m : {&v.mean_rotation_initial_deg, &v.mean_rotation_refined_deg, &v.mean_translation_initial_m,
                       &v.mean_translation_refined_m})
       *m /= double(v.frames);
+    for (RmtrackValidation::SolverScore& f : v.flow_solvers)
+      for (double* m : {&f.accuracy, &f.mean_add_m, &f.mean_rotation_deg, &f.mean_translation_m}) *m /= double(v.frames);
   }
   return v;
 }
@@ -180,6 +199,7 @@ std::string rmtrack_train_config_json(const RmtrackTrainConfig& c) {
       {"perturbation",
        {{"rotation_deg", p.rotation_deg}, {"xy_m", p.xy_m}, {"z_m", p.z_m}, {"min_z_fraction", p.min_z_fraction}}},
       {"crop_scale", c.crop_scale},
+      {"symmetric_target", c.symmetric_target},
       {"loss", rmtrack_loss_name(c.loss)},
       {"loss_points", c.loss_points},
       {"synthetic_fraction", c.synthetic_fraction},
@@ -312,7 +332,8 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
         it = make_synthetic_item(data, sample, c, rng);
         continue;
       }
-      it = make_item(data, sample, rmtrack::perturb_pose(sample.gt, c.perturbation, rng));
+      it = make_item(data, sample, rmtrack::perturb_pose(sample.gt, c.perturbation, rng), sample.gt,
+                     c.symmetric_target);
     }
     result.zero_prediction_loss += pipeline.zero_prediction_loss(items) / double(c.steps - result.first_step);
     pipeline.optimizer()->set_lr(rmtrack_learning_rate(c, s));

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "models/rmtrack.h"
+#include "models/rmtrack_flow_pose.h"
 #include "models/rmtrack_geometry.h"
 #include "models/rmtrack_loss.h"
 
@@ -45,6 +46,10 @@ struct RmtrackTrainConfig {
   RmtrackLoss loss = RmtrackLoss::Label;  // label MSE (the paper's), DeepIM's point matching, or both
   int loss_points = 64;                   // model points per object of the point-matching loss
   double crop_scale = 1.4;
+  // For objects with symmetries (models_info), train towards the symmetric equivalent of the ground truth closest
+  // in rotation to the perturbed pose (rmtrack::closest_symmetric_pose): the images show nothing of a rotation
+  // about a symmetry axis. false: the ground truth as annotated (the paper says nothing on symmetries).
+  bool symmetric_target = true;
   // DeepIM's auxiliary flow loss (models/rmtrack_loss.h) at this weight; > 0 also gives the model its flow head
   // (model.flow_head). 0: none, the paper's setting.
   double flow_loss_weight = 0.0;
@@ -85,6 +90,14 @@ struct RmtrackValidation {
   // and translation distance (m), before and after the iteration.
   double mean_rotation_initial_deg = 0, mean_rotation_refined_deg = 0;
   double mean_translation_initial_m = 0, mean_translation_refined_m = 0;
+  // With the flow head: the same iteration with the pose from a flow solver (models/rmtrack_flow_pose.h) in place
+  // of the pose head's, for Flow and FlowPnp.
+  struct SolverScore {
+    rmtrack::PoseSolver solver = rmtrack::PoseSolver::Flow;
+    double accuracy = 0, mean_add_m = 0, mean_rotation_deg = 0, mean_translation_m = 0;
+    size_t unsolved = 0;
+  };
+  std::vector<SolverScore> flow_solvers;
 };
 
 struct RmtrackTrainResult {

@@ -22,6 +22,7 @@ void RmtrackTrainOptions::resolve_model() {
     if (stem_kernels.size() != 3) fail("--stem-kernels takes three kernel sides (conv1-3), not {}", stem_kernels.size());
     for (size_t i = 0; i < 3; ++i) config.model.stem_kernels[i] = stem_kernels[i];
   }
+  if (pose_head == "patches") config.model.pose_from_patches = true;
 }
 
 void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
@@ -34,6 +35,11 @@ void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
   cmd.add_option("--input-size", o.input_size, "Override the crop side (multiple of 8)");
   cmd.add_option("--stem-kernels", o.stem_kernels, "Override the stem's kernel sides, conv1-3 (odd; e.g. 7 5 3)")
       ->expected(3);
+  cmd.add_option("--pose-head", o.pose_head,
+                 "What the pose head reads: cls (the class token, the paper's) or patches (all patch tokens "
+                 "flattened, so each patch's weights know its place in the crop)")
+      ->check(CLI::IsMember({"cls", "patches"}))
+      ->capture_default_str();
   cmd.add_option("--batch", config.batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
   cmd.add_option("--steps", config.steps, "Training steps (total, when resuming)")
       ->capture_default_str()
@@ -70,6 +76,9 @@ void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
   cmd.add_option("--crop-scale", config.crop_scale, "Crop side / projected object diameter")->capture_default_str();
+  cmd.add_flag("!--annotated-target", config.symmetric_target,
+               "For symmetric objects, train towards the ground truth as annotated, not its symmetric equivalent "
+               "closest to the perturbed pose (the default: the images show no rotation about a symmetry axis)");
   cmd.add_option("--flow-loss-weight", config.flow_loss_weight,
                  "Weight of DeepIM's auxiliary flow loss: a flow head on the patch tokens learns the optical flow of "
                  "the rendering's object pixels to the frame (from the renderer's object coordinates); 0: none, as "
@@ -83,15 +92,18 @@ void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
 void print_rmtrack_train_setup(const RmtrackTrainConfig& config) {
   const RmtrackConfig& m = config.model;
   fmt::print(
-      "rmtrack: {}x{} crops, stem {}-{}-{} (kernels {}-{}-{}), ViT depth {} width {} MLP {} heads {}; batch {}, {} steps, Adam lr {}\n",
+      "rmtrack: {}x{} crops, stem {}-{}-{} (kernels {}-{}-{}), ViT depth {} width {} MLP {} heads {}, pose head on {}; batch "
+      "{}, {} steps, Adam lr {}\n",
       m.input_size, m.input_size, m.stem_channels[0], m.stem_channels[1], m.vit.width, m.stem_kernels[0],
       m.stem_kernels[1], m.stem_kernels[2], m.vit.depth, m.vit.width,
-      m.vit.mlp_dim, m.vit.heads, config.batch, config.steps, config.lr);
-  fmt::print("perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}; loss {}{}; synthetic frames {:.0f}%\n",
-             config.perturbation.rotation_deg, config.perturbation.xy_m, config.perturbation.z_m, config.crop_scale,
-             rmtrack_loss_name(config.loss),
-             config.flow_loss_weight > 0 ? fmt::format(" + {} x flow", config.flow_loss_weight) : "",
-             100 * config.synthetic_fraction);
+      m.vit.mlp_dim, m.vit.heads, m.pose_from_patches ? "the patch tokens" : "the class token", config.batch, config.steps, config.lr);
+  fmt::print(
+      "perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}; loss {}{}; synthetic frames {:.0f}%; target of "
+      "symmetric objects: {}\n",
+      config.perturbation.rotation_deg, config.perturbation.xy_m, config.perturbation.z_m, config.crop_scale,
+      rmtrack_loss_name(config.loss),
+      config.flow_loss_weight > 0 ? fmt::format(" + {} x flow", config.flow_loss_weight) : "",
+      100 * config.synthetic_fraction, config.symmetric_target ? "the closest symmetric equivalent" : "as annotated");
 }
 
 void register_train_rmtrack(CLI::App& train) {
@@ -145,6 +157,11 @@ void register_train_rmtrack(CLI::App& train) {
           v.step, v.frames, 100 * v.accuracy_refined, 100 * v.accuracy_initial, 1e3 * v.mean_add_refined_m,
           1e3 * v.mean_add_initial_m, v.mean_rotation_refined_deg, v.mean_rotation_initial_deg,
           1e3 * v.mean_translation_refined_m, 1e3 * v.mean_translation_initial_m);
+      for (const RmtrackValidation::SolverScore& f : v.flow_solvers)
+        fmt::print("  with the {} solver: ADD(-S) < 0.1d {:.1f}%, mean ADD(-S) {:.2f} mm, rotation {:.2f} deg, "
+                   "translation {:.2f} mm{}\n",
+                   rmtrack::pose_solver_name(f.solver), 100 * f.accuracy, 1e3 * f.mean_add_m, f.mean_rotation_deg,
+                   1e3 * f.mean_translation_m, f.unsolved ? fmt::format(" ({} unsolved)", f.unsolved) : "");
       std::fflush(stdout);
     };
     RmtrackTrainResult r = train_rmtrack(device, config, callbacks);

@@ -296,6 +296,7 @@ TEST(RmtrackFlow, PnpOnTheExactFlowRecoversTheTargetPose) {
   EXPECT_GT(fit.patches, 12);
   const double start_deg = angle_deg(source.R, target.R), start_mm = 1e3 * (source.t_m - target.t_m).norm();
   EXPECT_GT(start_deg, 7.0);
+  EXPECT_GT(start_mm, 8.0);
   EXPECT_LT(angle_deg(fit.pose.R, target.R), 0.5);  // 0.05 deg here
   EXPECT_LT(1e3 * (fit.pose.t_m - target.t_m).norm(), 2.0);  // 0.54 mm here
 
@@ -306,6 +307,21 @@ TEST(RmtrackFlow, PnpOnTheExactFlowRecoversTheTargetPose) {
   EXPECT_FALSE(none.solved);
   EXPECT_EQ(none.patches, 1);
   EXPECT_EQ(none.pose.t_m, source.t_m);
+
+  // The solvers' poses: regression ignores the fit; flow-pnp takes it; flow takes its rotation and the direction
+  // of its translation at the pose head's depth; an unsolved fit leaves the pose head's pose to all three.
+  rmtrack::Pose regressed;
+  regressed.R = Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  regressed.t_m = {0.01, 0.02, 0.9};
+  using rmtrack::PoseSolver;
+  EXPECT_EQ(rmtrack::solved_pose(PoseSolver::Regression, regressed, fit).t_m, regressed.t_m);
+  EXPECT_EQ(rmtrack::solved_pose(PoseSolver::FlowPnp, regressed, fit).t_m, fit.pose.t_m);
+  const rmtrack::Pose flow_pose = rmtrack::solved_pose(PoseSolver::Flow, regressed, fit);
+  EXPECT_TRUE(flow_pose.R.isApprox(fit.pose.R));
+  EXPECT_NEAR(flow_pose.t_m.z(), 0.9, 1e-12);
+  EXPECT_LT((flow_pose.t_m.normalized() - fit.pose.t_m.normalized()).norm(), 1e-12);
+  for (PoseSolver solver : {PoseSolver::Flow, PoseSolver::FlowPnp})
+    EXPECT_EQ(rmtrack::solved_pose(solver, regressed, none).t_m, regressed.t_m);
   expect_error([&] { rmtrack::pose_from_flow(source, kc, f, xyz, mask, 60); }, {"crop side 60"});
 }
 

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <cmath>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -117,6 +118,35 @@ TEST(RmtrackModel, StemKernelsAndTheFlowHead) {
   EXPECT_FALSE(Rmtrack(g2, c).forward(g2.input("x", {1, 6, 24, 24})).flow.valid());
 }
 
+// The pose head on the flattened patch tokens (pose_from_patches): its weight spans every patch token, and the
+// pose is that linear map of the tokens in row-major patch order (the class token left out). The config saves it.
+TEST(RmtrackModel, PoseHeadOnThePatchTokens) {
+  Graph g(device(), Graph::Mode::Eager);
+  RmtrackConfig c = tiny_config();
+  c.input_size = 24;  // 3 x 3 tokens of width 16
+  c.pose_from_patches = true;
+  Rmtrack net(g, c);
+  Tensor x = g.input("x", {2, 6, 24, 24});
+  g.write(x, random_floats(2 * 6 * 24 * 24, 5, 0.0, 1.0));
+  const Tensor pose = net(x);
+  EXPECT_EQ(pose.shape(), (Shape{2, 6}));
+  std::map<std::string, Shape> params;
+  for (Tensor p : g.parameter_tensors()) params[p.name()] = p.shape();
+  EXPECT_EQ(params.at("head.weight"), (Shape{6, 9 * 16}));
+  const std::vector<float> tokens = g.read(net.vit(net.stem(x)).tokens), out = g.read(pose);
+  const std::vector<float> w = g.read(net.head.weight), b = g.read(net.head.bias);
+  for (int n = 0; n < 2; ++n)
+    for (int o = 0; o < 6; ++o) {
+      double expected = b[size_t(o)];
+      for (int t = 0; t < 9; ++t)
+        for (int k = 0; k < 16; ++k)
+          expected += double(w[size_t(o * 144 + t * 16 + k)]) * tokens[size_t((n * 10 + 1 + t) * 16 + k)];
+      EXPECT_NEAR(out[size_t(n * 6 + o)], expected, 1e-4) << "item " << n << " output " << o;
+    }
+  EXPECT_TRUE(rmtrack_config_from_json(rmtrack_config_json(c)).pose_from_patches);
+  EXPECT_FALSE(rmtrack_config_from_json(rmtrack_config_json(tiny_config())).pose_from_patches);
+}
+
 // Rodrigues' formula R = I + sin(a) [k]x + (1 - cos(a)) [k]x^2, written out.
 Eigen::Matrix3d rodrigues(const Eigen::Vector3d& axis, double angle) {
   Eigen::Vector3d k = axis.normalized();
@@ -196,6 +226,63 @@ TEST(RmtrackGeometry, PerturbationHasTheConfiguredSpread) {
   EXPECT_NEAR(std::sqrt(sz / n), 0.05, 0.004);
   // Three independent N(0, s) angles: the mean rotation angle is about sqrt(8 / pi) s = 1.596 s = 23.9 deg.
   EXPECT_NEAR(angle / n * 180 / 3.14159265358979, 1.596 * 15, 1.5);
+}
+
+// The symmetric target against a brute force over the symmetry group: continuous angles every 0.01 deg, each
+// composed with every discrete symmetry (and the identity), scored by the rotation angle to the source.
+TEST(RmtrackGeometry, ClosestSymmetricPoseIsTheBruteForceMinimumAndLooksTheSame) {
+  constexpr double kPi = 3.14159265358979323846;
+  auto angle_deg = [](const Eigen::Matrix3d& A, const Eigen::Matrix3d& B) {
+    return std::acos(std::clamp(((A.transpose() * B).trace() - 1) / 2, -1.0, 1.0)) * 180 / kPi;
+  };
+  Rng rng(11, "symmetry");
+  rmtrack::Symmetries sym;
+  sym.continuous.push_back({Eigen::Vector3d(0.2, -0.1, 1.0).normalized(), Eigen::Vector3d(0.004, -0.003, 0.01)});
+  sym.discrete.push_back({Eigen::AngleAxisd(kPi, Eigen::Vector3d::UnitX()).toRotationMatrix(), {0, 0, 0.02}});
+  const Eigen::Vector3d a = sym.continuous[0].axis, o = sym.continuous[0].offset_m;
+  for (int trial = 0; trial < 20; ++trial) {
+    rmtrack::Pose gt;
+    gt.R = Eigen::Quaterniond(rng.normal(), rng.normal(), rng.normal(), rng.normal()).normalized().toRotationMatrix();
+    gt.t_m = {rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(0.5, 1.0)};
+    rmtrack::Perturbation p;
+    p.rotation_deg = 40;
+    const rmtrack::Pose source = rmtrack::perturb_pose(gt, p, rng);
+    const rmtrack::Pose got = rmtrack::closest_symmetric_pose(gt, source, sym);
+
+    double best = 1e9;
+    std::vector<rmtrack::Pose> discrete{{Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero()}, sym.discrete[0]};
+    for (const rmtrack::Pose& T : discrete)
+      for (int k = 0; k < 36000; ++k) {
+        const Eigen::Matrix3d Ra = Eigen::AngleAxisd(k * 0.01 * kPi / 180, a).toRotationMatrix();
+        best = std::min(best, angle_deg(source.R, gt.R * T.R * Ra));
+      }
+    EXPECT_NEAR(angle_deg(source.R, got.R), best, 0.01) << "trial " << trial;
+    EXPECT_LE(angle_deg(source.R, got.R), angle_deg(source.R, gt.R) + 1e-9);
+
+    // got = gt composed with a symmetry: in the model frame, p -> S p + s_t is a discrete symmetry (or the
+    // identity) after a rotation about the axis through o.
+    const Eigen::Matrix3d S = gt.R.transpose() * got.R;
+    const Eigen::Vector3d s_t = gt.R.transpose() * (got.t_m - gt.t_m);
+    // So the axis's points land on the axis's image under one of the discrete transforms,
+    bool on_image = false;
+    for (const rmtrack::Pose& T : discrete) {
+      const Eigen::Vector3d image_o = T.R * o + T.t_m, image_a = T.R * a;
+      double off = 0;
+      for (double l : {-0.05, 0.0, 0.07}) {
+        const Eigen::Vector3d q = S * (o + l * a) + s_t - image_o;
+        off = std::max(off, (q - q.dot(image_a) * image_a).norm());
+      }
+      // ... and the rotation part is the discrete one after a rotation about the axis.
+      on_image = on_image || (off < 1e-9 && (T.R.transpose() * S * a - a).norm() < 1e-9);
+    }
+    EXPECT_TRUE(on_image) << "trial " << trial;
+  }
+  // No symmetries: the ground truth itself.
+  rmtrack::Pose gt, source;
+  gt.t_m = {0, 0, 1};
+  source.R = Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  const rmtrack::Pose same = rmtrack::closest_symmetric_pose(gt, source, rmtrack::Symmetries{});
+  EXPECT_TRUE(same.R.isApprox(gt.R) && same.t_m.isApprox(gt.t_m));
 }
 
 }  // namespace

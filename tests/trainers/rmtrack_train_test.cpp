@@ -409,10 +409,23 @@ TEST_F(RmtrackTrain, FlowLossLearnsTheFlowAndTheTrackerLoadsTheFlowHead) {
   c.steps = 600;
   c.flow_loss_weight = 1.0;
   c.model.stem_kernels = {5, 3, 3};
-  c.val_every_nth_image = 0;
+  c.val_every_nth_image = 5;
+  c.val_every = 600;
   c.checkpoint = path("flow.safetensors");
   const RmtrackTrainResult r = train_rmtrack(device(), c);
   ASSERT_EQ(r.flow_losses.size(), 600u);
+  // Its validation also scores the flow solvers' poses.
+  ASSERT_FALSE(r.validations.empty());
+  const RmtrackValidation& v = r.validations.back();
+  ASSERT_EQ(v.flow_solvers.size(), 2u);
+  EXPECT_EQ(v.flow_solvers[0].solver, rmtrack::PoseSolver::Flow);
+  EXPECT_EQ(v.flow_solvers[1].solver, rmtrack::PoseSolver::FlowPnp);
+  for (const RmtrackValidation::SolverScore& f : v.flow_solvers) {
+    EXPECT_GE(f.accuracy, 0.0);
+    EXPECT_LE(f.accuracy, 1.0);
+    EXPECT_TRUE(std::isfinite(f.mean_add_m) && f.mean_add_m > 0) << rmtrack::pose_solver_name(f.solver);
+    EXPECT_TRUE(std::isfinite(f.mean_rotation_deg) && std::isfinite(f.mean_translation_m));
+  }
   double last = 0;
   for (size_t i = 500; i < 600; ++i) last += r.flow_losses[i] / 100;
   EXPECT_GT(r.zero_flow_loss, 0.05);  // the perturbations move the object by pixels: the target is not zeros
