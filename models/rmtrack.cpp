@@ -2,6 +2,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "layers/ops/correlation.h"
 #include "layers/ops/shape.h"
 #include "runtime/error.h"
 
@@ -17,6 +18,10 @@ const RmtrackConfig& checked(const RmtrackConfig& c) {
          c.stem_channels[1]);
   for (int64_t k : c.stem_kernels)
     if (k < 1 || k % 2 == 0) fail("Rmtrack: stem kernel {} must be a positive odd number", k);
+  if (c.correlation_displacement < 0)
+    fail("Rmtrack: correlation displacement {} must not be negative", c.correlation_displacement);
+  if (c.correlation_displacement > 0 && c.in_channels != 6)
+    fail("Rmtrack: the correlation stem compares two RGB images (6 input channels), not {}", c.in_channels);
   if (!(c.translation_output_scale > 0))
     fail("Rmtrack: translation_output_scale {} must be positive", c.translation_output_scale);
   return c;
@@ -49,7 +54,8 @@ std::string rmtrack_config_json(const RmtrackConfig& c) {
                         {"vit_dropout", c.vit.dropout},
                         {"translation_output_scale", c.translation_output_scale},
                         {"flow_head", c.flow_head},
-                        {"pose_from_patches", c.pose_from_patches}}
+                        {"pose_from_patches", c.pose_from_patches},
+                        {"correlation_displacement", c.correlation_displacement}}
       .dump();
 }
 
@@ -70,6 +76,7 @@ RmtrackConfig rmtrack_config_from_json(const std::string& text) {
     c.translation_output_scale = j.at("translation_output_scale").get<double>();
     c.flow_head = j.value("flow_head", false);  // checkpoints before the flow branch have none
     c.pose_from_patches = j.value("pose_from_patches", false);
+    c.correlation_displacement = j.value("correlation_displacement", int64_t(0));
   } catch (const nlohmann::json::exception& e) {
     fail("rmtrack: model config {}: {}", text, e.what());
   }
@@ -78,10 +85,11 @@ RmtrackConfig rmtrack_config_from_json(const std::string& text) {
 
 Rmtrack::Rmtrack(Graph& g, const RmtrackConfig& c)
     : config(checked(c)),
-      conv1(g, "stem.conv1", c.in_channels, c.stem_channels[0], c.stem_kernels[0], stride2(c.stem_kernels[0]), false),
+      conv1(g, "stem.conv1", c.correlation_displacement > 0 ? 3 : c.in_channels, c.stem_channels[0], c.stem_kernels[0], stride2(c.stem_kernels[0]), false),
       conv2(g, "stem.conv2", c.stem_channels[0], c.stem_channels[1], c.stem_kernels[1], stride2(c.stem_kernels[1]),
             false),
-      conv3(g, "stem.conv3", c.stem_channels[1], c.vit.width, c.stem_kernels[2], stride2(c.stem_kernels[2]), true),
+      conv3(g, "stem.conv3", c.stem_channels[1] + (c.correlation_displacement > 0 ? c.correlation_channels() : 0),
+            c.vit.width, c.stem_kernels[2], stride2(c.stem_kernels[2]), true),
       bn1(g, "stem.bn1", c.stem_channels[0]),
       bn2(g, "stem.bn2", c.stem_channels[1]),
       vit(g, "vit", c.vit),
@@ -94,8 +102,17 @@ Tensor Rmtrack::stem(Tensor x) const {
       x.dim(3) != config.input_size)
     fail("Rmtrack: input '{}' has shape {}, expected [N, {}, {}, {}]", x.valid() ? x.name() : "",
          x.valid() ? shape_str(x.shape()) : "(invalid)", config.in_channels, config.input_size, config.input_size);
-  Tensor h = relu(bn1(conv1(x)));
-  h = relu(bn2(conv2(h)));
+  Tensor h;
+  if (config.correlation_displacement > 0) {
+    // Both images through conv1-2 as one batch [2N, 3, S, S], so they share the BatchNorm statistics.
+    const int64_t n = x.dim(0);
+    Tensor f = concat({slice(x, 1, 0, 3), slice(x, 1, 3, 6)}, 0);
+    f = relu(bn2(conv2(relu(bn1(conv1(f))))));  // [2N, C2, S/4, S/4]
+    const Tensor frame = slice(f, 0, 0, n), rendering = slice(f, 0, n, 2 * n);
+    h = concat({correlation(rendering, frame, config.correlation_displacement), rendering}, 1);
+  } else {
+    h = relu(bn2(conv2(relu(bn1(conv1(x))))));
+  }
   h = conv3(h);                           // [N, C, S/8, S/8], no activation: the token embedding
   return transpose(flatten(h, 2), 1, 2);  // [N, S^2/64, C]
 }

@@ -6,7 +6,7 @@
 // relative pose: a rotation vector (3) and the translation change divided by the previous tz (3), the latter
 // multiplied by `translation_output_scale` (models/rmtrack_geometry.h has the label convention).
 //
-// The stem, as the paper leaves kernel sizes open: conv k x k/2 + BatchNorm + ReLU twice, then conv k x k/2 with bias
+// The stem, as the paper leaves kernel sizes open (or, with correlation_displacement, a cost volume stem): conv k x k/2 + BatchNorm + ReLU twice, then conv k x k/2 with bias
 // and no activation, the token embedding (the paper notes ViT's patch mapping is such a convolution without an
 // activation). Parameter names: stem.conv{1,2,3}.weight, stem.conv3.bias, stem.bn{1,2}.{weight, bias,
 // running_mean, running_var}, vit.* (models/vit.h), head.{weight, bias} (on the class token, or on the flattened patch tokens with
@@ -45,11 +45,18 @@ struct RmtrackConfig {
   // ([N, S^2/64 * C] -> 6), so each patch's weights can carry its place in the crop, as rotation from a motion
   // field needs (a sum over patches of position x displacement).
   bool pose_from_patches = false;
+  // 0: the paper's stem on the stacked 6 channels. d > 0: a cost volume (FlowNetC, PWC-Net) between the two
+  // images instead. conv1 and conv2 run on the frame crop and the rendering separately (shared weights, 3 input
+  // channels) to features at S/4; layers/ops/correlation compares each rendering feature with the frame's within
+  // +-d cells (+-4d crop pixels), and conv3 embeds the (2d+1)^2 matching scores next to the rendering's features
+  // as the tokens. Displacement, what the flow and the pose are made of, is then measured, not left to be learned.
+  int64_t correlation_displacement = 0;
 
   static RmtrackConfig paper() { return {}; }
   // The demo and quick-training shape: 64x64 crops (8x8 tokens), 4 blocks of width 128, MLP 384, 4 heads.
   static RmtrackConfig demo();
   int64_t tokens() const { return (input_size / 8) * (input_size / 8); }
+  int64_t correlation_channels() const { return (2 * correlation_displacement + 1) * (2 * correlation_displacement + 1); }
 };
 
 // The fields of the config as JSON (checkpoints store it; the tracker rebuilds the model from it).

@@ -23,6 +23,7 @@ void RmtrackTrainOptions::resolve_model() {
     for (size_t i = 0; i < 3; ++i) config.model.stem_kernels[i] = stem_kernels[i];
   }
   if (pose_head == "patches") config.model.pose_from_patches = true;
+  if (correlation > 0) config.model.correlation_displacement = correlation;
 }
 
 void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
@@ -40,6 +41,10 @@ void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
                  "flattened, so each patch's weights know its place in the crop)")
       ->check(CLI::IsMember({"cls", "patches"}))
       ->capture_default_str();
+  cmd.add_option("--correlation", o.correlation,
+                 "Cost-volume stem: compare the two images' conv2 features within +-D cells (+-4D crop pixels) and "
+                 "embed the matching scores as the tokens (0: the paper's stem on the stacked images)")
+      ->check(CLI::NonNegativeNumber);
   cmd.add_option("--batch", config.batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
   cmd.add_option("--steps", config.steps, "Training steps (total, when resuming)")
       ->capture_default_str()
@@ -92,10 +97,11 @@ void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
 void print_rmtrack_train_setup(const RmtrackTrainConfig& config) {
   const RmtrackConfig& m = config.model;
   fmt::print(
-      "rmtrack: {}x{} crops, stem {}-{}-{} (kernels {}-{}-{}), ViT depth {} width {} MLP {} heads {}, pose head on {}; batch "
+      "rmtrack: {}x{} crops, stem {}-{}-{} (kernels {}-{}-{}{}), ViT depth {} width {} MLP {} heads {}, pose head on {}; batch "
       "{}, {} steps, Adam lr {}\n",
       m.input_size, m.input_size, m.stem_channels[0], m.stem_channels[1], m.vit.width, m.stem_kernels[0],
-      m.stem_kernels[1], m.stem_kernels[2], m.vit.depth, m.vit.width,
+      m.stem_kernels[1], m.stem_kernels[2],
+      m.correlation_displacement > 0 ? fmt::format("; cost volume +-{}", m.correlation_displacement) : "", m.vit.depth, m.vit.width,
       m.vit.mlp_dim, m.vit.heads, m.pose_from_patches ? "the patch tokens" : "the class token", config.batch, config.steps, config.lr);
   fmt::print(
       "perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}; loss {}{}; synthetic frames {:.0f}%; target of "

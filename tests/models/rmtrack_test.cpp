@@ -147,6 +147,40 @@ TEST(RmtrackModel, PoseHeadOnThePatchTokens) {
   EXPECT_FALSE(rmtrack_config_from_json(rmtrack_config_json(tiny_config())).pose_from_patches);
 }
 
+// The cost-volume stem: conv1-2 take 3 channels (run on each image), conv3 embeds the (2d+1)^2 scores and the
+// rendering's conv2 features. The tokens depend on which half of the input is the frame (the volume compares the
+// rendering's features with the frame's, and the rendering's go on to conv3).
+TEST(RmtrackModel, CorrelationStem) {
+  Graph g(device(), Graph::Mode::Eager);
+  RmtrackConfig c = tiny_config();
+  c.input_size = 24;
+  c.correlation_displacement = 2;
+  Rmtrack net(g, c);
+  std::map<std::string, Shape> params;
+  for (Tensor p : g.parameter_tensors()) params[p.name()] = p.shape();
+  EXPECT_EQ(params.at("stem.conv1.weight"), (Shape{4, 3, 3, 3}));
+  EXPECT_EQ(params.at("stem.conv3.weight"), (Shape{16, 8 + 25, 3, 3}));
+  Tensor x = g.input("x", {2, 6, 24, 24});
+  std::vector<float> v = random_floats(2 * 6 * 24 * 24, 13, 0.0, 1.0);
+  g.write(x, v);
+  const std::vector<float> tokens = g.read(net.stem(x));
+  ASSERT_EQ(tokens.size(), size_t(2 * 9 * 16));
+  // Swap the two images of item 0.
+  const size_t plane = 24 * 24;
+  for (size_t k = 0; k < 3 * plane; ++k) std::swap(v[k], v[3 * plane + k]);
+  Tensor swapped = g.input("swapped", {2, 6, 24, 24});
+  g.write(swapped, v);
+  const std::vector<float> tokens_swapped = g.read(net.stem(swapped));
+  double diff = 0;
+  for (size_t k = 0; k < 9 * 16; ++k) diff = std::max(diff, double(std::abs(tokens[k] - tokens_swapped[k])));
+  EXPECT_GT(diff, 1e-3);
+  EXPECT_EQ(rmtrack_config_from_json(rmtrack_config_json(c)).correlation_displacement, 2);
+  EXPECT_EQ(rmtrack_config_from_json(rmtrack_config_json(tiny_config())).correlation_displacement, 0);
+  c.correlation_displacement = -1;
+  Graph g2(device(), Graph::Mode::Eager);
+  expect_error([&] { Rmtrack bad(g2, c); }, {"correlation displacement -1"});
+}
+
 // Rodrigues' formula R = I + sin(a) [k]x + (1 - cos(a)) [k]x^2, written out.
 Eigen::Matrix3d rodrigues(const Eigen::Vector3d& axis, double angle) {
   Eigen::Vector3d k = axis.normalized();
