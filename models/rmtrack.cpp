@@ -20,7 +20,7 @@ const RmtrackConfig& checked(const RmtrackConfig& c) {
     if (k < 1 || k % 2 == 0) fail("Rmtrack: stem kernel {} must be a positive odd number", k);
   if (c.correlation_displacement < 0)
     fail("Rmtrack: correlation displacement {} must not be negative", c.correlation_displacement);
-  if (c.correlation_displacement > 0 && c.in_channels != 6)
+  if (c.cost_volume() && c.in_channels != 6)
     fail("Rmtrack: the correlation stem compares two RGB images (6 input channels), not {}", c.in_channels);
   if (!(c.translation_output_scale > 0))
     fail("Rmtrack: translation_output_scale {} must be positive", c.translation_output_scale);
@@ -85,10 +85,12 @@ RmtrackConfig rmtrack_config_from_json(const std::string& text) {
 
 Rmtrack::Rmtrack(Graph& g, const RmtrackConfig& c)
     : config(checked(c)),
-      conv1(g, "stem.conv1", c.correlation_displacement > 0 ? 3 : c.in_channels, c.stem_channels[0], c.stem_kernels[0], stride2(c.stem_kernels[0]), false),
+      // The cost-volume stem runs conv1-2 on each RGB image; conv3 takes the matching scores as well.
+      conv1(g, "stem.conv1", c.cost_volume() ? 3 : c.in_channels, c.stem_channels[0], c.stem_kernels[0],
+            stride2(c.stem_kernels[0]), false),
       conv2(g, "stem.conv2", c.stem_channels[0], c.stem_channels[1], c.stem_kernels[1], stride2(c.stem_kernels[1]),
             false),
-      conv3(g, "stem.conv3", c.stem_channels[1] + (c.correlation_displacement > 0 ? c.correlation_channels() : 0),
+      conv3(g, "stem.conv3", c.stem_channels[1] + (c.cost_volume() ? c.correlation_channels() : 0),
             c.vit.width, c.stem_kernels[2], stride2(c.stem_kernels[2]), true),
       bn1(g, "stem.bn1", c.stem_channels[0]),
       bn2(g, "stem.bn2", c.stem_channels[1]),
@@ -103,7 +105,7 @@ Tensor Rmtrack::stem(Tensor x) const {
     fail("Rmtrack: input '{}' has shape {}, expected [N, {}, {}, {}]", x.valid() ? x.name() : "",
          x.valid() ? shape_str(x.shape()) : "(invalid)", config.in_channels, config.input_size, config.input_size);
   Tensor h;
-  if (config.correlation_displacement > 0) {
+  if (config.cost_volume()) {
     // Both images through conv1-2 as one batch [2N, 3, S, S], so they share the BatchNorm statistics.
     const int64_t n = x.dim(0);
     Tensor f = concat({slice(x, 1, 0, 3), slice(x, 1, 3, 6)}, 0);
@@ -121,11 +123,10 @@ Tensor Rmtrack::operator()(Tensor x) const { return forward(x).pose; }
 
 Rmtrack::Outputs Rmtrack::forward(Tensor x) const {
   const VitOutputs v = vit(stem(x));
-  const int64_t side = config.input_size / 8;
+  const int64_t side = config.input_size / 8, tokens = config.tokens();
   Tensor patches;  // [N, T, C]
-  if (flow || config.pose_from_patches) patches = slice(v.tokens, 1, 1, 1 + side * side);
-  Outputs out{head(config.pose_from_patches ? reshape(patches, {x.dim(0), side * side * config.vit.width}) : v.cls),
-              {}};
+  if (flow || config.pose_from_patches) patches = slice(v.tokens, 1, 1, 1 + tokens);
+  Outputs out{head(config.pose_from_patches ? reshape(patches, {x.dim(0), tokens * config.vit.width}) : v.cls), {}};
   if (flow) {
     out.flow = reshape(transpose((*flow)(patches), 1, 2), {x.dim(0), 2, side, side});  // [N, 2, S/8, S/8]
   }

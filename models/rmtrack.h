@@ -6,12 +6,12 @@
 // relative pose: a rotation vector (3) and the translation change divided by the previous tz (3), the latter
 // multiplied by `translation_output_scale` (models/rmtrack_geometry.h has the label convention).
 //
-// The stem, as the paper leaves kernel sizes open (or, with correlation_displacement, a cost volume stem): conv k x k/2 + BatchNorm + ReLU twice, then conv k x k/2 with bias
+// The stem, as the paper leaves kernel sizes open: conv k x k/2 + BatchNorm + ReLU twice, then conv k x k/2 with bias
 // and no activation, the token embedding (the paper notes ViT's patch mapping is such a convolution without an
-// activation). Parameter names: stem.conv{1,2,3}.weight, stem.conv3.bias, stem.bn{1,2}.{weight, bias,
-// running_mean, running_var}, vit.* (models/vit.h), head.{weight, bias} (on the class token, or on the flattened patch tokens with
-// pose_from_patches), and flow_head.{weight, bias} with
-// the auxiliary flow branch.
+// activation); with correlation_displacement, a cost-volume stem instead (see there). Parameter names:
+// stem.conv{1,2,3}.weight, stem.conv3.bias, stem.bn{1,2}.{weight, bias, running_mean, running_var}, vit.*
+// (models/vit.h), head.{weight, bias} (on the class token, or on the flattened patch tokens with
+// pose_from_patches), and flow_head.{weight, bias} with the auxiliary flow branch.
 #include <array>
 #include <cstdint>
 #include <optional>
@@ -56,6 +56,7 @@ struct RmtrackConfig {
   // The demo and quick-training shape: 64x64 crops (8x8 tokens), 4 blocks of width 128, MLP 384, 4 heads.
   static RmtrackConfig demo();
   int64_t tokens() const { return (input_size / 8) * (input_size / 8); }
+  bool cost_volume() const { return correlation_displacement > 0; }
   int64_t correlation_channels() const { return (2 * correlation_displacement + 1) * (2 * correlation_displacement + 1); }
 };
 

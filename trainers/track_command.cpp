@@ -78,15 +78,14 @@ void register_track(CLI::App& app) {
       ->expected(3)
       ->capture_default_str();
   cmd->add_option("--seed", o.seed, "Seed of the initial noise")->capture_default_str();
+  std::map<std::string, RmtrackTrackOptions::Solver> solver_names;
+  for (auto solver : {rmtrack::PoseSolver::Regression, rmtrack::PoseSolver::Flow, rmtrack::PoseSolver::FlowPnp})
+    solver_names[rmtrack::pose_solver_name(solver)] = solver;
   cmd->add_option("--solver", o.solver,
                   "regression (apply the pose head's relative pose, the paper's); flow (fit a pose to the flow head's "
                   "per-patch flow by PnP, keep its rotation and line of sight, the pose head's depth) or flow-pnp (all "
                   "of the fit); the flow solvers need a checkpoint trained with --flow-loss-weight")
-      ->transform(CLI::CheckedTransformer(std::map<std::string, RmtrackTrackOptions::Solver>{
-                                              {"regression", RmtrackTrackOptions::Solver::Regression},
-                                              {"flow", RmtrackTrackOptions::Solver::Flow},
-                                              {"flow-pnp", RmtrackTrackOptions::Solver::FlowPnp}},
-                                          CLI::ignore_case))
+      ->transform(CLI::CheckedTransformer(solver_names, CLI::ignore_case))
       ->capture_default_str();
   cmd->add_option("--out", o.out, "Output directory (results CSV, overlays/)")->required();
   cmd->add_flag("!--no-overlays", o.overlays, "Skip the overlay PNGs");

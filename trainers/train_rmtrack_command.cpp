@@ -97,12 +97,13 @@ void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
 void print_rmtrack_train_setup(const RmtrackTrainConfig& config) {
   const RmtrackConfig& m = config.model;
   fmt::print(
-      "rmtrack: {}x{} crops, stem {}-{}-{} (kernels {}-{}-{}{}), ViT depth {} width {} MLP {} heads {}, pose head on {}; batch "
-      "{}, {} steps, Adam lr {}\n",
+      "rmtrack: {}x{} crops, stem {}-{}-{} (kernels {}-{}-{}{}), ViT depth {} width {} MLP {} heads {}, pose head on "
+      "{}; batch {}, {} steps, Adam lr {}\n",
       m.input_size, m.input_size, m.stem_channels[0], m.stem_channels[1], m.vit.width, m.stem_kernels[0],
       m.stem_kernels[1], m.stem_kernels[2],
-      m.correlation_displacement > 0 ? fmt::format("; cost volume +-{}", m.correlation_displacement) : "", m.vit.depth, m.vit.width,
-      m.vit.mlp_dim, m.vit.heads, m.pose_from_patches ? "the patch tokens" : "the class token", config.batch, config.steps, config.lr);
+      m.cost_volume() ? fmt::format("; cost volume +-{}", m.correlation_displacement) : "", m.vit.depth,
+      m.vit.width, m.vit.mlp_dim, m.vit.heads, m.pose_from_patches ? "the patch tokens" : "the class token",
+      config.batch, config.steps, config.lr);
   fmt::print(
       "perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}; loss {}{}; synthetic frames {:.0f}%; target of "
       "symmetric objects: {}\n",
