@@ -41,6 +41,7 @@ struct BopSynthConfig {
   // real datasets have (LINEMOD's objects are seen from the upper hemisphere).
   double max_rotation_deg = 180;
   double depth_scale = 0.1;  // PNG units of 0.1 mm (BOP's PBR sets)
+  bool surface_pattern = true;  // synth_objects.h: false gives the plain-coloured objects
   Progress progress;
 };
 // Writes models/, camera.json and <split>/<scene>/ (scene_gt, scene_camera, scene_gt_info, rgb, depth, mask,
@@ -59,6 +60,7 @@ struct SequenceSynthConfig {
   double fps = 30;
   double z_mm = 700;
   double depth_scale = 0.1;
+  bool surface_pattern = true;  // synth_objects.h: false gives the plain-coloured objects
   Progress progress;
 };
 void generate_sequence(const std::string& out_dir, const SequenceSynthConfig& config, std::shared_ptr<Device> device);

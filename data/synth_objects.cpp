@@ -7,6 +7,7 @@
 #include <cmath>
 #include <filesystem>
 #include <functional>
+#include <map>
 
 #include "runtime/error.h"
 #include "runtime/random.h"
@@ -95,6 +96,80 @@ void center(Mesh& mesh) {
   mesh.bounding_center(c);
   transform(mesh, Eigen::Matrix3d::Identity(), -Eigen::Vector3d(c[0], c[1], c[2]));
 }
+
+// Splits every triangle into four, `levels` times. An edge's midpoint is made once and shared by the triangles on
+// both sides, and coinciding vertices of different faces get bit-identical midpoints, so no cracks open. Normals
+// are interpolated and renormalised, colours interpolated.
+void subdivide(Mesh& mesh, int levels) {
+  for (int level = 0; level < levels; ++level) {
+    std::map<std::pair<uint32_t, uint32_t>, uint32_t> midpoints;
+    auto midpoint = [&](uint32_t a, uint32_t b) {
+      const auto key = std::minmax(a, b);
+      if (auto it = midpoints.find(key); it != midpoints.end()) return it->second;
+      const uint32_t m = uint32_t(mesh.vertex_count());
+      auto mean = [&](std::vector<float>& v) {
+        for (size_t k = 0; k < 3; ++k) v.push_back(0.5f * (v[3 * key.first + k] + v[3 * key.second + k]));
+      };
+      mean(mesh.positions);
+      if (!mesh.colors.empty()) mean(mesh.colors);
+      if (!mesh.normals.empty()) {
+        mean(mesh.normals);
+        Eigen::Map<Eigen::Vector3f>(&mesh.normals[3 * m]).normalize();
+      }
+      midpoints.emplace(key, m);
+      return m;
+    };
+    std::vector<uint32_t> indices;
+    indices.reserve(4 * mesh.indices.size());
+    for (size_t t = 0; t < mesh.triangle_count(); ++t) {
+      const uint32_t a = mesh.indices[3 * t], b = mesh.indices[3 * t + 1], c = mesh.indices[3 * t + 2];
+      const uint32_t ab = midpoint(a, b), bc = midpoint(b, c), ca = midpoint(c, a);
+      indices.insert(indices.end(), {a, ab, ca, ab, b, bc, ca, bc, c, ab, bc, ca});
+    }
+    mesh.indices = std::move(indices);
+  }
+}
+
+// A smooth, non-repeating surface pattern on model space: a sum of plane waves with random directions, wavelengths
+// of 16-40 mm and phases, squashed to a brightness factor in [0.45, 1]. The objects' colours are multiplied by it,
+// as the prints and scuffs of real objects do, so that the surface inside a silhouette shows where it moves when
+// the object turns (on a one-colour face only the edges do).
+class SurfacePattern {
+ public:
+  explicit SurfacePattern(Rng rng) {
+    for (Wave& w : waves_) {
+      Eigen::Vector3d d(rng.normal(), rng.normal(), rng.normal());
+      w.k = d.normalized() * (2 * kPi / rng.uniform(16, 40));
+      w.phase = rng.uniform(0, 2 * kPi);
+    }
+  }
+  float brightness(const Eigen::Vector3d& p_mm) const {
+    double sum = 0;
+    for (const Wave& w : waves_) sum += std::sin(w.k.dot(p_mm) + w.phase);
+    return float(0.725 + 0.275 * std::tanh(1.5 * sum / std::sqrt(0.5 * double(waves_.size()))));
+  }
+  // Multiplies each vertex colour by the pattern at fold(vertex position): the identity for an asymmetric object,
+  // a map onto a fundamental domain of the symmetries for a symmetric one (the pattern must keep them).
+  void paint(Mesh& mesh, const std::function<Eigen::Vector3d(const Eigen::Vector3d&)>& fold) const {
+    for (size_t v = 0; v < mesh.vertex_count(); ++v) {
+      const float f = brightness(fold(Eigen::Vector3d(mesh.positions[3 * v], mesh.positions[3 * v + 1],
+                                                      mesh.positions[3 * v + 2])));
+      for (size_t k = 0; k < 3; ++k) mesh.colors[3 * v + k] *= f;
+    }
+  }
+  // The same on a revolution profile point (r, z), so every sector gets the same colour and the symmetry holds.
+  Rgb on_profile(double r, double z, Rgb color) const {
+    const float f = brightness(Eigen::Vector3d(r, 0, z));
+    return {color[0] * f, color[1] * f, color[2] * f};
+  }
+
+ private:
+  struct Wave {
+    Eigen::Vector3d k;
+    double phase;
+  };
+  std::array<Wave, 8> waves_;
+};
 
 Rgb random_color(Rng& rng) {
   // Saturated colours that stay readable under the renderer's Phong shading.
@@ -192,13 +267,24 @@ bop::ModelInfo model_info(const Mesh& mesh, std::vector<Eigen::Matrix4d> symmetr
   return info;
 }
 
-SynthObject make_object(int obj_id, uint64_t seed) {
+SynthObject make_object(int obj_id, uint64_t seed, bool surface_pattern) {
   const auto& names = object_names();
   if (obj_id < 1 || obj_id > int(names.size()))
     fail("synth objects: obj_id {} is not one of 1..{}", obj_id, names.size());
   Rng rng(seed, "synth_object_" + std::to_string(obj_id));
   const double scale = rng.uniform(0.9, 1.1);
   const Rgb main = random_color(rng), second = random_color(rng), third = random_color(rng);
+  // Its own stream, so the pattern leaves the other random choices as they were without it.
+  const SurfacePattern pattern(Rng(seed, "synth_pattern_" + std::to_string(obj_id)));
+  // Box-shaped parts are subdivided so the pattern has vertices to live on (2^levels pieces per edge).
+  const int levels = surface_pattern ? 4 : 0;
+  auto on_profile = [&](std::vector<std::vector<ProfilePoint>> segments, bool fold_z) {
+    if (surface_pattern)
+      for (auto& segment : segments)
+        for (ProfilePoint& p : segment) p.color = pattern.on_profile(p.r, fold_z ? std::abs(p.z) : p.z, p.color);
+    return segments;
+  };
+  auto identity = [](const Eigen::Vector3d& p) { return p; };
   SynthObject o;
   o.obj_id = obj_id;
   o.name = names[size_t(obj_id - 1)];
@@ -212,7 +298,10 @@ SynthObject make_object(int obj_id, uint64_t seed) {
     }
     case 2: {  // plain box: the three 180-degree turns about its axes
       o.mesh = make_box(110 * scale, 70 * scale, 50 * scale);
+      subdivide(o.mesh, levels);
       paint(o.mesh, main);
+      // The three half turns flip the signs of two coordinates, so a pattern of |x|, |y|, |z| keeps them.
+      if (surface_pattern) pattern.paint(o.mesh, [](const Eigen::Vector3d& p) { return p.cwiseAbs().eval(); });
       for (int axis = 0; axis < 3; ++axis) discrete.push_back(rotation_180(axis));
       break;
     }
@@ -233,7 +322,7 @@ SynthObject make_object(int obj_id, uint64_t seed) {
         const double th = 2 * kPi * i / steps;
         circle.push_back({R + r * std::cos(th), r * std::sin(th), std::cos(th), std::sin(th), main});
       }
-      o.mesh = make_revolution({circle}, sectors, "torus");
+      o.mesh = make_revolution(on_profile({circle}, true), sectors, "torus");  // |z|: the flip about x holds
       continuous.push_back({Eigen::Vector3d::UnitZ(), Eigen::Vector3d::Zero()});
       discrete.push_back(rotation_180(0));
       break;
@@ -241,8 +330,9 @@ SynthObject make_object(int obj_id, uint64_t seed) {
     case 5: {  // cone: continuous about z
       const double r = 40 * scale, h = 55 * scale;
       auto band = [&](double z) { return z < 0 ? main : second; };
-      o.mesh = make_revolution({line(0, -h, r, -h, 4, [&](double) { return third; }), line(r, -h, 0, h, 24, band)},
-                               sectors, "cone");
+      o.mesh = make_revolution(
+          on_profile({line(0, -h, r, -h, 4, [&](double) { return third; }), line(r, -h, 0, h, 24, band)}, false),
+          sectors, "cone");
       continuous.push_back({Eigen::Vector3d::UnitZ(), Eigen::Vector3d::Zero()});
       break;
     }
@@ -250,17 +340,19 @@ SynthObject make_object(int obj_id, uint64_t seed) {
       Mesh drill;
       drill.name = "drill";
       Mesh grip = make_box(32 * scale, 90 * scale, 40 * scale);
+      subdivide(grip, levels);
       paint(grip, main);
       transform(grip, Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, 0));
       append(drill, grip);
       Mesh battery = make_box(60 * scale, 22 * scale, 50 * scale);
+      subdivide(battery, levels);
       paint(battery, third);
       transform(battery, Eigen::Matrix3d::Identity(), Eigen::Vector3d(5 * scale, 56 * scale, 0));
       append(drill, battery);
       const double br = 22 * scale, bh = 50 * scale;
       auto c2 = [&](double) { return second; };
       Mesh barrel = make_revolution(
-          {line(0, -bh, br, -bh, 2, c2), line(br, -bh, br, bh, 8, c2), line(br, bh, 0, bh, 2, c2)}, 36, "barrel");
+          {line(0, -bh, br, -bh, 2, c2), line(br, -bh, br, bh, surface_pattern ? 16 : 8, c2), line(br, bh, 0, bh, 2, c2)}, 36, "barrel");
       // The revolution axis z becomes x; the barrel sits on top of the grip and sticks out forwards.
       const Eigen::Matrix3d z_to_x = Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitY()).toRotationMatrix();
       transform(barrel, z_to_x, Eigen::Vector3d(25 * scale, -45 * scale - br, 0));
@@ -277,19 +369,22 @@ SynthObject make_object(int obj_id, uint64_t seed) {
     }
     case 7: {  // checker-coloured block
       o.mesh = make_checker_block(90 * scale, 60 * scale, 45 * scale, 6, rng);
+      subdivide(o.mesh, levels / 2);
       break;
     }
   }
   o.mesh.name = o.name;
   center(o.mesh);
+  // The asymmetric objects take the pattern on the whole surface, after centring (model frame).
+  if (surface_pattern && discrete.empty() && continuous.empty()) pattern.paint(o.mesh, identity);
   o.mesh.validate();
   o.info = model_info(o.mesh, discrete, continuous);
   return o;
 }
 
-std::vector<SynthObject> make_objects(uint64_t seed) {
+std::vector<SynthObject> make_objects(uint64_t seed, bool surface_pattern) {
   std::vector<SynthObject> objects;
-  for (int id = 1; id <= int(object_names().size()); ++id) objects.push_back(make_object(id, seed));
+  for (int id = 1; id <= int(object_names().size()); ++id) objects.push_back(make_object(id, seed, surface_pattern));
   return objects;
 }
 

@@ -21,10 +21,12 @@ struct SynthObject {
 
 // The object kinds, in obj_id order: bumpy_sphere, box, cylinder, torus, cone, drill, checker_block.
 const std::vector<std::string>& object_names();
-// Object `obj_id` (1..object_names().size()); the seed varies the bumpy sphere's bumps, the colours and the sizes
-// (within +-10%), never the symmetries.
-SynthObject make_object(int obj_id, uint64_t seed);
-std::vector<SynthObject> make_objects(uint64_t seed);  // all of them
+// Object `obj_id` (1..object_names().size()); the seed varies the bumpy sphere's bumps, the colours, the surface
+// pattern and the sizes (within +-10%), never the symmetries. `surface_pattern` (the default since 2026-12-24)
+// shades the colours with a smooth random brightness pattern over the surface that keeps the declared symmetries,
+// and subdivides the box-shaped parts to carry it; false gives the plain-coloured objects of before.
+SynthObject make_object(int obj_id, uint64_t seed, bool surface_pattern = true);
+std::vector<SynthObject> make_objects(uint64_t seed, bool surface_pattern = true);  // all of them
 
 // models_info entry of a mesh in mm: diameter = largest distance between two vertices (exact, O(N^2) over the
 // distinct vertices), min / size from the vertices; symmetries as given (mm).

@@ -17,6 +17,7 @@ namespace {
 struct SynthOptions {
   std::string out, device, size;
   uint64_t seed = 0;
+  bool plain_objects = false;
 };
 
 void parse_size(const std::string& text, int& width, int& height) {
@@ -52,11 +53,17 @@ void add_device(CLI::App* cmd, SynthOptions& o) {
   cmd->add_option("--device", o.device, "Device index or name substring");
 }
 
+void add_plain_objects(CLI::App* cmd, SynthOptions& o) {
+  cmd->add_flag("--plain-objects", o.plain_objects,
+                "The objects in plain colours, without the surface pattern (the objects before 2026-12-24)");
+}
+
 // The common tail of a generator's callback: --size, --seed and progress into its config, then the timed run.
 template <typename Config, typename Generate>
 void run_generator(const std::string& what, const SynthOptions& o, Config& c, Generate generate) {
   parse_size(o.size, c.width, c.height);
   c.seed = o.seed;
+  if constexpr (requires { c.surface_pattern; }) c.surface_pattern = !o.plain_objects;
   c.progress = print_progress();
   timed(what, o.out, [&] { generate(o.out, c, Device::open({.selector = o.device})); });
 }
@@ -74,11 +81,12 @@ void register_synth(CLI::App& app) {
     auto* cmd = add_common(*synth, "objects",
                            "The procedural objects: models/obj_XXXXXX.ply (mm) and models/models_info.json", o);
     cmd->add_option("--objects", ids, "Object ids (default: all, 1..7)")->delimiter(',');
+    add_plain_objects(cmd, o);
     cmd->callback([] {
       timed("objects", o.out, [] {
         std::vector<synth::SynthObject> objects;
-        if (ids.empty()) objects = synth::make_objects(o.seed);
-        for (int id : ids) objects.push_back(synth::make_object(id, o.seed));
+        if (ids.empty()) objects = synth::make_objects(o.seed, !o.plain_objects);
+        for (int id : ids) objects.push_back(synth::make_object(id, o.seed, !o.plain_objects));
         synth::write_models(o.out, objects);
         for (const auto& ob : objects)
           fmt::print("obj {} {}: {} vertices, {} triangles, diameter {:.1f} mm{}\n", ob.obj_id, ob.name,
@@ -95,6 +103,7 @@ void register_synth(CLI::App& app) {
                            "mask_visib and the scene JSON files per split",
                            o);
     add_device(cmd, o);
+    add_plain_objects(cmd, o);
     cmd->add_option("--objects", c.obj_ids, "Object ids (default: all)")->delimiter(',');
     cmd->add_option("--splits", c.splits, "Split directories")->delimiter(',')->capture_default_str();
     cmd->add_option("--scenes", c.scenes_per_split, "Scenes per split")->capture_default_str();
@@ -115,6 +124,7 @@ void register_synth(CLI::App& app) {
       if (!(c.z_min_mm > 0 && c.z_max_mm >= c.z_min_mm))
         fail("synth bop: --z-min-mm {} and --z-max-mm {} must satisfy 0 < min <= max", c.z_min_mm, c.z_max_mm);
       c.seed = o.seed;
+      c.surface_pattern = !o.plain_objects;
       c.progress = print_progress();
       timed("bop", o.out, [] { synth::generate_bop(o.out, c, Device::open({.selector = o.device})); });
     });
@@ -135,6 +145,7 @@ void register_synth(CLI::App& app) {
     cmd->add_option("--fps", c.fps, "Frame rate of the trajectory")->capture_default_str();
     cmd->add_option("--split", c.split, "Split directory")->capture_default_str();
     cmd->add_option("--size", o.size, "Image size WIDTHxHEIGHT (default 640x480)");
+    add_plain_objects(cmd, o);
     cmd->callback([] { run_generator("sequence", o, c, synth::generate_sequence); });
   }
   {

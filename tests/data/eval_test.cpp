@@ -22,7 +22,8 @@ class EvalBopTest : public test::TempDirTest {
   void SetUp() override {
     TempDirTest::SetUp();
     root_ = path("bop");
-    synth::write_models(root_, {synth::make_object(kBox, 0), synth::make_object(kDrill, 0)});
+    // The plain box has vertices only at its 8 corners, which the hand-computed ADD below relies on.
+    synth::write_models(root_, {synth::make_object(kBox, 0, false), synth::make_object(kDrill, 0)});
     info_ = bop::read_models_info(bop::models_info_path(root_));
     bop::Scene scene;
     K_ << 572.4114, 0, 325.2611, 0, 573.57043, 242.04899, 0, 0, 1;

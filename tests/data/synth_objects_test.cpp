@@ -5,7 +5,9 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <array>
 #include <cmath>
+#include <map>
 
 #include "data/bop.h"
 #include "render/mesh.h"
@@ -126,6 +128,65 @@ TEST(SynthObjects, DeterministicBySeed) {
   EXPECT_EQ(a.mesh.colors, b.mesh.colors);
   EXPECT_NE(a.mesh.positions, c.mesh.positions);
   test::expect_error([] { synth::make_object(99, 0); }, {"obj_id 99"});
+}
+
+
+// Undirected edges keyed by their end points' positions: the count of triangles on each.
+std::map<std::pair<std::array<float, 3>, std::array<float, 3>>, int> edge_uses(const Mesh& m) {
+  std::map<std::pair<std::array<float, 3>, std::array<float, 3>>, int> uses;
+  auto at = [&](uint32_t i) {
+    return std::array<float, 3>{m.positions[3 * i], m.positions[3 * i + 1], m.positions[3 * i + 2]};
+  };
+  for (size_t t = 0; t < m.triangle_count(); ++t)
+    for (int e = 0; e < 3; ++e) {
+      auto a = at(m.indices[3 * t + size_t(e)]), b = at(m.indices[3 * t + size_t(e + 1) % 3]);
+      ++uses[std::minmax(a, b)];
+    }
+  return uses;
+}
+
+TEST(SynthObjects, SubdividedBoxesStayClosedWithTheirVolume) {
+  // The box and the checker block are subdivided for the surface pattern. Closed without cracks or T-junctions:
+  // every edge (by position) lies on exactly two triangles, and the divergence volume is the box's.
+  for (int id : {2, 7}) {
+    const synth::SynthObject o = synth::make_object(id, 4);
+    SCOPED_TRACE(o.name);
+    EXPECT_GT(o.mesh.triangle_count(), synth::make_object(id, 4, false).mesh.triangle_count() * 4);
+    size_t open = 0;
+    for (const auto& [edge, n] : edge_uses(o.mesh)) open += n != 2;
+    EXPECT_EQ(open, 0u);
+    double volume = 0;
+    const std::vector<Vec> v = vertices(o.mesh);
+    for (size_t t = 0; t < o.mesh.triangle_count(); ++t) {
+      const uint32_t* i = &o.mesh.indices[3 * t];
+      volume += v[i[0]].dot(v[i[1]].cross(v[i[2]])) / 6;
+    }
+    const Vec size = o.info.size_m * 1e3;
+    EXPECT_NEAR(volume, size.prod(), 1e-5 * size.prod());
+  }
+}
+
+TEST(SynthObjects, SurfacePatternIsABrightnessFactorThatVariesOverEachFace) {
+  // The plain box is one colour; the patterned one scales it per vertex by one factor in [0.45, 1] for all three
+  // channels, and that factor varies across each of the six faces (each face: the vertices of one normal).
+  for (uint64_t seed : {0u, 1u, 2u}) {
+    const synth::SynthObject plain = synth::make_object(2, seed, false), patterned = synth::make_object(2, seed);
+    SCOPED_TRACE(seed);
+    const float* base = plain.mesh.colors.data();
+    std::map<std::array<float, 3>, std::pair<float, float>> range_by_normal;
+    for (size_t v = 0; v < patterned.mesh.vertex_count(); ++v) {
+      const float f = patterned.mesh.colors[3 * v] / base[0];
+      for (size_t k = 1; k < 3; ++k) ASSERT_NEAR(patterned.mesh.colors[3 * v + k] / base[k], f, 1e-5);
+      ASSERT_GE(f, 0.45f - 1e-6f);
+      ASSERT_LE(f, 1.0f + 1e-6f);
+      const std::array<float, 3> n = {patterned.mesh.normals[3 * v], patterned.mesh.normals[3 * v + 1],
+                                      patterned.mesh.normals[3 * v + 2]};
+      auto [it, fresh] = range_by_normal.try_emplace(n, f, f);
+      it->second = {std::min(it->second.first, f), std::max(it->second.second, f)};
+    }
+    ASSERT_EQ(range_by_normal.size(), 6u);
+    for (const auto& [n, range] : range_by_normal) EXPECT_GT(range.second - range.first, 0.2f);
+  }
 }
 
 }  // namespace
