@@ -78,6 +78,40 @@ def random_rotation(rng):
                      [2 * (b * d - a * c), 2 * (c * d + a * b), a * a - b * b - c * c + d * d]])
 
 
+def displacements(v, t, changes, diameter_mm, crop_px=64, crop_scale=1.4, depth_mm=700, focal_px=286.2,
+                  orientations=200, points=4000, seed=0, rotations=None):
+    """{name: (moved, less a shift)}: mean crop-pixel displacement of the camera-facing surface of the mesh
+    (vertices v in mm, triangles t) under each change (dR, dt_mm) about the model origin, over random orientations
+    (or the given model-to-camera `rotations`)."""
+    rng = np.random.default_rng(seed)
+    A, B, C = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+    normal = np.cross(B - A, C - A)
+    area = np.linalg.norm(normal, axis=1) / 2
+    crop_per_image = crop_px / (crop_scale * diameter_mm * focal_px / depth_mm)
+    centre = np.array([0, 0, depth_mm])
+
+    def image(Y):
+        Y = Y + centre
+        return focal_px * Y[:, :2] / Y[:, 2:3]
+
+    moved = {k: [] for k in changes}
+    less_shift = {k: [] for k in changes}
+    for R in rotations if rotations is not None else (random_rotation(rng) for _ in range(orientations)):
+        w = area * ((normal @ R.T)[:, 2] < 0)  # camera at the origin looking along +z
+        if not w.sum() > 0:
+            raise ValueError("no triangle faces the camera in one of the orientations")
+        tri = rng.choice(len(t), size=points, p=w / w.sum())
+        r1, r2 = rng.random((2, points, 1))
+        s = np.sqrt(r1)
+        X = ((1 - s) * A[tri] + s * (1 - r2) * B[tri] + s * r2 * C[tri]) @ R.T
+        base = image(X)
+        for k, (dR, dt) in changes.items():
+            D = (image(X @ dR.T + dt) - base) * crop_per_image
+            moved[k].append(np.linalg.norm(D, axis=1).mean())
+            less_shift[k].append(np.linalg.norm(D - D.mean(0), axis=1).mean())
+    return {k: (float(np.mean(moved[k])), float(np.mean(less_shift[k]))) for k in changes}
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("model", help="BOP model PLY (mm)")
@@ -101,12 +135,7 @@ def main():
                 a.diameter_mm = float(json.load(f)[obj]["diameter"])
         except (OSError, KeyError, ValueError) as e:
             raise SystemExit(f"{info_path}: no diameter for object '{obj}' ({e}); give --diameter-mm")
-    rng = np.random.default_rng(0)
     v, t = read_ply(a.model)
-    A, B, C = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
-    normal = np.cross(B - A, C - A)
-    area = np.linalg.norm(normal, axis=1) / 2
-    crop_px_per_image_px = a.crop_px / (a.crop_scale * a.diameter_mm * a.focal_px / a.depth_mm)
     th = np.radians(a.rotation_deg)
     changes = {
         f"rotation {a.rotation_deg:g} deg about the line of sight (in-plane)": (rotation([0, 0, th]), np.zeros(3)),
@@ -115,33 +144,15 @@ def main():
         f"translation {a.xy_mm:g} mm across the line of sight": (np.eye(3), np.array([a.xy_mm, 0, 0])),
         f"translation {a.z_mm:g} mm along it": (np.eye(3), np.array([0, 0, a.z_mm])),
     }
-    moved = {k: [] for k in changes}
-    nonuniform = {k: [] for k in changes}
-    for _ in range(a.orientations):
-        R = random_rotation(rng)
-        facing = (normal @ R.T)[:, 2] < 0  # camera at the origin looking along +z
-        w = area * facing
-        tri = rng.choice(len(t), size=a.points, p=w / w.sum())
-        r1, r2 = rng.random((2, a.points, 1))
-        s = np.sqrt(r1)
-        X = ((1 - s) * A[tri] + s * (1 - r2) * B[tri] + s * r2 * C[tri]) @ R.T
-        centre = np.array([0, 0, a.depth_mm])
-
-        def image(Y):
-            Y = Y + centre
-            return a.focal_px * Y[:, :2] / Y[:, 2:3]
-
-        base = image(X)
-        for k, (dR, dt) in changes.items():
-            D = (image(X @ dR.T + dt) - base) * crop_px_per_image_px
-            moved[k].append(np.linalg.norm(D, axis=1).mean())
-            nonuniform[k].append(np.linalg.norm(D - D.mean(0), axis=1).mean())
+    result = displacements(v, t, changes, a.diameter_mm, a.crop_px, a.crop_scale, a.depth_mm, a.focal_px,
+                           a.orientations, a.points)
+    crop_per_image = a.crop_px / (a.crop_scale * a.diameter_mm * a.focal_px / a.depth_mm)
     print(f"{a.model}: diameter {a.diameter_mm:g} mm at {a.depth_mm:g} mm, {a.crop_px} px crop "
-          f"({crop_px_per_image_px:.3f} crop px per image px); mean displacement of the camera-facing surface over "
+          f"({crop_per_image:.3f} crop px per image px); mean displacement of the camera-facing surface over "
           f"{a.orientations} orientations, crop px:")
     print(f"{'change':<64} {'moved':>7} {'less a shift':>13}")
-    for k in changes:
-        print(f"{k:<64} {np.mean(moved[k]):7.2f} {np.mean(nonuniform[k]):13.2f}")
+    for k, (moved, less_shift) in result.items():
+        print(f"{k:<64} {moved:7.2f} {less_shift:13.2f}")
 
 
 if __name__ == "__main__":

@@ -30,6 +30,15 @@ add_test(NAME models.torch_agreement
          COMMAND ${VKPOSE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/models/torch_agreement.py --vkpose $<TARGET_FILE:vkpose_cli>
                  --export ${CMAKE_SOURCE_DIR}/scripts/export_torchvision_weights.py)
 set_tests_properties(models.torch_agreement PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1" TIMEOUT 600)
+# scripts/pose_signal.py: its PLY reader on models vkpose writes, and closed-form displacements (numpy only).
+add_test(NAME scripts.pose_signal
+         COMMAND ${VKPOSE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/scripts/pose_signal_test.py --vkpose $<TARGET_FILE:vkpose_cli>
+                 --out pose_signal_test)
+# `vkpose synth sequence --plain-objects` writes the old one-colour box (12 triangles); without it the box is
+# subdivided for its surface pattern.
+add_test(NAME cli.synth_plain_objects
+         COMMAND sh -c "rm -rf plain_objects && $<TARGET_FILE:vkpose_cli> synth sequence --out plain_objects/plain --objects 2 --frames 1 --size 64x48 --plain-objects && $<TARGET_FILE:vkpose_cli> synth sequence --out plain_objects/patterned --objects 2 --frames 1 --size 64x48 && grep -a -q '^element face 12$' plain_objects/plain/models/obj_000002.ply && grep -a -q '^element face 3072$' plain_objects/patterned/models/obj_000002.ply")
+set_tests_properties(cli.synth_plain_objects PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1")
 # `vkpose sweep` end to end over `train mlp`: 4 points run, ranked by final loss; the second sweep reuses all 4.
 add_test(NAME cli.sweep_mlp
          COMMAND sh -c "rm -rf sweep_mlp && $<TARGET_FILE:vkpose_cli> sweep --grid lr=0.01,0.001 --grid hidden=8,16 --metric final_loss --out sweep_mlp -- train mlp --steps 30 && $<TARGET_FILE:vkpose_cli> sweep --grid lr=0.01,0.001 --grid hidden=8,16 --metric final_loss --out sweep_mlp -- train mlp --steps 30 | grep -q '4 run(s), 4 reused, 0 failed'")
