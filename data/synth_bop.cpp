@@ -48,13 +48,6 @@ Eigen::Matrix3d random_rotation(Rng& rng, double max_rotation_deg) {
   return Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
 }
 
-std::vector<SynthObject> selected_objects(const std::vector<int>& obj_ids, uint64_t seed, bool surface_pattern) {
-  std::vector<SynthObject> objects;
-  if (obj_ids.empty()) return make_objects(seed, surface_pattern);
-  for (int id : obj_ids) objects.push_back(make_object(id, seed, surface_pattern));
-  return objects;
-}
-
 void write_camera_json(const std::string& out_dir, int width, int height, const CameraIntrinsics& k,
                        double depth_scale) {
   const nlohmann::json j = {{"cx", k.cx},    {"cy", k.cy}, {"depth_scale", depth_scale},
@@ -174,7 +167,7 @@ Eigen::Vector3d back_project(const CameraIntrinsics& k, double u, double v, doub
 void generate_bop(const std::string& out_dir, const BopSynthConfig& c, std::shared_ptr<Device> device) {
   if (c.width <= 0 || c.height <= 0) fail("synth bop: image size {}x{}", c.width, c.height);
   if (c.objects_per_image < 1) fail("synth bop: --objects-per-image {} must be at least 1", c.objects_per_image);
-  const std::vector<SynthObject> objects = selected_objects(c.obj_ids, c.seed, c.surface_pattern);
+  const std::vector<SynthObject> objects = make_objects(c.seed, c.surface_pattern, c.obj_ids);
   write_models(out_dir, objects);
   const CameraIntrinsics k = scaled_intrinsics(c.fx, c.fy, c.cx, c.cy, c.width, c.height);
   write_camera_json(out_dir, c.width, c.height, k, c.depth_scale);
@@ -268,7 +261,7 @@ void generate_sequence(const std::string& out_dir, const SequenceSynthConfig& c,
   if (c.frames < 1) fail("synth sequence: --frames {} must be at least 1", c.frames);
   if (c.obj_ids.empty()) fail("synth sequence: no objects given (--objects)");
   if (c.scenes_per_object < 1) fail("synth sequence: --scenes-per-object {} must be at least 1", c.scenes_per_object);
-  const std::vector<SynthObject> objects = selected_objects(c.obj_ids, c.seed, c.surface_pattern);
+  const std::vector<SynthObject> objects = make_objects(c.seed, c.surface_pattern, c.obj_ids);
   write_models(out_dir, objects);
   const CameraIntrinsics k = scaled_intrinsics(c.fx, c.fy, c.cx, c.cy, c.width, c.height);
   write_camera_json(out_dir, c.width, c.height, k, c.depth_scale);

@@ -284,7 +284,6 @@ SynthObject make_object(int obj_id, uint64_t seed, bool surface_pattern) {
         for (ProfilePoint& p : segment) p.color = pattern.on_profile(p.r, fold_z ? std::abs(p.z) : p.z, p.color);
     return segments;
   };
-  auto identity = [](const Eigen::Vector3d& p) { return p; };
   SynthObject o;
   o.obj_id = obj_id;
   o.name = names[size_t(obj_id - 1)];
@@ -376,14 +375,18 @@ SynthObject make_object(int obj_id, uint64_t seed, bool surface_pattern) {
   o.mesh.name = o.name;
   center(o.mesh);
   // The asymmetric objects take the pattern on the whole surface, after centring (model frame).
-  if (surface_pattern && discrete.empty() && continuous.empty()) pattern.paint(o.mesh, identity);
+  if (surface_pattern && discrete.empty() && continuous.empty()) pattern.paint(o.mesh, [](const Eigen::Vector3d& p) { return p; });
   o.mesh.validate();
   o.info = model_info(o.mesh, discrete, continuous);
   return o;
 }
 
-std::vector<SynthObject> make_objects(uint64_t seed, bool surface_pattern) {
+std::vector<SynthObject> make_objects(uint64_t seed, bool surface_pattern, const std::vector<int>& obj_ids) {
   std::vector<SynthObject> objects;
+  if (!obj_ids.empty()) {
+    for (int id : obj_ids) objects.push_back(make_object(id, seed, surface_pattern));
+    return objects;
+  }
   for (int id = 1; id <= int(object_names().size()); ++id) objects.push_back(make_object(id, seed, surface_pattern));
   return objects;
 }

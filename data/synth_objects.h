@@ -26,7 +26,8 @@ const std::vector<std::string>& object_names();
 // shades the colours with a smooth random brightness pattern over the surface that keeps the declared symmetries,
 // and subdivides the box-shaped parts to carry it; false gives the plain-coloured objects of before.
 SynthObject make_object(int obj_id, uint64_t seed, bool surface_pattern = true);
-std::vector<SynthObject> make_objects(uint64_t seed, bool surface_pattern = true);  // all of them
+// Objects `obj_ids` in that order, or all of them when it is empty.
+std::vector<SynthObject> make_objects(uint64_t seed, bool surface_pattern = true, const std::vector<int>& obj_ids = {});
 
 // models_info entry of a mesh in mm: diameter = largest distance between two vertices (exact, O(N^2) over the
 // distinct vertices), min / size from the vertices; symmetries as given (mm).

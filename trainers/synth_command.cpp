@@ -84,9 +84,7 @@ void register_synth(CLI::App& app) {
     add_plain_objects(cmd, o);
     cmd->callback([] {
       timed("objects", o.out, [] {
-        std::vector<synth::SynthObject> objects;
-        if (ids.empty()) objects = synth::make_objects(o.seed, !o.plain_objects);
-        for (int id : ids) objects.push_back(synth::make_object(id, o.seed, !o.plain_objects));
+        const std::vector<synth::SynthObject> objects = synth::make_objects(o.seed, !o.plain_objects, ids);
         synth::write_models(o.out, objects);
         for (const auto& ob : objects)
           fmt::print("obj {} {}: {} vertices, {} triangles, diameter {:.1f} mm{}\n", ob.obj_id, ob.name,
@@ -120,13 +118,9 @@ void register_synth(CLI::App& app) {
     cmd->add_option("--z-min-mm", c.z_min_mm, "Nearest object depth (mm)")->capture_default_str();
     cmd->add_option("--z-max-mm", c.z_max_mm, "Farthest object depth (mm)")->capture_default_str();
     cmd->callback([] {
-      parse_size(o.size, c.width, c.height);
       if (!(c.z_min_mm > 0 && c.z_max_mm >= c.z_min_mm))
         fail("synth bop: --z-min-mm {} and --z-max-mm {} must satisfy 0 < min <= max", c.z_min_mm, c.z_max_mm);
-      c.seed = o.seed;
-      c.surface_pattern = !o.plain_objects;
-      c.progress = print_progress();
-      timed("bop", o.out, [] { synth::generate_bop(o.out, c, Device::open({.selector = o.device})); });
+      run_generator("bop", o, c, synth::generate_bop);
     });
   }
   {
