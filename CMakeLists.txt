@@ -24,7 +24,7 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(GTest REQUIRED)
 # Meshes (assimp) and PNG I/O (OpenCV) for the renderer; OpenCV stays inside .cpp files.
 find_package(assimp REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d aruco calib3d)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d aruco calib3d video)
 # Pose-graph optimization and bundle adjustment of `vkpose label` (label/); Ceres stays inside label/*.cpp.
 find_package(Ceres REQUIRED)
 find_program(GLSLANG glslangValidator REQUIRED)

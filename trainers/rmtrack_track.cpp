@@ -70,7 +70,9 @@ double RmtrackTrackResult::mean_error_m(bool fixed) const {
 
 RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::string& weights, RmtrackDataset& data,
                                  int obj_id, const RmtrackTrackOptions& o) {
-  if (o.iterations < 1) fail("track: {} refinement iterations per frame; at least 1 is needed", o.iterations);
+  if (o.iterations < 0 || o.align_steps < 0 || o.iterations + o.align_steps < 1)
+    fail("track: {} refinement iteration(s) and {} alignment step(s) per frame; at least one of either is needed",
+         o.iterations, o.align_steps);
   if (data.samples().empty()) fail("track: dataset '{}' has no annotated frames", data.root());
   const int scene = data.samples().front().scene_id;
   if (!obj_id) obj_id = data.samples().front().obj_id;
@@ -101,6 +103,10 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
     overlay_renderer->add_mesh(load_mesh(bop::model_path(data.root(), obj_id)));
     fs::create_directories(o.overlays_dir);
   }
+
+  std::unique_ptr<RenderAligner> aligner;
+  if (o.align_steps > 0)
+    aligner = std::make_unique<RenderAligner>(device, data.meshes().mesh(object.mesh), object.diameter_m, o.align);
 
   Rng rng(o.seed, "track.init");
   const rmtrack::Pose initial = rmtrack::perturb_pose(frames.front()->gt, o.init_noise, rng);
@@ -135,6 +141,12 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
         estimate = next;
       else
         ++r.rejected;
+    }
+    if (aligner) {
+      const std::shared_ptr<const std::vector<float>> frame = data.frame(s->rgb_path);
+      const RenderAlignStep a = aligner->align(estimate, s->K, *frame, data.width(), data.height(), o.align_steps);
+      r.align_unsolved += !a.solved;
+      estimate = a.pose;
     }
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
     r.seconds += seconds;

@@ -1,7 +1,8 @@
 #pragma once
 // RMTrack tracking (paper 004, section 4.4): a trained checkpoint run over one BOP scene as a continuous sequence.
 // The first frame starts from ground truth plus noise (as the paper does for LINEMOD); every frame renders at the
-// previous estimate, crops, predicts the relative pose and applies it, `iterations` times. Shared by `vkpose track`
+// previous estimate, crops, predicts the relative pose and applies it, `iterations` times, then optionally aligns
+// the rendering to the frame by optical flow (`align_steps`). Shared by `vkpose track`
 // and `vkpose eval rmtrack`.
 #include <memory>
 #include <string>
@@ -11,6 +12,7 @@
 #include "models/rmtrack.h"
 #include "models/rmtrack_flow_pose.h"
 #include "models/rmtrack_geometry.h"
+#include "trainers/render_align.h"
 
 namespace vkp {
 
@@ -33,6 +35,10 @@ struct RmtrackTrackOptions {
   // (rmtrack::PoseSolver, models/rmtrack_flow_pose.h; checkpoints trained with the flow loss).
   using Solver = rmtrack::PoseSolver;
   Solver solver = Solver::Regression;
+  // After the network's iterations, this many steps of render-and-compare alignment by dense optical flow
+  // (trainers/render_align.h; not in the paper). 0: none. With iterations = 0 the network is not run at all.
+  int align_steps = 0;
+  RenderAlignOptions align;
 };
 
 struct RmtrackTrackResult {
@@ -46,6 +52,7 @@ struct RmtrackTrackResult {
   double seconds = 0;   // upload + render + crop + network, all frames
   size_t rejected = 0;  // refinements that put the object behind the camera (the previous estimate was kept)
   size_t unsolved = 0;  // flow solvers: iterations with too few patches or no PnP solution (the pose head's pose used)
+  size_t align_unsolved = 0;  // frames whose last alignment step found too few points or no fit
 
   // Fraction of frames with ADD(-S) below `fraction` of the diameter (tracked or held fixed).
   double accuracy(double fraction, bool fixed = false) const;

@@ -1,0 +1,141 @@
+// Render-and-compare alignment by optical flow (trainers/render_align.h): a frame made by rendering the patterned
+// drill at a known pose over a cluttered background, lit with another gain and tint than the renderer's; the
+// aligner started from a perturbed pose must come back to the known one.
+#include "trainers/render_align.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+
+#include "data/metrics.h"
+#include "data/synth_objects.h"
+#include "data/synth_textures.h"
+#include "test_support.h"
+
+namespace vkp {
+namespace {
+
+constexpr int kWidth = 320, kHeight = 240;
+
+Eigen::Matrix3d camera() {
+  Eigen::Matrix3d K;
+  K << 286.0, 0, 159.5, 0, 286.0, 119.5, 0, 0, 1;
+  return K;
+}
+
+std::array<double, 12> pose_mm(const rmtrack::Pose& p) {
+  std::array<double, 9> R;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) R[size_t(3 * r + c)] = p.R(r, c);
+  return make_pose(R, {1e3 * p.t_m.x(), 1e3 * p.t_m.y(), 1e3 * p.t_m.z()});
+}
+
+struct Scene {
+  synth::SynthObject object = synth::make_object(6, 3);  // the drill, with its surface pattern
+  rmtrack::Pose gt;
+  std::vector<float> frame;  // planar RGB [3, H, W]
+  double diameter_m() const { return object.info.diameter_m; }
+  metrics::Points points_m() const {
+    metrics::Points p;
+    for (size_t i = 0; i < object.mesh.vertex_count(); ++i)
+      p.emplace_back(1e-3 * object.mesh.positions[3 * i], 1e-3 * object.mesh.positions[3 * i + 1],
+                     1e-3 * object.mesh.positions[3 * i + 2]);
+    return p;
+  }
+};
+
+// The object at `gt` over a background image, times a gain and tint (as `vkpose synth sequence` lights frames).
+Scene make_scene(const Eigen::Vector3d& t_m) {
+  Scene s;
+  s.gt.R = (Eigen::AngleAxisd(0.6, Eigen::Vector3d(1, 2, 0.5).normalized())).toRotationMatrix();
+  s.gt.t_m = t_m;
+  Renderer renderer(test::device());
+  renderer.add_mesh(s.object.mesh);
+  RenderItem item;
+  item.pose = pose_mm(s.gt);
+  const Eigen::Matrix3d K = camera();
+  item.intrinsics = {K(0, 0), K(1, 1), K(0, 2), K(1, 2)};
+  const RenderedImage im = renderer.render({item}, kWidth, kHeight)[0];
+  Rng rng(11, "align.background");
+  const data::ImageU8 background = synth::background_image(kWidth, kHeight, rng);
+  const double gain = 1.2, tint[3] = {1.05, 0.95, 1.0};
+  const size_t hw = size_t(kWidth) * size_t(kHeight);
+  s.frame.resize(3 * hw);
+  for (size_t i = 0; i < hw; ++i)
+    for (size_t c = 0; c < 3; ++c)
+      s.frame[c * hw + i] = im.mask[i] > 0.5f ? float(std::min(1.0, im.rgb[c * hw + i] * gain * tint[c]))
+                                              : float(background.pixels[3 * i + c]) / 255.0f;
+  return s;
+}
+
+rmtrack::Pose offset(const rmtrack::Pose& p, const Eigen::Vector3d& axis_angle, const Eigen::Vector3d& dt_m) {
+  rmtrack::Pose q;
+  q.R = Eigen::AngleAxisd(axis_angle.norm(), axis_angle.normalized()).toRotationMatrix() * p.R;
+  q.t_m = p.t_m + dt_m;
+  return q;
+}
+
+TEST(RenderAlign, RecoversTheFramesPoseFromAPerturbedStart) {
+  const Scene s = make_scene({0.03, -0.02, 0.7});
+  // 6 degrees about an axis across the line of sight and 3 about it, 12 mm across and 25 mm along it.
+  const double deg = 3.14159265358979 / 180;
+  const rmtrack::Pose start = offset(s.gt, Eigen::Vector3d(5 * deg, -3 * deg, 3 * deg), {0.008, -0.009, 0.025});
+  RenderAligner aligner(test::device(), s.object.mesh, s.diameter_m());
+  const RenderAlignStep a = aligner.align(start, camera(), s.frame, kWidth, kHeight, 4);
+  ASSERT_TRUE(a.solved);
+  EXPECT_GT(a.inliers, 200);
+  EXPECT_LT(a.rms_px, 0.5);
+  const double rot = metrics::rotation_error_deg(s.gt.R, a.pose.R), trans_mm = 1e3 * (a.pose.t_m - s.gt.t_m).norm();
+  EXPECT_GT(metrics::rotation_error_deg(s.gt.R, start.R), 6.0);
+  EXPECT_LT(rot, 0.5);
+  EXPECT_LT(trans_mm, 3.0);
+}
+
+// One step from the perturbed start gets part of the way; each re-rendered step gets closer.
+TEST(RenderAlign, EachStepReRendersAndGetsCloser) {
+  const Scene s = make_scene({-0.02, 0.01, 0.65});
+  const double deg = 3.14159265358979 / 180;
+  const rmtrack::Pose start = offset(s.gt, Eigen::Vector3d(-6 * deg, 4 * deg, 0), {-0.01, 0.006, -0.03});
+  RenderAligner aligner(test::device(), s.object.mesh, s.diameter_m());
+  const metrics::Points points = s.points_m();
+  auto add = [&](const rmtrack::Pose& p) { return metrics::add_m(points, s.gt, p); };
+  const double e0 = add(start), e1 = add(aligner.align(start, camera(), s.frame, kWidth, kHeight, 1).pose),
+               e3 = add(aligner.align(start, camera(), s.frame, kWidth, kHeight, 3).pose);
+  EXPECT_LT(e1, 0.5 * e0);
+  EXPECT_LT(e3, e1);
+  EXPECT_LT(e3, 0.02 * s.diameter_m());
+}
+
+// An estimate that puts the object out of the frame leaves nothing to compare: the start is kept, unsolved.
+TEST(RenderAlign, KeepsTheStartWhenTheObjectIsOutOfTheFrame) {
+  const Scene s = make_scene({0.03, -0.02, 0.7});
+  rmtrack::Pose away = s.gt;
+  away.t_m.x() = 1.5;  // far to the right of a 320-pixel frame
+  RenderAligner aligner(test::device(), s.object.mesh, s.diameter_m());
+  const RenderAlignStep a = aligner.align(away, camera(), s.frame, kWidth, kHeight, 2);
+  EXPECT_FALSE(a.solved);
+  EXPECT_EQ(a.points, 0);
+  EXPECT_EQ(a.pose.t_m, away.t_m);
+  EXPECT_EQ(a.pose.R, away.R);
+}
+
+TEST(RenderAlign, RejectsMismatchedInputs) {
+  const Scene s = make_scene({0.0, 0.0, 0.7});
+  RenderedImage wrong;
+  wrong.width = wrong.height = 64;
+  const rmtrack::ViewFieldWindow w = align_window(s.gt, camera(), s.diameter_m());
+  test::expect_error([&] { align_step(s.gt, camera(), wrong, w, s.frame, kWidth, kHeight); }, {"64x64", "128x128"});
+  RenderAlignOptions o;
+  o.render_px = 128;
+  RenderedImage right;
+  right.width = right.height = 128;
+  test::expect_error([&] { align_step(s.gt, camera(), right, w, s.frame, kWidth, kHeight - 1, o); },
+                     {"320x239"});
+  test::expect_error([&] { RenderAligner(test::device(), s.object.mesh, 0.0); }, {"diameter"});
+  rmtrack::Pose behind = s.gt;
+  behind.t_m.z() = -0.5;
+  test::expect_error([&] { align_window(behind, camera(), s.diameter_m()); }, {"behind the camera"});
+}
+
+}  // namespace
+}  // namespace vkp
