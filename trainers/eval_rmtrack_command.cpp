@@ -31,6 +31,10 @@ void register_eval_rmtrack(CLI::App& eval) {
   cmd->add_option("--iterations", config.track.iterations, "Refinement iterations per frame")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--align", config.track.align_steps,
+                  "Then this many steps per frame of render-and-compare alignment by optical flow (as `vkpose track`)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--init-noise", init_noise, "First-frame noise: rotation_deg,xy_m,z_m")
       ->delimiter(',')
       ->expected(3)
@@ -57,9 +61,10 @@ void register_eval_rmtrack(CLI::App& eval) {
     };
     const LeaveOneOutResult r = rmtrack_leave_one_out(device, config, callbacks);
     fmt::print(
-        "\nADD(-S) accuracy of tracking each object's test sequence ({} iteration(s) per frame): trained on "
+        "\nADD(-S) accuracy of tracking each object's test sequence ({} iteration(s) per frame{}): trained on "
         "every object (trained) vs on every other object (unseen); held: the initial pose held fixed\n",
-        config.track.iterations);
+        config.track.iterations,
+        config.track.align_steps ? fmt::format(", then {} alignment step(s)", config.track.align_steps) : "");
     fmt::print("{}", format_leave_one_out_table(r, config.thresholds));
     fmt::print("wrote {}/leave_one_out.json\n", config.out_dir);
   });

@@ -400,6 +400,72 @@ TEST_F(RmtrackTrain, TrackerChainsTheNetworkFrameToFrameAndScoresTheHeldPose) {
   expect_error([&] { track_rmtrack(device(), path("missing.safetensors"), data, 0, o); }, {"missing.safetensors"});
 }
 
+// With --align, every frame's network refinement is followed by render-and-compare alignment steps (replayed
+// here with a pipeline and an aligner of their own), and on a synthetic sequence of the patterned drill the
+// alignment alone keeps every frame under 0.1d, where holding the first pose does not.
+TEST_F(RmtrackTrain, TrackerAlignsEachFrameAfterTheNetwork) {
+  const std::string root = path("seq");
+  synth::SequenceSynthConfig s;
+  s.width = 320;
+  s.height = 240;
+  s.fx = s.fy = 286;
+  s.cx = 159.5;
+  s.cy = 119.5;
+  s.frames = 12;
+  s.obj_ids = {6};
+  synth::generate_sequence(root, s, device());
+  RmtrackTrainConfig c = config();
+  c.dataset = root;
+  c.split = "test";
+  c.val_every_nth_image = 0;
+  c.steps = 2;
+  c.checkpoint = path("ck.safetensors");
+  train_rmtrack(device(), c);
+  RmtrackDataset data({.root = root, .split = "test", .scenes = {0}, .min_visib_fract = 0.0});
+  const RmtrackObject& object = data.object(6);
+
+  RmtrackTrackOptions o;
+  o.iterations = 0;
+  o.align_steps = 3;
+  o.seed = 4;
+  const RmtrackTrackResult alone = track_rmtrack(device(), c.checkpoint, data, 0, o);
+  ASSERT_EQ(alone.poses.size(), 12u);
+  EXPECT_EQ(alone.align_unsolved, 0u);
+  EXPECT_EQ(alone.accuracy(0.1), 1.0);
+  EXPECT_LT(alone.mean_error_m(), 0.04 * object.diameter_m);
+  EXPECT_LT(alone.accuracy(0.1, true), 0.5);  // the drill moves off its first pose within the 12 frames
+
+  o.iterations = 1;
+  const RmtrackTrackResult both = track_rmtrack(device(), c.checkpoint, data, 0, o);
+  ASSERT_EQ(both.poses.size(), 12u);
+  auto store = std::make_shared<ParameterStore>(0);
+  RmtrackPipelineOptions po;
+  po.batch = 1;
+  po.frame_width = s.width;
+  po.frame_height = s.height;
+  RmtrackPipeline pipeline(device(), store, data.meshes(), c.model, po);
+  load_checkpoint(c.checkpoint, *store, nullptr);
+  RenderAligner aligner(device(), data.meshes().mesh(object.mesh), object.diameter_m);
+  rmtrack::Pose previous = both.initial;
+  for (size_t i = 0; i < both.poses.size(); ++i) {
+    const RmtrackSample& f = data.samples()[i];
+    RmtrackItem item;
+    item.mesh = object.mesh;
+    item.source = previous;
+    item.K = f.K;
+    item.diameter_m = object.diameter_m;
+    item.frame = data.frame(f.rgb_path);
+    pipeline.run({item});
+    const rmtrack::Pose expected = aligner.align(pipeline.refined({item})[0], f.K, *item.frame, s.width, s.height, 3).pose;
+    EXPECT_LT((both.poses[i].R - expected.R).norm(), 1e-9) << "frame " << i;
+    EXPECT_LT((both.poses[i].t_m - expected.t_m).norm(), 1e-9) << "frame " << i;
+    previous = {both.poses[i].R, both.poses[i].t_m};
+  }
+  o.iterations = 0;
+  o.align_steps = 0;
+  expect_error([&] { track_rmtrack(device(), c.checkpoint, data, 0, o); }, {"at least one"});
+}
+
 // DeepIM's auxiliary flow loss: training with it learns the flow of the rendering's pixels to the frame (the loss
 // ends well under what predicting no flow scores on the same steps), the checkpoint records the flow head, and
 // the tracker, which never reads the flow, rebuilds the model from it and loads every tensor.
