@@ -6,8 +6,10 @@
 #   2. `vkpose train rmtrack` (demo config): every step renders each object at a freshly perturbed pose inside the
 #      recorded step, crops the frame at the same window, and trains the ViT with DeepIM's point-matching loss;
 #      its validation is one refinement on the held-out sequence (rotation and translation errors printed);
-#   3. `vkpose track`: tracks the held-out sequence from a noisy first pose, writes BOP CSV + overlay PNGs, and
-#      prints ADD(-S) / Proj2D next to holding the initial pose fixed.
+#   3. `vkpose track`: tracks the held-out sequence from 10 noisy first poses, each frame refined twice by the
+#      network and then aligned to the frame in 3 render-and-compare steps by optical flow (not in the paper; see
+#      the README), writes BOP CSV + overlay PNGs, and prints ADD(-S) / Proj2D for the network + alignment, the
+#      network alone, the alignment alone and the initial pose held fixed, from the same starts.
 # Extra arguments go to `vkpose train rmtrack` (e.g. --steps 300 for a quick look). VKPOSE_DEMO_DIR: output root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,6 +27,8 @@ mkdir -p "$out"
 ./build/vkpose train rmtrack --dataset "$data" --split train --model demo --depth 2 --steps 2500 --lr 1e-3 \
   --rotation-deg 10 --xy-m 0.015 --z-m 0.03 --loss point-matching --val-split test --val-scenes 0 --val-every 500 \
   --checkpoint "$out/rmtrack_demo.ckpt" --checkpoint-every 500 "$@"
+# The first pose is as far off as the training perturbation (10 deg, 15 mm, 30 mm sigmas): from there the
+# alignment alone loses some starts, and the network brings them into its reach.
 ./build/vkpose track --dataset "$data" --split test --scene 0 --weights "$out/rmtrack_demo.ckpt" \
-  --iterations 2 --out "$out/track"
+  --iterations 2 --align 3 --init-noise 10,0.015,0.03 --starts 10 --compare --out "$out/track"
 echo "overlay images: $out/track/overlays/"

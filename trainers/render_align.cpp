@@ -41,6 +41,13 @@ bool fit_pnp(const std::vector<cv::Point3d>& model, const std::vector<cv::Point2
 
 }  // namespace
 
+std::array<double, 12> render_pose_mm(const rmtrack::Pose& p) {
+  std::array<double, 9> R;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) R[size_t(3 * r + c)] = p.R(r, c);
+  return make_pose(R, {1e3 * p.t_m.x(), 1e3 * p.t_m.y(), 1e3 * p.t_m.z()});
+}
+
 rmtrack::ViewFieldWindow align_window(const rmtrack::Pose& pose, const Eigen::Matrix3d& K, double diameter_m,
                                       const RenderAlignOptions& o) {
   if (!(pose.t_m.z() > 0)) fail("align: the object is at tz = {} m (behind the camera)", pose.t_m.z());
@@ -168,10 +175,7 @@ RenderAlignStep RenderAligner::align(const rmtrack::Pose& start, const Eigen::Ma
   for (int i = 0; i < steps; ++i) {
     const rmtrack::ViewFieldWindow w = align_window(pose, K, diameter_m_, options_);
     RenderItem item;
-    std::array<double, 9> R;
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) R[size_t(3 * r + c)] = pose.R(r, c);
-    item.pose = make_pose(R, {1e3 * pose.t_m.x(), 1e3 * pose.t_m.y(), 1e3 * pose.t_m.z()});
+    item.pose = render_pose_mm(pose);
     item.intrinsics = {K(0, 0), K(1, 1), K(0, 2), K(1, 2)};
     item.crop = CropWindow{w.x0, w.y0, w.width, w.height};
     const RenderedImage im = renderer_->render({item}, options_.render_px, options_.render_px)[0];

@@ -11,6 +11,7 @@
 // Levenberg-Marquardt from the current estimate, then again on the points the first fit explains). Each step
 // re-renders at the new estimate, so the flow it needs shrinks as the steps converge.
 #include <Eigen/Core>
+#include <array>
 #include <memory>
 #include <vector>
 
@@ -39,6 +40,9 @@ struct RenderAlignStep {
   double rms_px = 0;       // their reprojection error after the refit (rendered px)
   bool solved = false;
 };
+
+// The renderer's pose (R row-major, t in mm) of a pose in metres.
+std::array<double, 12> render_pose_mm(const rmtrack::Pose& pose);
 
 // The square window (frame pixels, the renderer's crop convention) an alignment step renders and compares.
 rmtrack::ViewFieldWindow align_window(const rmtrack::Pose& pose, const Eigen::Matrix3d& K, double diameter_m,

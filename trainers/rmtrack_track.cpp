@@ -23,16 +23,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::array<double, 12> pose_mm(const rmtrack::Pose& p) {
-  std::array<double, 9> R;
-  std::array<double, 3> t;
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) R[size_t(3 * r + c)] = p.R(r, c);
-    t[size_t(r)] = p.t_m(r) * 1e3;
-  }
-  return make_pose(R, t);
-}
-
 double fraction_below(const std::vector<double>& values, double limit) {
   if (values.empty()) return 0.0;
   size_t n = 0;
@@ -83,6 +73,12 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
     if (s.obj_id == obj_id && (frames.empty() || frames.back()->im_id != s.im_id)) frames.push_back(&s);
   }
   if (frames.empty()) fail("track: scene {} of '{}' has no frames of object {}", scene, data.root(), obj_id);
+  if (o.frame_step < 1) fail("track: frame step {} (1 tracks every frame)", o.frame_step);
+  if (o.frame_step > 1) {
+    std::vector<const RmtrackSample*> every;
+    for (size_t i = 0; i < frames.size(); i += size_t(o.frame_step)) every.push_back(frames[i]);
+    frames = std::move(every);
+  }
   const RmtrackObject& object = data.object(obj_id);
 
   const RmtrackCheckpointConfig trained = read_rmtrack_checkpoint_config(weights);
@@ -164,7 +160,7 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
     r.proj2d_fixed_px.push_back(metrics::proj2d_px(object.points->points(), s->K, s->gt, initial));
     if (overlay_renderer) {
       RenderItem ri;
-      ri.pose = pose_mm(estimate);
+      ri.pose = render_pose_mm(estimate);
       ri.intrinsics = {s->K(0, 0), s->K(1, 1), s->K(0, 2), s->K(1, 2)};
       const RenderedImage im = overlay_renderer->render({ri}, data.width(), data.height())[0];
       const RgbImage overlay = contour_overlay(read_rgb_image(s->rgb_path), im.mask, im.width, im.height);

@@ -39,6 +39,7 @@ struct RmtrackTrackOptions {
   // (trainers/render_align.h; not in the paper). 0: none. With iterations = 0 the network is not run at all.
   int align_steps = 0;
   RenderAlignOptions align;
+  int frame_step = 1;  // track every this many frames (a faster motion between the frames tracked)
 };
 
 struct RmtrackTrackResult {

@@ -17,7 +17,7 @@ namespace fs = std::filesystem;
 
 struct TrackOptions {
   std::string dataset, split = "test", weights, out, device;
-  int scene = 0, obj_id = 0, iterations = 2, align = 0, starts = 1;
+  int scene = 0, obj_id = 0, iterations = 2, align = 0, starts = 1, frame_step = 1;
   bool compare = false;
   std::vector<double> init_noise = {5.0, 0.005, 0.01};  // rotation deg, xy m, z m
   uint64_t seed = 0;
@@ -62,6 +62,7 @@ void run_track(const TrackOptions& o) {
       to.init_noise = {o.init_noise[0], o.init_noise[1], o.init_noise[2]};
       to.seed = o.seed + uint64_t(start);
       to.solver = o.solver;
+      to.frame_step = o.frame_step;
       const bool first = &row == &rows.front() && start == 0;  // the run whose poses and overlays are written
       if (first && o.overlays) to.overlays_dir = (fs::path(o.out) / "overlays").string();
       row.runs.push_back(track_rmtrack(device, o.weights, data, o.obj_id, to));
@@ -70,9 +71,10 @@ void run_track(const TrackOptions& o) {
                    100 * row.runs.back().accuracy(0.1));
     }
   const RmtrackTrackResult& main = rows.front().runs.front();
-  fmt::print("scene {} object {}: {} frames, {} network iteration(s) per frame (pose from the {}), then {} step(s) of "
+  fmt::print("scene {} object {}: {} frames{}, {} network iteration(s) per frame (pose from the {}), then {} step(s) of "
              "alignment by optical flow\n",
-             o.scene, main.obj_id, main.poses.size(), o.iterations,
+             o.scene, main.obj_id, main.poses.size(),
+             o.frame_step > 1 ? fmt::format(" (every {}th)", o.frame_step) : "", o.iterations,
              o.solver == RmtrackTrackOptions::Solver::Regression ? "pose head"
              : o.solver == RmtrackTrackOptions::Solver::Flow   ? "flow head by PnP, depth from the pose head"
                                                                : "flow head by PnP",
@@ -130,6 +132,9 @@ void register_track(CLI::App& app) {
       ->delimiter(',')
       ->expected(3)
       ->capture_default_str();
+  cmd->add_option("--frame-step", o.frame_step, "Track every this many frames (faster motion between them)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--seed", o.seed, "Seed of the initial noise (start k uses seed + k)")->capture_default_str();
   cmd->add_option("--starts", o.starts, "Track from this many noisy first poses; the table gives the mean and the worst")
       ->capture_default_str()

@@ -23,13 +23,6 @@ Eigen::Matrix3d camera() {
   return K;
 }
 
-std::array<double, 12> pose_mm(const rmtrack::Pose& p) {
-  std::array<double, 9> R;
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) R[size_t(3 * r + c)] = p.R(r, c);
-  return make_pose(R, {1e3 * p.t_m.x(), 1e3 * p.t_m.y(), 1e3 * p.t_m.z()});
-}
-
 struct Scene {
   synth::SynthObject object = synth::make_object(6, 3);  // the drill, with its surface pattern
   rmtrack::Pose gt;
@@ -52,7 +45,7 @@ Scene make_scene(const Eigen::Vector3d& t_m) {
   Renderer renderer(test::device());
   renderer.add_mesh(s.object.mesh);
   RenderItem item;
-  item.pose = pose_mm(s.gt);
+  item.pose = render_pose_mm(s.gt);
   const Eigen::Matrix3d K = camera();
   item.intrinsics = {K(0, 0), K(1, 1), K(0, 2), K(1, 2)};
   const RenderedImage im = renderer.render({item}, kWidth, kHeight)[0];

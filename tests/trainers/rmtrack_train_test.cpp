@@ -461,6 +461,14 @@ TEST_F(RmtrackTrain, TrackerAlignsEachFrameAfterTheNetwork) {
     EXPECT_LT((both.poses[i].t_m - expected.t_m).norm(), 1e-9) << "frame " << i;
     previous = {both.poses[i].R, both.poses[i].t_m};
   }
+  // Every third frame: frames 0, 3, 6 and 9, the motion between them three times the sequence's.
+  o.frame_step = 3;
+  const RmtrackTrackResult third = track_rmtrack(device(), c.checkpoint, data, 0, o);
+  ASSERT_EQ(third.poses.size(), 4u);
+  for (size_t i = 0; i < 4; ++i) EXPECT_EQ(third.poses[i].im_id, data.samples()[3 * i].im_id);
+  o.frame_step = 0;
+  expect_error([&] { track_rmtrack(device(), c.checkpoint, data, 0, o); }, {"frame step 0"});
+  o.frame_step = 1;
   o.iterations = 0;
   o.align_steps = 0;
   expect_error([&] { track_rmtrack(device(), c.checkpoint, data, 0, o); }, {"at least one"});
