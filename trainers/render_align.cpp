@@ -68,13 +68,17 @@ RenderAlignStep align_step(const rmtrack::Pose& source, const Eigen::Matrix3d& K
   step.pose = source;
 
   // The frame over the window, at the rendering's pixels: crop pixel u sits at frame x = a u + b (the renderer's
-  // crop convention, crop_intrinsics); pixels outside the frame are marked invalid.
+  // crop convention, crop_intrinsics); pixels that fall outside the frame are not compared.
   const double a = window.width / S, b = window.x0 + 0.5 * a - 0.5, c = window.y0 + 0.5 * a - 0.5;
   const cv::Matx23d to_frame(a, 0, b, 0, a, c);
   const cv::Mat1f frame_grey = grey_of_planar(frame, width, height);
   cv::Mat1f seen;
   cv::warpAffine(frame_grey, seen, to_frame, cv::Size(S, S), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
-                 cv::BORDER_CONSTANT, cv::Scalar(-1));
+                 cv::BORDER_REPLICATE);
+  auto in_frame = [&](int x, int y) {
+    const double fx = a * x + b, fy = a * y + c;
+    return fx >= 0 && fy >= 0 && fx <= width - 1 && fy <= height - 1;
+  };
   const cv::Mat1f rendered = grey_of_planar(r.rgb, S, S);
 
   // Object pixels away from the silhouette (the flow there mixes in the background) and inside the frame.
@@ -86,12 +90,12 @@ RenderAlignStep align_step(const rmtrack::Pose& source, const Eigen::Matrix3d& K
   double sum_rendered = 0, sum_seen = 0;
   for (int y = 0; y < S; ++y)
     for (int x = 0; x < S; ++x)
-      if (inner(y, x) && seen(y, x) >= 0) sum_rendered += rendered(y, x), sum_seen += seen(y, x);
+      if (inner(y, x) && in_frame(x, y)) sum_rendered += rendered(y, x), sum_seen += seen(y, x);
   if (!(sum_rendered > 0)) return step;
   // The frame's lighting differs from the renderer's by a gain (and tint): match the rendering's brightness over
   // the object to the frame's, as DIS compares intensities.
   const double gain = sum_seen / sum_rendered;
-  const cv::Mat1b seen8 = to_u8(cv::max(seen, 0.0f), 1.0);
+  const cv::Mat1b seen8 = to_u8(seen, 1.0);
   cv::Mat1b rendered8 = to_u8(rendered, std::min(gain, 4.0));
   // Off the object, the rendering shows the frame itself, so the background's flow is zero and DIS's patches
   // along the silhouette see the same surroundings in both images.
@@ -108,7 +112,7 @@ RenderAlignStep align_step(const rmtrack::Pose& source, const Eigen::Matrix3d& K
   const size_t plane = size_t(S) * size_t(S);
   for (int y = 0; y < S; y += o.sample_stride)
     for (int x = 0; x < S; x += o.sample_stride) {
-      if (!inner(y, x) || seen(y, x) < 0) continue;
+      if (!inner(y, x) || !in_frame(x, y)) continue;
       const cv::Vec2f f = forward(y, x);
       const double tx = x + f[0], ty = y + f[1];
       if (!(tx >= 0 && ty >= 0 && tx <= S - 1 && ty <= S - 1)) continue;

@@ -35,6 +35,8 @@ struct TrackRow {
 void run_track(const TrackOptions& o) {
   if (o.init_noise.size() != 3) fail("track: --init-noise takes rotation_deg,xy_m,z_m");
   if (o.iterations + o.align < 1) fail("track: --iterations 0 needs --align N (N > 0): nothing would refine the pose");
+  if (o.compare && (o.iterations == 0 || o.align == 0))
+    fail("track: --compare compares the network and the alignment; it needs both --iterations and --align above 0");
   const RmtrackCheckpointConfig trained = read_rmtrack_checkpoint_config(o.weights);
   RmtrackDataset data({.root = o.dataset, .split = o.split, .scenes = {o.scene}, .min_visib_fract = 0.0});
   auto device = Device::open({.selector = o.device});
@@ -49,7 +51,7 @@ void run_track(const TrackOptions& o) {
                                   "RMTrack ({} solver)", rmtrack::pose_solver_name(o.solver));
   rows.push_back({o.iterations == 0 ? "alignment alone" : o.align ? network + " + alignment" : network, o.iterations,
                   o.align, {}});
-  if (o.compare && o.iterations > 0 && o.align > 0) {
+  if (o.compare) {
     rows.push_back({network + " alone", o.iterations, 0, {}});
     rows.push_back({"alignment alone", 0, o.align, {}});
   }
@@ -70,18 +72,18 @@ void run_track(const TrackOptions& o) {
         fmt::print("{} from start {}: ADD(-S) < 0.1d on {:.1f}% of frames\n", row.name, start,
                    100 * row.runs.back().accuracy(0.1));
     }
-  const RmtrackTrackResult& main = rows.front().runs.front();
+  const RmtrackTrackResult& shown = rows.front().runs.front();
   fmt::print("scene {} object {}: {} frames{}, {} network iteration(s) per frame (pose from the {}), then {} step(s) of "
              "alignment by optical flow\n",
-             o.scene, main.obj_id, main.poses.size(),
-             o.frame_step > 1 ? fmt::format(" (every {}th)", o.frame_step) : "", o.iterations,
+             o.scene, shown.obj_id, shown.poses.size(),
+             o.frame_step > 1 ? fmt::format(" (one in {})", o.frame_step) : "", o.iterations,
              o.solver == RmtrackTrackOptions::Solver::Regression ? "pose head"
              : o.solver == RmtrackTrackOptions::Solver::Flow   ? "flow head by PnP, depth from the pose head"
                                                                : "flow head by PnP",
              o.align);
   const std::string csv =
       (fs::path(o.out) / fmt::format("rmtrack_{}-{}.csv", fs::path(o.dataset).filename().string(), o.split)).string();
-  bop::write_results_csv(csv, main.poses);
+  bop::write_results_csv(csv, shown.poses);
 
   // Each row's mean over the starts, and its worst start.
   auto table_row = [](const std::string& name, const std::vector<RmtrackTrackResult>& runs, bool fixed) {
@@ -98,14 +100,14 @@ void run_track(const TrackOptions& o) {
              "mean ADD(-S) mm");
   for (const TrackRow& row : rows) table_row(row.name, row.runs, false);
   table_row("initial pose held", rows.front().runs, true);
-  const double frames = double(main.poses.size());
+  const double frames = double(shown.poses.size());
   fmt::print("tracking: {:.1f} frames/s ({:.1f} ms per frame: {} network iteration(s) of upload, render, crop and "
              "network; {} alignment step(s))\n",
-             frames / main.seconds, 1e3 * main.seconds / frames, o.iterations, o.align);
-  if (main.unsolved) fmt::print("{} iteration(s) used the pose head: too few patches for PnP or no solution\n", main.unsolved);
-  if (main.align_unsolved)
-    fmt::print("{} frame(s) whose last alignment step found too few points or no fit\n", main.align_unsolved);
-  if (main.rejected) fmt::print("{} refinement(s) rejected: they put the object behind the camera\n", main.rejected);
+             frames / shown.seconds, 1e3 * shown.seconds / frames, o.iterations, o.align);
+  if (shown.unsolved) fmt::print("{} iteration(s) used the pose head: too few patches for PnP or no solution\n", shown.unsolved);
+  if (shown.align_unsolved)
+    fmt::print("{} frame(s) whose last alignment step found too few points or no fit\n", shown.align_unsolved);
+  if (shown.rejected) fmt::print("{} refinement(s) rejected: they put the object behind the camera\n", shown.rejected);
   fmt::print("wrote {}{} (from start 0{})\n", csv, o.overlays ? " and " + fs::path(o.out).string() + "/overlays/*.png" : "",
              rows.size() > 1 ? fmt::format(", {}", rows.front().name) : "");
 }
@@ -140,8 +142,8 @@ void register_track(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--compare", o.compare,
-                "With --iterations and --align both set: also track with the network alone and with the alignment "
-                "alone, from the same starts, as rows of the table");
+                "Also track with the network alone and with the alignment alone, from the same starts, as rows of "
+                "the table (needs --iterations and --align above 0)");
   std::map<std::string, RmtrackTrackOptions::Solver> solver_names;
   for (auto solver : {rmtrack::PoseSolver::Regression, rmtrack::PoseSolver::Flow, rmtrack::PoseSolver::FlowPnp})
     solver_names[rmtrack::pose_solver_name(solver)] = solver;
