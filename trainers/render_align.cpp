@@ -1,13 +1,12 @@
 #include "trainers/render_align.h"
 
+#include <algorithm>
+#include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
-
-#include <algorithm>
-#include <cmath>
 
 #include "runtime/error.h"
 
@@ -52,7 +51,8 @@ rmtrack::ViewFieldWindow align_window(const rmtrack::Pose& pose, const Eigen::Ma
                                       const RenderAlignOptions& o) {
   if (!(pose.t_m.z() > 0)) fail("align: the object is at tz = {} m (behind the camera)", pose.t_m.z());
   const double side = o.window_scale * K(0, 0) * diameter_m / pose.t_m.z();
-  const double cx = K(0, 0) * pose.t_m.x() / pose.t_m.z() + K(0, 2), cy = K(1, 1) * pose.t_m.y() / pose.t_m.z() + K(1, 2);
+  const double cx = K(0, 0) * pose.t_m.x() / pose.t_m.z() + K(0, 2);
+  const double cy = K(1, 1) * pose.t_m.y() / pose.t_m.z() + K(1, 2);
   return {cx + 0.5 - 0.5 * side, cy + 0.5 - 0.5 * side, side, side};
 }
 
@@ -64,6 +64,9 @@ RenderAlignStep align_step(const rmtrack::Pose& source, const Eigen::Matrix3d& K
     fail("align: rendering is {}x{}, the step compares {}x{} windows", r.width, r.height, S, S);
   if (frame.size() != 3 * size_t(width) * size_t(height))
     fail("align: frame has {} values for {}x{} RGB", frame.size(), width, height);
+  if (!(window.width > 0) || std::abs(window.width - window.height) > 1e-9 * window.width)
+    fail("align: the window is {} x {} frame pixels; the step compares square windows (align_window)", window.width,
+         window.height);
   RenderAlignStep step;
   step.pose = source;
 
@@ -86,7 +89,8 @@ RenderAlignStep align_step(const rmtrack::Pose& source, const Eigen::Matrix3d& K
   for (int y = 0; y < S; ++y)
     for (int x = 0; x < S; ++x) mask(y, x) = r.mask[size_t(y) * size_t(S) + size_t(x)] > 0.5f ? 255 : 0;
   cv::Mat1b inner;
-  cv::erode(mask, inner, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * o.erode_px + 1, 2 * o.erode_px + 1)));
+  const int erode_side = 2 * o.erode_px + 1;
+  cv::erode(mask, inner, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(erode_side, erode_side)));
   double sum_rendered = 0, sum_seen = 0;
   for (int y = 0; y < S; ++y)
     for (int x = 0; x < S; ++x)
@@ -148,7 +152,8 @@ RenderAlignStep align_step(const rmtrack::Pose& source, const Eigen::Matrix3d& K
   std::vector<cv::Point3d> kept_model;
   std::vector<cv::Point2d> kept_image;
   for (size_t i = 0; i < model.size(); ++i)
-    if (cv::norm(projected[i] - image[i]) <= o.inlier_px) kept_model.push_back(model[i]), kept_image.push_back(image[i]);
+    if (cv::norm(projected[i] - image[i]) <= o.inlier_px)
+      kept_model.push_back(model[i]), kept_image.push_back(image[i]);
   step.inliers = int(kept_model.size());
   if (step.inliers < std::max(o.min_points, 6) || !fit_pnp(kept_model, kept_image, Kc, rvec, tvec)) return step;
   cv::projectPoints(kept_model, rvec, tvec, Kc, cv::noArray(), projected);
@@ -185,8 +190,10 @@ RenderAlignStep RenderAligner::align(const rmtrack::Pose& start, const Eigen::Ma
     const RenderedImage im = renderer_->render({item}, options_.render_px, options_.render_px)[0];
     last = align_step(pose, K, im, w, frame, width, height, options_);
     // A fit that puts the object behind (or nearly at) the camera is not taken.
-    if (last.solved && last.pose.t_m.z() > 0.1 * pose.t_m.z()) pose = last.pose;
-    else last.solved = false;
+    if (last.solved && last.pose.t_m.z() > 0.1 * pose.t_m.z())
+      pose = last.pose;
+    else
+      last.solved = false;
   }
   last.pose = pose;
   return last;

@@ -24,20 +24,20 @@ namespace vkp {
 class Device;
 
 struct RenderAlignOptions {
-  int render_px = 128;          // the window's side in rendered (and resampled frame) pixels
-  double window_scale = 1.6;    // the window's side: window_scale * fx * diameter / tz frame pixels
-  int erode_px = 3;             // object pixels closer than this to the silhouette are left out (rendered px)
+  int render_px = 128;             // the window's side in rendered (and resampled frame) pixels
+  double window_scale = 1.6;       // the window's side: window_scale * fx * diameter / tz frame pixels
+  int erode_px = 3;                // object pixels closer than this to the silhouette are left out (rendered px)
   double max_round_trip_px = 1.0;  // forward + backward flow farther than this from zero: the pixel is left out
-  int sample_stride = 2;        // every this many rendered pixels in x and y
-  double inlier_px = 1.5;       // the refit keeps points within this reprojection error of the first fit
-  int min_points = 40;          // fewer usable points: the step keeps its start
+  int sample_stride = 2;           // every this many rendered pixels in x and y
+  double inlier_px = 1.5;          // the refit keeps points within this reprojection error of the first fit
+  int min_points = 40;             // fewer usable points: the step keeps its start
 };
 
 struct RenderAlignStep {
-  rmtrack::Pose pose;      // the fit, or the start when !solved
-  int points = 0;          // correspondences that passed the silhouette and round-trip tests
-  int inliers = 0;         // those the refit used
-  double rms_px = 0;       // their reprojection error after the refit (rendered px)
+  rmtrack::Pose pose;  // the fit, or the start when !solved
+  int points = 0;      // correspondences that passed the silhouette and round-trip tests
+  int inliers = 0;     // those the refit used
+  double rms_px = 0;   // their reprojection error after the refit (rendered px)
   bool solved = false;
 };
 

@@ -43,14 +43,20 @@ void run_track(const TrackOptions& o) {
   fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
   fmt::print("model: {}x{} crops, ViT depth {} width {}; checkpoint {}\n", trained.model.input_size,
              trained.model.input_size, trained.model.vit.depth, trained.model.vit.width, o.weights);
-  fmt::print("first frame: ground truth + noise of sigmas {} deg, {} mm across, {} mm along the line of sight; {} "
-             "start(s), seeds {}-{}\n",
-             o.init_noise[0], 1e3 * o.init_noise[1], 1e3 * o.init_noise[2], o.starts, o.seed, o.seed + o.starts - 1);
+  fmt::print(
+      "first frame: ground truth + noise of sigmas {} deg, {} mm across, {} mm along the line of sight; {} "
+      "start(s), seeds {}-{}\n",
+      o.init_noise[0], 1e3 * o.init_noise[1], 1e3 * o.init_noise[2], o.starts, o.seed, o.seed + o.starts - 1);
   std::vector<TrackRow> rows;
-  const std::string network = o.solver == RmtrackTrackOptions::Solver::Regression ? "RMTrack" : fmt::format(
-                                  "RMTrack ({} solver)", rmtrack::pose_solver_name(o.solver));
-  rows.push_back({o.iterations == 0 ? "alignment alone" : o.align ? network + " + alignment" : network, o.iterations,
-                  o.align, {}});
+  const std::string network = o.solver == RmtrackTrackOptions::Solver::Regression
+                                  ? "RMTrack"
+                                  : fmt::format("RMTrack ({} solver)", rmtrack::pose_solver_name(o.solver));
+  rows.push_back({o.iterations == 0 ? "alignment alone"
+                  : o.align         ? network + " + alignment"
+                                    : network,
+                  o.iterations,
+                  o.align,
+                  {}});
   if (o.compare) {
     rows.push_back({network + " alone", o.iterations, 0, {}});
     rows.push_back({"alignment alone", 0, o.align, {}});
@@ -73,14 +79,15 @@ void run_track(const TrackOptions& o) {
                    100 * row.runs.back().accuracy(0.1));
     }
   const RmtrackTrackResult& shown = rows.front().runs.front();
-  fmt::print("scene {} object {}: {} frames{}, {} network iteration(s) per frame (pose from the {}), then {} step(s) of "
-             "alignment by optical flow\n",
-             o.scene, shown.obj_id, shown.poses.size(),
-             o.frame_step > 1 ? fmt::format(" (one in {})", o.frame_step) : "", o.iterations,
-             o.solver == RmtrackTrackOptions::Solver::Regression ? "pose head"
-             : o.solver == RmtrackTrackOptions::Solver::Flow   ? "flow head by PnP, depth from the pose head"
-                                                               : "flow head by PnP",
-             o.align);
+  fmt::print(
+      "scene {} object {}: {} frames{}, {} network iteration(s) per frame (pose from the {}), then {} step(s) of "
+      "alignment by optical flow\n",
+      o.scene, shown.obj_id, shown.poses.size(), o.frame_step > 1 ? fmt::format(" (one in {})", o.frame_step) : "",
+      o.iterations,
+      o.solver == RmtrackTrackOptions::Solver::Regression ? "pose head"
+      : o.solver == RmtrackTrackOptions::Solver::Flow     ? "flow head by PnP, depth from the pose head"
+                                                          : "flow head by PnP",
+      o.align);
   const std::string csv =
       (fs::path(o.out) / fmt::format("rmtrack_{}-{}.csv", fs::path(o.dataset).filename().string(), o.split)).string();
   bop::write_results_csv(csv, shown.poses);
@@ -94,21 +101,25 @@ void run_track(const TrackOptions& o) {
       proj += r.proj2d_accuracy(5.0, fixed) / double(runs.size());
       mean_mm += 1e3 * r.mean_error_m(fixed) / double(runs.size());
     }
-    fmt::print("{:<34} {:>15.1f}% {:>11.1f}% {:>13.1f}% {:>16.2f}\n", name, 100 * add, 100 * worst, 100 * proj, mean_mm);
+    fmt::print("{:<34} {:>15.1f}% {:>11.1f}% {:>13.1f}% {:>16.2f}\n", name, 100 * add, 100 * worst, 100 * proj,
+               mean_mm);
   };
   fmt::print("{:<34} {:>16} {:>12} {:>14} {:>16}\n", "", "ADD(-S) < 0.1d", "worst start", "Proj2D < 5px",
              "mean ADD(-S) mm");
   for (const TrackRow& row : rows) table_row(row.name, row.runs, false);
   table_row("initial pose held", rows.front().runs, true);
   const double frames = double(shown.poses.size());
-  fmt::print("tracking: {:.1f} frames/s ({:.1f} ms per frame: {} network iteration(s) of upload, render, crop and "
-             "network; {} alignment step(s))\n",
-             frames / shown.seconds, 1e3 * shown.seconds / frames, o.iterations, o.align);
-  if (shown.unsolved) fmt::print("{} iteration(s) used the pose head: too few patches for PnP or no solution\n", shown.unsolved);
+  fmt::print(
+      "tracking: {:.1f} frames/s ({:.1f} ms per frame: {} network iteration(s) of upload, render, crop and "
+      "network; {} alignment step(s))\n",
+      frames / shown.seconds, 1e3 * shown.seconds / frames, o.iterations, o.align);
+  if (shown.unsolved)
+    fmt::print("{} iteration(s) used the pose head: too few patches for PnP or no solution\n", shown.unsolved);
   if (shown.align_unsolved)
     fmt::print("{} frame(s) whose last alignment step found too few points or no fit\n", shown.align_unsolved);
   if (shown.rejected) fmt::print("{} refinement(s) rejected: they put the object behind the camera\n", shown.rejected);
-  fmt::print("wrote {}{} (from start 0{})\n", csv, o.overlays ? " and " + fs::path(o.out).string() + "/overlays/*.png" : "",
+  fmt::print("wrote {}{} (from start 0{})\n", csv,
+             o.overlays ? " and " + fs::path(o.out).string() + "/overlays/*.png" : "",
              rows.size() > 1 ? fmt::format(", {}", rows.front().name) : "");
 }
 
@@ -138,7 +149,8 @@ void register_track(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   cmd->add_option("--seed", o.seed, "Seed of the initial noise (start k uses seed + k)")->capture_default_str();
-  cmd->add_option("--starts", o.starts, "Track from this many noisy first poses; the table gives the mean and the worst")
+  cmd->add_option("--starts", o.starts,
+                  "Track from this many noisy first poses; the table gives the mean and the worst")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--compare", o.compare,

@@ -122,8 +122,10 @@ TEST(RenderAlign, RejectsMismatchedInputs) {
   o.render_px = 128;
   RenderedImage right;
   right.width = right.height = 128;
-  test::expect_error([&] { align_step(s.gt, camera(), right, w, s.frame, kWidth, kHeight - 1, o); },
-                     {"320x239"});
+  test::expect_error([&] { align_step(s.gt, camera(), right, w, s.frame, kWidth, kHeight - 1, o); }, {"320x239"});
+  rmtrack::ViewFieldWindow wide = w;
+  wide.width *= 1.5;
+  test::expect_error([&] { align_step(s.gt, camera(), right, wide, s.frame, kWidth, kHeight, o); }, {"square"});
   test::expect_error([&] { RenderAligner(test::device(), s.object.mesh, 0.0); }, {"diameter"});
   rmtrack::Pose behind = s.gt;
   behind.t_m.z() = -0.5;

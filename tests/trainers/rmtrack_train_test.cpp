@@ -199,7 +199,8 @@ TEST_F(RmtrackTrain, PointMatchingLossOnTheDeviceMatchesTheHostFormula) {
       for (size_t k = 0; k < 6; ++k) {
         const double s = k < 3 ? 1.0 : config().model.translation_output_scale;
         const double e = (predicted[b][k] - label[k]) * s;
-        if (kind != RmtrackLoss::PointMatching) host_loss += e * e / 24.0, zero_loss += label[k] * s * label[k] * s / 24.0;
+        if (kind != RmtrackLoss::PointMatching)
+          host_loss += e * e / 24.0, zero_loss += label[k] * s * label[k] * s / 24.0;
       }
       if (kind != RmtrackLoss::Label) {
         host_loss += point_matching_error(it.source, predicted[b], *it.target, points, it.diameter_m) / 4.0;
@@ -231,7 +232,8 @@ TEST_F(RmtrackTrain, SyntheticFramesRenderTheTargetOverTheBackgroundCrop) {
   ASSERT_EQ(items.size(), 4u);
   const std::array<double, 3> light = {0.6, 1.0, 1.8};
   for (size_t b : {1u, 3u}) {
-    const rmtrack::ViewFieldWindow w = rmtrack::view_field_crop(items[b].source.t_m, items[b].K, items[b].diameter_m, o.crop_scale);
+    const rmtrack::ViewFieldWindow w =
+        rmtrack::view_field_crop(items[b].source.t_m, items[b].K, items[b].diameter_m, o.crop_scale);
     items[b].synthetic = RmtrackSyntheticFrame{{w.x0, w.y0, w.width, w.height}, light};
   }
   pipeline.run(items);
@@ -456,7 +458,8 @@ TEST_F(RmtrackTrain, TrackerAlignsEachFrameAfterTheNetwork) {
     item.diameter_m = object.diameter_m;
     item.frame = data.frame(f.rgb_path);
     pipeline.run({item});
-    const rmtrack::Pose expected = aligner.align(pipeline.refined({item})[0], f.K, *item.frame, s.width, s.height, 3).pose;
+    const rmtrack::Pose expected =
+        aligner.align(pipeline.refined({item})[0], f.K, *item.frame, s.width, s.height, 3).pose;
     EXPECT_LT((both.poses[i].R - expected.R).norm(), 1e-9) << "frame " << i;
     EXPECT_LT((both.poses[i].t_m - expected.t_m).norm(), 1e-9) << "frame " << i;
     previous = {both.poses[i].R, both.poses[i].t_m};
@@ -530,8 +533,9 @@ TEST_F(RmtrackTrain, FlowLossLearnsTheFlowAndTheTrackerLoadsTheFlowHead) {
   po.frame_width = po.frame_height = kFrame;
   po.training = true;
   po.flow_loss_weight = 1.0;
-  expect_error([&] { RmtrackPipeline(device(), std::make_shared<ParameterStore>(1), data.meshes(), no_head.model, po); },
-               {"flow head"});
+  expect_error(
+      [&] { RmtrackPipeline(device(), std::make_shared<ParameterStore>(1), data.meshes(), no_head.model, po); },
+      {"flow head"});
 }
 
 // Leave-one-out on synthetic sequences of three objects (train) and two (test): the model that never saw an object
