@@ -1,7 +1,7 @@
 #pragma once
 // Render-and-compare alignment by dense optical flow: a classical refinement that `vkpose track --align N` runs
-// after the network on every frame (not in paper 004, which regresses the pose only; see the README's section on
-// issue 7 for what each part contributes).
+// after the network on every frame (not in paper 004, which regresses the pose only; the README's "Tracking with
+// the alignment" measures what each part contributes).
 //
 // One alignment step: render the object at the current estimate into a square window around it (the renderer's
 // crop, so the rendering's pixels are its model points, xyz); resample the frame over the same window; compute

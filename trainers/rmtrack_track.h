@@ -2,8 +2,7 @@
 // RMTrack tracking (paper 004, section 4.4): a trained checkpoint run over one BOP scene as a continuous sequence.
 // The first frame starts from ground truth plus noise (as the paper does for LINEMOD); every frame renders at the
 // previous estimate, crops, predicts the relative pose and applies it, `iterations` times, then optionally aligns
-// the rendering to the frame by optical flow (`align_steps`). Shared by `vkpose track`
-// and `vkpose eval rmtrack`.
+// the rendering to the frame by optical flow (`align_steps`). Shared by `vkpose track` and `vkpose eval rmtrack`.
 #include <memory>
 #include <string>
 #include <vector>
@@ -50,7 +49,7 @@ struct RmtrackTrackResult {
   // Per frame: ADD(-S) (ADD-S for symmetric objects) and Proj2D of the tracked estimate and of the initial pose
   // held fixed, the baseline a tracker must beat.
   std::vector<double> error_m, error_fixed_m, proj2d_px, proj2d_fixed_px;
-  double seconds = 0;   // upload + render + crop + network, all frames
+  double seconds = 0;   // upload + render + crop + network + alignment, all frames
   size_t rejected = 0;  // refinements that put the object behind the camera (the previous estimate was kept)
   size_t unsolved = 0;  // flow solvers: iterations with too few patches or no PnP solution (the pose head's pose used)
   size_t align_unsolved = 0;  // frames whose last alignment step found too few points or no fit
