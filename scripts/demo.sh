@@ -13,7 +13,7 @@
 # Extra arguments go to `vkpose train rmtrack` (e.g. --steps 300 for a quick look). VKPOSE_DEMO_DIR: output root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/build.sh
+bash scripts/build.sh vkpose_cli  # the command line only: the tests are not needed here
 out="${VKPOSE_DEMO_DIR:-demo_output}"
 data="$out/dataset"
 mkdir -p "$out"
