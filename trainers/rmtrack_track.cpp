@@ -90,8 +90,11 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
   po.crop_scale = trained.crop_scale;
   if (o.solver != RmtrackTrackOptions::Solver::Regression && !trained.model.flow_head)
     fail("track: the flow solver needs a checkpoint trained with the flow loss; '{}' has no flow head", weights);
-  RmtrackPipeline pipeline(device, store, data.meshes(), trained.model, po);
-  load_checkpoint(weights, *store, nullptr);
+  std::unique_ptr<RmtrackPipeline> pipeline;  // the network; not built when only the alignment refines
+  if (o.iterations > 0) {
+    pipeline = std::make_unique<RmtrackPipeline>(device, store, data.meshes(), trained.model, po);
+    load_checkpoint(weights, *store, nullptr);
+  }
 
   std::unique_ptr<Renderer> overlay_renderer;
   if (!o.overlays_dir.empty()) {
@@ -120,14 +123,15 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
     item.mesh = object.mesh;
     item.K = s->K;
     item.diameter_m = object.diameter_m;
-    item.frame = data.frame(s->rgb_path);
+    const std::shared_ptr<const std::vector<float>> frame = data.frame(s->rgb_path);
+    item.frame = frame;
     const auto begin = std::chrono::steady_clock::now();
     for (int k = 0; k < o.iterations; ++k) {
       item.source = estimate;
-      pipeline.run({item});
-      rmtrack::Pose next = pipeline.refined({item})[0];
+      pipeline->run({item});
+      rmtrack::Pose next = pipeline->refined({item})[0];
       if (o.solver != RmtrackTrackOptions::Solver::Regression) {
-        const rmtrack::FlowPoseResult f = pipeline.flow_fits({item})[0];
+        const rmtrack::FlowPoseResult f = pipeline->flow_fits({item})[0];
         r.unsolved += !f.solved;  // the pose head's estimate stands
         next = rmtrack::solved_pose(o.solver, next, f);
       }
@@ -139,7 +143,6 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
         ++r.rejected;
     }
     if (aligner) {
-      const std::shared_ptr<const std::vector<float>> frame = data.frame(s->rgb_path);
       const RenderAlignStep a = aligner->align(estimate, s->K, *frame, data.width(), data.height(), o.align_steps);
       r.align_unsolved += !a.solved;
       estimate = a.pose;

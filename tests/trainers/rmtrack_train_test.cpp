@@ -86,16 +86,22 @@ class RmtrackTrain : public TempDirTest {
   static std::vector<RmtrackItem> items_at_ground_truth(RmtrackDataset& data) {
     std::vector<RmtrackItem> items;
     for (const RmtrackSample& s : data.samples()) {
-      RmtrackItem it;
-      it.mesh = data.object(s.obj_id).mesh;
-      it.source = s.gt;
-      it.K = s.K;
-      it.diameter_m = data.object(s.obj_id).diameter_m;
-      it.frame = data.frame(s.rgb_path);
+      RmtrackItem it = item_from(data, s, s.gt);
       it.target = s.gt;
       items.push_back(it);
     }
     return items;
+  }
+
+  // The item that refines sample `s`'s object from `source` (no training target).
+  static RmtrackItem item_from(RmtrackDataset& data, const RmtrackSample& s, const rmtrack::Pose& source) {
+    RmtrackItem it;
+    it.mesh = data.object(s.obj_id).mesh;
+    it.source = source;
+    it.K = s.K;
+    it.diameter_m = data.object(s.obj_id).diameter_m;
+    it.frame = data.frame(s.rgb_path);
+    return it;
   }
 
   RmtrackTrainConfig config() {
@@ -382,12 +388,7 @@ TEST_F(RmtrackTrain, TrackerChainsTheNetworkFrameToFrameAndScoresTheHeldPose) {
   for (size_t i = 0; i < 4; ++i) {
     const RmtrackSample& s = data.samples()[i];
     ASSERT_EQ(r.poses[i].im_id, s.im_id);
-    RmtrackItem item;
-    item.mesh = data.object(1).mesh;
-    item.source = previous;
-    item.K = s.K;
-    item.diameter_m = data.object(1).diameter_m;
-    item.frame = data.frame(s.rgb_path);
+    const RmtrackItem item = item_from(data, s, previous);
     pipeline.run({item});
     const rmtrack::Pose expected = pipeline.refined({item})[0];
     EXPECT_LT((r.poses[i].R - expected.R).norm(), 1e-9) << "frame " << i;
@@ -451,12 +452,7 @@ TEST_F(RmtrackTrain, TrackerAlignsEachFrameAfterTheNetwork) {
   rmtrack::Pose previous = both.initial;
   for (size_t i = 0; i < both.poses.size(); ++i) {
     const RmtrackSample& f = data.samples()[i];
-    RmtrackItem item;
-    item.mesh = object.mesh;
-    item.source = previous;
-    item.K = f.K;
-    item.diameter_m = object.diameter_m;
-    item.frame = data.frame(f.rgb_path);
+    const RmtrackItem item = item_from(data, f, previous);
     pipeline.run({item});
     const rmtrack::Pose expected =
         aligner.align(pipeline.refined({item})[0], f.K, *item.frame, s.width, s.height, 3).pose;
