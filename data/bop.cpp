@@ -3,6 +3,7 @@
 #include <filesystem>
 
 #include "data/json_doc.h"
+#include "data/ply.h"
 #include "runtime/error.h"
 
 namespace vkp::bop {
@@ -278,6 +279,13 @@ std::string model_path(const std::string& root, int obj_id) {
 
 std::string models_info_path(const std::string& root) {
   return (fs::path(root) / "models" / "models_info.json").string();
+}
+
+std::vector<Eigen::Vector3d> read_model_points_m(const std::string& root, int obj_id) {
+  std::vector<Eigen::Vector3d> points = data::read_ply_vertices(model_path(root, obj_id));
+  if (points.empty()) vkp::fail("{}: the model has no vertices", model_path(root, obj_id));
+  for (Eigen::Vector3d& p : points) p *= kMetresPerMm;
+  return points;
 }
 
 std::string rgb_path(const std::string& dir, int im_id) {

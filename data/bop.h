@@ -84,6 +84,10 @@ void write_scene(const std::string& scene_dir, const Scene& scene);  // creates 
 std::string scene_dir(const std::string& dataset_root, const std::string& split, int scene_id);
 std::string model_path(const std::string& dataset_root, int obj_id);  // models/obj_000001.ply
 std::string models_info_path(const std::string& dataset_root);
+
+// Every vertex of models/obj_*.ply as stored, in metres: the points the BOP toolkit's ADD, ADD-S and Proj2D
+// average over (inout.load_ply keeps identical vertices, which render/mesh.h's load_mesh joins). data/ply.h.
+std::vector<Eigen::Vector3d> read_model_points_m(const std::string& dataset_root, int obj_id);
 std::string rgb_path(const std::string& scene_dir, int im_id);  // rgb/000000.png, or .jpg where only that exists
 std::string depth_path(const std::string& scene_dir, int im_id);
 std::string mask_path(const std::string& scene_dir, int im_id, int gt_index);        // mask/000000_000000.png
@@ -100,7 +104,9 @@ void write_depth(const std::string& path, const data::ImageF32& depth_m, double 
 void write_mask(const std::string& path, const data::ImageU8& mask);
 
 // BOP results CSV (the BOP challenge submission format): header "scene_id,im_id,obj_id,score,R,t,time", R nine
-// row-major numbers and t three numbers in mm separated by spaces, time in seconds (-1 when unknown).
+// row-major numbers and t three numbers in mm separated by spaces, time in seconds (-1 when unknown). The reader
+// takes line 1 as the header only when it contains that text, else as data (the toolkit's load_bop_results);
+// blank lines are skipped; a malformed line is an error naming file and line. An empty file has no estimates.
 struct PoseEstimate {
   int scene_id = 0, im_id = 0, obj_id = 0;
   double score = 1.0;

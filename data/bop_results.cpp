@@ -1,4 +1,5 @@
-// The BOP results CSV: scene_id,im_id,obj_id,score,R,t,time (t in mm in the file, metres in PoseEstimate).
+// The BOP results CSV: scene_id,im_id,obj_id,score,R,t,time (t in mm in the file, metres in PoseEstimate). The
+// header line is optional, as for the toolkit.
 #include <cmath>
 
 #include "data/bop.h"
@@ -34,11 +35,10 @@ std::vector<PoseEstimate> read_results_csv(const std::string& path) {
   data::LineReader in(path);
   static const data::Columns columns("scene_id im_id obj_id score R t time");
   std::string_view line;
-  if (!in.next(line)) vkp::fail("{}: empty file, expected the header \"{}\"", path, kHeader);
-  if (line.substr(0, 8) != "scene_id") in.fail(fmt::format("expected the header \"{}\"", kHeader));
-  data::Fields(in, line, columns, ',');  // the header has the seven columns too
   std::vector<PoseEstimate> estimates;
   while (in.next(line)) {
+    // As the toolkit's inout.load_bop_results: line 1 is the header only if it contains it, otherwise data.
+    if (in.line_number() == 1 && line.find(kHeader) != std::string_view::npos) continue;
     if (line.empty()) continue;
     const data::Fields f(in, line, columns, ',');
     PoseEstimate e;

@@ -37,6 +37,10 @@ double proj2d_px(const Points& points, const Eigen::Matrix3d& K, const Pose& gt,
 
 double translation_error_m(const Eigen::Vector3d& t_gt, const Eigen::Vector3d& t_est) { return (t_gt - t_est).norm(); }
 
+double sphere_checked(double add_m, double translation_m, double diameter_m) {
+  return translation_m < diameter_m ? add_m : kInf;
+}
+
 double rotation_error_deg(const Eigen::Matrix3d& R_gt, const Eigen::Matrix3d& R_est) {
   const double c = std::clamp(((R_est * R_gt.transpose()).trace() - 1.0) / 2.0, -1.0, 1.0);
   return std::acos(c) * kDegPerRad;
@@ -165,8 +169,8 @@ bool PoseEvaluator::symmetric(int obj_id) const {
   return config_.symmetric_obj_ids.count(obj_id) || config_.symmetric_names.count(o.model.name);
 }
 
-const FrameErrors& PoseEvaluator::add(int obj_id, const Pose& gt, const Pose& est,
-                                      const std::optional<Eigen::Matrix3d>& K) {
+FrameErrors PoseEvaluator::errors(int obj_id, const Pose& gt, const Pose& est,
+                                  const std::optional<Eigen::Matrix3d>& K) const {
   const Object& o = object(obj_id);
   FrameErrors f{obj_id, kNaN, kNaN, kNaN, translation_error_m(gt.t_m, est.t_m), rotation_error_deg(gt.R, est.R)};
   if (o.points) {
@@ -174,7 +178,26 @@ const FrameErrors& PoseEvaluator::add(int obj_id, const Pose& gt, const Pose& es
     f.adds_m = o.points->adds_m(gt, est);
     if (K) f.proj2d_px = proj2d_px(o.points->points(), *K, gt, est);
   }
-  frames_.push_back(f);
+  f.correct = correct_by_threshold(f);
+  return f;
+}
+
+Correct PoseEvaluator::correct_by_threshold(const FrameErrors& f) const {
+  const double d = object(f.obj_id).model.diameter_m;
+  // The toolkit's form: the error over the diameter against the fraction (NaN and +inf compare false).
+  auto below = [&](double e) { return d > 0 && sphere_checked(e, f.translation_m, d) / d < config_.diameter_fraction; };
+  Correct c;
+  c.add = below(f.add_m);
+  c.adds = below(f.adds_m);
+  c.add_s = below(symmetric(f.obj_id) ? f.adds_m : f.add_m);
+  c.proj2d = f.proj2d_px < config_.proj2d_threshold_px;
+  c.pose_5cm5deg = f.translation_m < config_.translation_threshold_m && f.rotation_deg < config_.rotation_threshold_deg;
+  return c;
+}
+
+const FrameErrors& PoseEvaluator::add(int obj_id, const Pose& gt, const Pose& est,
+                                      const std::optional<Eigen::Matrix3d>& K) {
+  frames_.push_back(errors(obj_id, gt, est, K));
   return frames_.back();
 }
 
@@ -182,6 +205,12 @@ const FrameErrors& PoseEvaluator::add_missed(int obj_id) {
   const Object& o = object(obj_id);
   const double adds = o.points ? kInf : kNaN;
   frames_.push_back({obj_id, adds, adds, adds, kInf, kInf});
+  return frames_.back();
+}
+
+const FrameErrors& PoseEvaluator::add_frame(const FrameErrors& f) {
+  object(f.obj_id);  // an unknown object is an error here too
+  frames_.push_back(f);
   return frames_.back();
 }
 
@@ -205,19 +234,22 @@ double auc(const std::vector<double>& errors, double max_m) {
 PoseReport PoseEvaluator::report() const {
   PoseReport r;
   r.config = config_;
+  // Verdict columns hold 0 for correct and 1 for wrong (rate() counts those below 0.5), NaN where the metric does not
+  // apply.
   struct Columns {
-    std::vector<double> add, adds, add_s, add_rel, adds_rel, add_s_rel, proj, te, re, ok_5cm5deg;
+    std::vector<double> add, adds, add_s, add_wrong, adds_wrong, add_s_wrong, proj_wrong, te, re, wrong_5cm5deg;
   };
+  auto verdict = [](double error, bool correct) { return std::isnan(error) ? kNaN : correct ? 0.0 : 1.0; };
   auto summarize = [&](const Columns& c, ObjectReport& row, bool diameter_known) {
     row.frames = c.te.size();
-    row.add_accuracy = diameter_known ? rate(c.add_rel, 1.0) : kNaN;
-    row.adds_accuracy = diameter_known ? rate(c.adds_rel, 1.0) : kNaN;
-    row.add_s_accuracy = diameter_known ? rate(c.add_s_rel, 1.0) : kNaN;
-    row.proj2d_accuracy = rate(c.proj, config_.proj2d_threshold_px);
+    row.add_accuracy = diameter_known ? rate(c.add_wrong, 0.5) : kNaN;
+    row.adds_accuracy = diameter_known ? rate(c.adds_wrong, 0.5) : kNaN;
+    row.add_s_accuracy = diameter_known ? rate(c.add_s_wrong, 0.5) : kNaN;
+    row.proj2d_accuracy = rate(c.proj_wrong, 0.5);
     row.auc_add = auc(c.add, config_.auc_max_m);
     row.auc_adds = auc(c.adds, config_.auc_max_m);
     row.auc_add_s = auc(c.add_s, config_.auc_max_m);
-    row.accuracy_5cm5deg = rate(c.ok_5cm5deg, 0.5);
+    row.accuracy_5cm5deg = rate(c.wrong_5cm5deg, 0.5);
     row.translation_m = error_stats(c.te);
     row.rotation_deg = error_stats(c.re);
     bool add_known = !c.add.empty();
@@ -229,8 +261,6 @@ PoseReport PoseEvaluator::report() const {
   for (const Object& o : objects_) {
     Columns c;
     const bool sym = symmetric(o.model.obj_id);
-    // Errors relative to the accuracy threshold (diameter_fraction * diameter): correct when < 1.
-    const double scale = o.model.diameter_m > 0 ? 1.0 / (config_.diameter_fraction * o.model.diameter_m) : kNaN;
     for (const FrameErrors& f : frames_) {
       if (f.obj_id != o.model.obj_id) continue;
       const double add_s = sym ? f.adds_m : f.add_m;
@@ -238,15 +268,13 @@ PoseReport PoseEvaluator::report() const {
         target->add.push_back(f.add_m);
         target->adds.push_back(f.adds_m);
         target->add_s.push_back(add_s);
-        target->add_rel.push_back(f.add_m * scale);
-        target->adds_rel.push_back(f.adds_m * scale);
-        target->add_s_rel.push_back(add_s * scale);
-        target->proj.push_back(f.proj2d_px);
+        target->add_wrong.push_back(verdict(f.add_m, f.correct.add));
+        target->adds_wrong.push_back(verdict(f.adds_m, f.correct.adds));
+        target->add_s_wrong.push_back(verdict(add_s, f.correct.add_s));
+        target->proj_wrong.push_back(verdict(f.proj2d_px, f.correct.proj2d));
         target->te.push_back(f.translation_m);
         target->re.push_back(f.rotation_deg);
-        const bool within =
-            f.translation_m < config_.translation_threshold_m && f.rotation_deg < config_.rotation_threshold_deg;
-        target->ok_5cm5deg.push_back(within ? 0.0 : 1.0);  // as an "error" that rate() counts below 0.5
+        target->wrong_5cm5deg.push_back(verdict(f.translation_m, f.correct.pose_5cm5deg));
       }
     }
     if (c.te.empty()) continue;

@@ -2,6 +2,7 @@
 #include "data/pose_eval.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <map>
@@ -10,16 +11,116 @@
 #include "data/cambridge.h"
 #include "data/event_camera.h"
 #include "data/plots.h"
-#include "render/mesh.h"
 #include "runtime/error.h"
 
 namespace vkp::eval {
 
 namespace fs = std::filesystem;
 
+namespace {
+
+// One target of the split: a (scene, image, object) with its valid instances (file order) and its kept estimates
+// (descending score, at most one per instance).
+struct Target {
+  Eigen::Matrix3d K;
+  std::vector<metrics::Pose> gt;
+  std::vector<const bop::PoseEstimate*> estimates;
+};
+using TargetKey = std::tuple<int, int, int>;  // scene, image, object
+
+// A metric's error for pose_matching.match_poses: one element, or two for 5cm5deg (rotation, translation).
+using MatchError = std::array<double, 2>;
+
+// pose_matching.match_poses over one target: errors[e][g] of the estimates (descending score) against the
+// instances; each estimate takes the untaken instance whose elements are all below the best so far, starting from
+// the thresholds (so strictly below them; the first instance wins ties). Returns which instances were taken.
+std::vector<bool> match_poses(const std::vector<std::vector<MatchError>>& errors, size_t instances,
+                              const MatchError& thresholds, size_t elements) {
+  std::vector<bool> taken(instances, false);
+  for (const std::vector<MatchError>& row : errors) {
+    size_t best = instances;
+    MatchError best_error = thresholds;
+    for (size_t g = 0; g < instances; ++g) {
+      if (taken[g]) continue;
+      bool lower = true;
+      for (size_t i = 0; i < elements; ++i) lower = lower && row[g][i] < best_error[i];
+      if (lower) best = g, best_error = row[g];
+    }
+    if (best < instances) taken[best] = true;
+  }
+  return taken;
+}
+
+// The fixed assignment of the statistics (pose_eval.h): estimates in order, each to the untaken instance of least
+// ADD(-S) error. Returns the estimate of each instance, or -1.
+std::vector<int> assign_by_least_error(const std::vector<std::vector<double>>& add_s, size_t instances) {
+  std::vector<int> estimate_of(instances, -1);
+  for (size_t e = 0; e < add_s.size(); ++e) {
+    size_t best = instances;
+    for (size_t g = 0; g < instances; ++g)
+      if (estimate_of[g] < 0 && (best == instances || add_s[e][g] < add_s[e][best])) best = g;
+    if (best < instances) estimate_of[best] = int(e);
+  }
+  return estimate_of;
+}
+
+// Every scored instance of one target, into the evaluator: the fixed assignment's errors, the toolkit's matching's
+// verdicts. Returns how many instances have an estimate.
+size_t score_target(const Target& t, int obj_id, double diameter_m, const metrics::EvalConfig& c,
+                    metrics::PoseEvaluator& evaluator) {
+  const size_t n = t.gt.size();
+  const bool sym = evaluator.symmetric(obj_id);
+  std::vector<std::vector<metrics::FrameErrors>> errors;
+  for (const bop::PoseEstimate* e : t.estimates) {
+    errors.emplace_back();
+    for (const metrics::Pose& gt : t.gt) errors.back().push_back(evaluator.errors(obj_id, gt, {e->R, e->t_m}, t.K));
+  }
+  // One metric's verdicts: the estimates' errors against every instance, matched below `thresholds`.
+  auto matched = [&](auto error_of, MatchError thresholds, size_t elements) {
+    std::vector<std::vector<MatchError>> m;
+    for (const auto& row : errors) {
+      m.emplace_back();
+      for (const metrics::FrameErrors& f : row) m.back().push_back(error_of(f));
+    }
+    return match_poses(m, n, thresholds, elements);
+  };
+  // ADD and ADD-S as the toolkit thresholds them: over the diameter, +inf where the spheres do not overlap.
+  auto relative = [&](double add_m, const metrics::FrameErrors& f) {
+    return diameter_m > 0 ? metrics::sphere_checked(add_m, f.translation_m, diameter_m) / diameter_m : INFINITY;
+  };
+  const MatchError relative_threshold{c.diameter_fraction, 0};
+  const std::vector<bool> add =
+      matched([&](const metrics::FrameErrors& f) { return MatchError{relative(f.add_m, f), 0}; }, relative_threshold, 1);
+  const std::vector<bool> adds = matched(
+      [&](const metrics::FrameErrors& f) { return MatchError{relative(f.adds_m, f), 0}; }, relative_threshold, 1);
+  const std::vector<bool> add_s = sym ? adds : add;
+  const std::vector<bool> proj = matched([](const metrics::FrameErrors& f) { return MatchError{f.proj2d_px, 0}; },
+                                         {c.proj2d_threshold_px, 0}, 1);
+  const std::vector<bool> rete =
+      matched([](const metrics::FrameErrors& f) { return MatchError{f.rotation_deg, f.translation_m}; },
+              {c.rotation_threshold_deg, c.translation_threshold_m}, 2);
+
+  std::vector<std::vector<double>> add_s_m;
+  for (const auto& row : errors) {
+    add_s_m.emplace_back();
+    for (const metrics::FrameErrors& f : row) add_s_m.back().push_back(sym ? f.adds_m : f.add_m);
+  }
+  const std::vector<int> estimate_of = assign_by_least_error(add_s_m, n);
+  size_t with_estimate = 0;
+  for (size_t g = 0; g < n; ++g) {
+    metrics::FrameErrors f{obj_id, INFINITY, INFINITY, INFINITY, INFINITY, INFINITY};  // missed
+    if (estimate_of[g] >= 0) f = errors[size_t(estimate_of[g])][g], ++with_estimate;
+    f.correct = {add[g], adds[g], add_s[g], proj[g], rete[g]};
+    evaluator.add_frame(f);
+  }
+  return with_estimate;
+}
+
+}  // namespace
+
 BopEvalSummary evaluate_bop(const std::string& dataset_root, const std::string& split,
                             const std::vector<bop::PoseEstimate>& estimates, metrics::EvalConfig config,
-                            bool symmetric_from_models_info) {
+                            bool symmetric_from_models_info, double min_visib_fract) {
   const bop::ModelsInfo info = bop::read_models_info(bop::models_info_path(dataset_root));
   const fs::path split_dir = fs::path(dataset_root) / split;
   if (!fs::is_directory(split_dir)) fail("eval bop: {} is not a directory (--split {})", split_dir.string(), split);
@@ -32,29 +133,42 @@ BopEvalSummary evaluate_bop(const std::string& dataset_root, const std::string& 
   std::sort(scene_ids.begin(), scene_ids.end());
   if (scene_ids.empty()) fail("eval bop: {} holds no scene directories", split_dir.string());
 
-  // Estimates by (scene, image, object), best score first.
-  std::map<std::tuple<int, int, int>, std::vector<const bop::PoseEstimate*>> by_key;
-  for (const bop::PoseEstimate& e : estimates) by_key[{e.scene_id, e.im_id, e.obj_id}].push_back(&e);
-  for (auto& [key, list] : by_key)
-    std::stable_sort(list.begin(), list.end(), [](auto* a, auto* b) { return a->score > b->score; });
-
-  struct Instance {
-    int scene_id, im_id, obj_id;
-    metrics::Pose gt;
-    Eigen::Matrix3d K;
-  };
-  std::vector<Instance> instances;
-  std::set<int> used_objects;
+  // The targets: valid instances by (scene, image, object), in file order.
+  BopEvalSummary summary;
+  std::map<TargetKey, Target> targets;
   for (int scene_id : scene_ids) {
-    const bop::Scene scene = bop::read_scene(bop::scene_dir(dataset_root, split, scene_id));
+    const std::string dir = bop::scene_dir(dataset_root, split, scene_id);
+    const bop::Scene scene = bop::read_scene(dir);
+    if (min_visib_fract > 0 && !scene.gt.empty() && scene.gt_info.empty())
+      fail("eval bop: {} has no scene_gt_info.json, which a minimum visible fraction of {} needs", dir,
+           min_visib_fract);
     for (const auto& [im_id, list] : scene.gt)
-      for (const bop::GtInstance& g : list) {
-        instances.push_back({scene_id, im_id, g.obj_id, {g.R_m2c, g.t_m2c_m}, scene.camera.at(im_id).K});
-        used_objects.insert(g.obj_id);
+      for (size_t g = 0; g < list.size(); ++g) {
+        if (min_visib_fract > 0 && scene.gt_info.at(im_id)[g].visib_fract < min_visib_fract) {
+          ++summary.ignored_instances;
+          continue;
+        }
+        Target& t = targets[{scene_id, im_id, list[g].obj_id}];
+        t.K = scene.camera.at(im_id).K;
+        t.gt.push_back({list[g].R_m2c, list[g].t_m2c_m});
       }
   }
+  // Each target keeps its top n estimates by score (a stable sort: equal scores keep file order).
+  for (const bop::PoseEstimate& e : estimates) {
+    auto it = targets.find({e.scene_id, e.im_id, e.obj_id});
+    if (it != targets.end()) it->second.estimates.push_back(&e);
+  }
+  size_t kept = 0;
+  for (auto& [key, t] : targets) {
+    std::stable_sort(t.estimates.begin(), t.estimates.end(), [](auto* a, auto* b) { return a->score > b->score; });
+    if (t.estimates.size() > t.gt.size()) t.estimates.resize(t.gt.size());
+    kept += t.estimates.size();
+  }
+  summary.unmatched_estimates = estimates.size() - kept;
+
+  std::set<int> used_objects;
+  for (const auto& [key, t] : targets) used_objects.insert(std::get<2>(key));
   std::vector<metrics::ObjectModel> models;
-  BopEvalSummary summary;
   for (int obj_id : used_objects) {
     auto it = info.find(obj_id);
     if (it == info.end())
@@ -63,49 +177,16 @@ BopEvalSummary evaluate_bop(const std::string& dataset_root, const std::string& 
     metrics::ObjectModel m;
     m.obj_id = obj_id;
     m.diameter_m = it->second.diameter_m;
-    const Mesh mesh = load_mesh(bop::model_path(dataset_root, obj_id));
-    for (size_t v = 0; v < mesh.vertex_count(); ++v)
-      m.points_m.emplace_back(mesh.positions[3 * v] * 1e-3, mesh.positions[3 * v + 1] * 1e-3,
-                              mesh.positions[3 * v + 2] * 1e-3);
+    m.points_m = bop::read_model_points_m(dataset_root, obj_id);
     if (symmetric_from_models_info && it->second.symmetric()) config.symmetric_obj_ids.insert(obj_id);
     models.push_back(std::move(m));
   }
   metrics::PoseEvaluator evaluator(std::move(models), config);
-
-  // Match per (scene, image, object): estimates by descending score to the nearest unclaimed instance.
-  std::map<std::tuple<int, int, int>, std::vector<size_t>> instances_by_key;
-  for (size_t i = 0; i < instances.size(); ++i)
-    instances_by_key[{instances[i].scene_id, instances[i].im_id, instances[i].obj_id}].push_back(i);
-  std::vector<const bop::PoseEstimate*> match(instances.size(), nullptr);
-  for (auto& [key, ids] : instances_by_key) {
-    auto found = by_key.find(key);
-    if (found == by_key.end()) continue;
-    for (const bop::PoseEstimate* e : found->second) {
-      size_t best = ids.size();
-      double best_d = INFINITY;
-      for (size_t j = 0; j < ids.size(); ++j) {
-        if (match[ids[j]]) continue;
-        const double d = (instances[ids[j]].gt.t_m - e->t_m).norm();
-        if (d < best_d) best_d = d, best = j;
-      }
-      if (best == ids.size()) {
-        ++summary.unmatched_estimates;
-        continue;
-      }
-      match[ids[best]] = e;
-    }
-    by_key.erase(found);
+  for (const auto& [key, t] : targets) {
+    const int obj_id = std::get<2>(key);
+    summary.matched += score_target(t, obj_id, info.at(obj_id).diameter_m, config, evaluator);
+    summary.instances += t.gt.size();
   }
-  for (const auto& [key, list] : by_key) summary.unmatched_estimates += list.size();
-  for (size_t i = 0; i < instances.size(); ++i) {
-    const Instance& in = instances[i];
-    if (match[i])
-      evaluator.add(in.obj_id, in.gt, {match[i]->R, match[i]->t_m}, in.K);
-    else
-      evaluator.add_missed(in.obj_id);
-  }
-  summary.instances = instances.size();
-  summary.matched = size_t(std::count_if(match.begin(), match.end(), [](auto* m) { return m != nullptr; }));
   summary.missed = summary.instances - summary.matched;
   summary.report = evaluator.report();
   summary.frames = evaluator.frames();

@@ -34,6 +34,7 @@ struct BopSynthConfig {
   std::vector<std::string> splits = {"train", "test"};
   int scenes_per_split = 1, images_per_scene = 10;
   int objects_per_image = 3;           // all annotated; the others occlude each one
+  int instances_per_object = 1;        // each of those objects this many times (several instances of one object)
   double occlusion_probability = 0.5;  // chance that an object is placed in front of an earlier one
   double z_min_mm = 450, z_max_mm = 1000;
   // 180: rotations uniform over SO(3). Below: R = exp(angle * axis) with a uniformly random axis and the angle uniform

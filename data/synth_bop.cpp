@@ -72,32 +72,16 @@ Eigen::Matrix3d matrix_K(const CameraIntrinsics& k) {
 
 }  // namespace
 
-std::array<int, 4> projected_box(const Mesh& mesh, const Eigen::Matrix3d& R, const Eigen::Vector3d& t_mm,
-                                 const CameraIntrinsics& k) {
-  double x0 = INFINITY, y0 = INFINITY, x1 = -INFINITY, y1 = -INFINITY;
-  for (size_t v = 0; v < mesh.vertex_count(); ++v) {
-    const Eigen::Vector3d p =
-        R * Eigen::Vector3d(mesh.positions[3 * v], mesh.positions[3 * v + 1], mesh.positions[3 * v + 2]) + t_mm;
-    if (p.z() <= 0) continue;
-    const double x = k.fx * p.x() / p.z() + k.cx, y = k.fy * p.y() / p.z() + k.cy;
-    x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
-  }
-  if (!std::isfinite(x0)) return {-1, -1, -1, -1};
-  const int ix0 = int(std::floor(x0 + 0.5)), iy0 = int(std::floor(y0 + 0.5));
-  const int ix1 = int(std::floor(x1 + 0.5)), iy1 = int(std::floor(y1 + 0.5));
-  return {ix0, iy0, ix1 - ix0 + 1, iy1 - iy0 + 1};
-}
-
-namespace {
-
 std::array<int, 4> mask_box(const data::ImageU8& mask) {
   int x0 = mask.width, y0 = mask.height, x1 = -1, y1 = -1;
   for (int y = 0; y < mask.height; ++y)
     for (int x = 0; x < mask.width; ++x)
       if (mask.at(x, y)) x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
   if (x1 < 0) return {-1, -1, -1, -1};
-  return {x0, y0, x1 - x0 + 1, y1 - y0 + 1};
+  return {x0, y0, x1 - x0, y1 - y0};  // misc.calc_2d_bbox: max - min, not the pixel count
 }
+
+namespace {
 
 struct Lighting {
   double gain = 1;
@@ -138,21 +122,53 @@ data::ImageU8 mask_where(int width, int height, const std::function<bool(size_t)
   return m;
 }
 
+bool reaches_border(const data::ImageU8& m) {
+  for (int x = 0; x < m.width; ++x)
+    if (m.at(x, 0) || m.at(x, m.height - 1)) return true;
+  for (int y = 0; y < m.height; ++y)
+    if (m.at(0, y) || m.at(m.width - 1, y)) return true;
+  return false;
+}
+
+// An image mask placed in the middle of the enlarged canvas (synth_gt_info.h), nothing around it.
+data::ImageU8 embedded_in_canvas(const data::ImageU8& m) {
+  data::ImageU8 canvas(3 * m.width, 3 * m.height, 1);
+  for (int y = 0; y < m.height; ++y)
+    for (int x = 0; x < m.width; ++x) canvas.at(x + m.width, y + m.height) = m.at(x, y);
+  return canvas;
+}
+
 }  // namespace
 
-bop::GtInfo gt_info_of(const data::ImageU8& mask_all, const data::ImageU8& mask_visib,
-                       const std::array<int, 4>& bbox_obj) {
+CameraIntrinsics silhouette_canvas(const CameraIntrinsics& k, int width, int height) {
+  return {k.fx, k.fy, k.cx + width, k.cy + height};
+}
+
+data::ImageU8 image_part(const data::ImageU8& canvas, int width, int height) {
+  if (canvas.width != 3 * width || canvas.height != 3 * height)
+    fail("gt info: a {}x{} canvas for a {}x{} image (expected 3x each)", canvas.width, canvas.height, width, height);
+  data::ImageU8 m(width, height, 1);
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x) m.at(x, y) = canvas.at(x + width, y + height);
+  return m;
+}
+
+bop::GtInfo gt_info_of_canvas(const data::ImageU8& canvas, const data::ImageU8& mask_visib,
+                              const std::vector<bool>& depth_valid) {
+  const int width = mask_visib.width, height = mask_visib.height;
+  const data::ImageU8 in_image = image_part(canvas, width, height);
   bop::GtInfo info;
-  info.bbox_obj = bbox_obj;
-  info.bbox_visib = mask_box(mask_visib);
-  info.px_count_all = 0;
-  info.px_count_visib = 0;
-  for (size_t i = 0; i < mask_all.pixels.size(); ++i) {
-    info.px_count_all += mask_all.pixels[i] != 0;
+  info.px_count_all = 0, info.px_count_valid = 0, info.px_count_visib = 0;
+  for (uint8_t p : canvas.pixels) info.px_count_all += p != 0;
+  for (size_t i = 0; i < in_image.pixels.size(); ++i) {
+    info.px_count_valid += in_image.pixels[i] != 0 && depth_valid[i];
     info.px_count_visib += mask_visib.pixels[i] != 0;
   }
-  info.px_count_valid = info.px_count_all;  // rendered depth exists wherever the object is
   info.visib_fract = info.px_count_all ? double(info.px_count_visib) / info.px_count_all : 0.0;
+  if (info.px_count_visib == 0) return info;  // both boxes stay [-1, -1, -1, -1]
+  info.bbox_obj = mask_box(canvas);
+  info.bbox_obj[0] -= width, info.bbox_obj[1] -= height;  // back to image coordinates
+  info.bbox_visib = mask_box(mask_visib);
   return info;
 }
 
@@ -167,11 +183,15 @@ Eigen::Vector3d back_project(const CameraIntrinsics& k, double u, double v, doub
 void generate_bop(const std::string& out_dir, const BopSynthConfig& c, std::shared_ptr<Device> device) {
   if (c.width <= 0 || c.height <= 0) fail("synth bop: image size {}x{}", c.width, c.height);
   if (c.objects_per_image < 1) fail("synth bop: --objects-per-image {} must be at least 1", c.objects_per_image);
+  if (c.instances_per_object < 1)
+    fail("synth bop: --instances-per-object {} must be at least 1", c.instances_per_object);
   const std::vector<SynthObject> objects = make_objects(c.seed, c.surface_pattern, c.obj_ids);
   write_models(out_dir, objects);
   const CameraIntrinsics k = scaled_intrinsics(c.fx, c.fy, c.cx, c.cy, c.width, c.height);
   write_camera_json(out_dir, c.width, c.height, k, c.depth_scale);
-  const int per_image = std::min<int>(c.objects_per_image, int(objects.size()));
+  const int objects_per_image = std::min<int>(c.objects_per_image, int(objects.size()));
+  const int per_image = objects_per_image * c.instances_per_object;  // instances
+  const CameraIntrinsics canvas_k = silhouette_canvas(k, c.width, c.height);
 
   RenderSettings scene_settings;
   scene_settings.items_per_image = per_image;
@@ -189,7 +209,7 @@ void generate_bop(const std::string& out_dir, const BopSynthConfig& c, std::shar
       bop::Scene scene;
       scene.dir = dir;
       for (int im_id = 0; im_id < c.images_per_scene; ++im_id) {
-        // Which objects (distinct), where, and who occludes whom.
+        // Which objects (distinct, each instances_per_object times in a row), where, and who occludes whom.
         std::vector<int> order(objects.size());
         for (size_t i = 0; i < order.size(); ++i) order[i] = int(i);
         for (size_t i = order.size() - 1; i > 0; --i) std::swap(order[i], order[size_t(rng.below(i + 1))]);
@@ -198,7 +218,8 @@ void generate_bop(const std::string& out_dir, const BopSynthConfig& c, std::shar
         std::vector<Eigen::Vector2d> centres_px;
         std::vector<double> depths;
         for (int slot = 0; slot < per_image; ++slot) {
-          const SynthObject& o = objects[size_t(order[size_t(slot)])];
+          const int mesh = order[size_t(slot / c.instances_per_object)];
+          const SynthObject& o = objects[size_t(mesh)];
           const Eigen::Matrix3d R = random_rotation(rng, c.max_rotation_deg);
           double z = rng.uniform(c.z_min_mm, c.z_max_mm);
           Eigen::Vector2d uv(rng.uniform(0.2, 0.8) * c.width, rng.uniform(0.2, 0.8) * c.height);
@@ -214,7 +235,7 @@ void generate_bop(const std::string& out_dir, const BopSynthConfig& c, std::shar
           centres_px.push_back(uv);
           depths.push_back(z);
           RenderItem item;
-          item.mesh = order[size_t(slot)];
+          item.mesh = mesh;
           item.pose = render_pose(R, t);
           item.intrinsics = k;
           items.push_back(item);
@@ -223,25 +244,36 @@ void generate_bop(const std::string& out_dir, const BopSynthConfig& c, std::shar
         const data::ImageU8 background = background_image(c.width, c.height, rng);
         const Lighting light = random_lighting(rng);
         const RenderedImage scene_image = scene_renderer.render(items, c.width, c.height)[0];
+        // Each object alone, for its full silhouette (synth_gt_info.h): rendered in the image, and again on the
+        // enlarged canvas only when it reaches the image border (9 times the pixels, which only those pay for).
         const std::vector<RenderedImage> alone = alone_renderer.render(items, c.width, c.height);
 
         const size_t hw = size_t(c.width) * size_t(c.height);
-        std::vector<bool> covered(hw);
+        std::vector<bool> covered(hw), depth_valid(hw);
         for (size_t i = 0; i < hw; ++i) covered[i] = scene_image.instances[i] > 0;
+        for (size_t i = 0; i < hw; ++i) depth_valid[i] = scene_image.depth[i] > 0;
         bop::write_rgb(bop::rgb_path(dir, im_id), composite(scene_image, covered, background, light));
         bop::write_depth(bop::depth_path(dir, im_id), depth_metres(scene_image), c.depth_scale);
         std::vector<bop::GtInfo> infos;
         for (int slot = 0; slot < per_image; ++slot) {
-          const data::ImageU8 mask_all =
+          data::ImageU8 mask_all =
               mask_where(c.width, c.height, [&](size_t i) { return alone[size_t(slot)].mask[i] > 0.5f; });
-          const data::ImageU8 mask_visib =
-              mask_where(c.width, c.height, [&](size_t i) { return scene_image.instances[i] == slot + 1; });
+          data::ImageU8 silhouette = embedded_in_canvas(mask_all);
+          if (reaches_border(mask_all)) {
+            RenderItem item = items[size_t(slot)];
+            item.intrinsics = canvas_k;
+            const RenderedImage large = alone_renderer.render({item}, 3 * c.width, 3 * c.height)[0];
+            silhouette = mask_where(3 * c.width, 3 * c.height, [&](size_t i) { return large.mask[i] > 0.5f; });
+            mask_all = image_part(silhouette, c.width, c.height);
+          }
+          // Visible: this instance's pixels of the scene render, within its silhouette (as the toolkit's visibility
+          // mask lies within the rendered one, whatever rounding the two renders differ by).
+          const data::ImageU8 mask_visib = mask_where(c.width, c.height, [&](size_t i) {
+            return scene_image.instances[i] == slot + 1 && mask_all.pixels[i] != 0;
+          });
           bop::write_mask(bop::mask_path(dir, im_id, slot), mask_all);
           bop::write_mask(bop::mask_visib_path(dir, im_id, slot), mask_visib);
-          const SynthObject& o = objects[size_t(items[size_t(slot)].mesh)];
-          infos.push_back(gt_info_of(
-              mask_all, mask_visib,
-              projected_box(o.mesh, instances[size_t(slot)].R_m2c, instances[size_t(slot)].t_m2c_m * 1e3, k)));
+          infos.push_back(gt_info_of_canvas(silhouette, mask_visib, depth_valid));
         }
         scene.gt[im_id] = instances;
         scene.gt_info[im_id] = infos;
@@ -267,6 +299,7 @@ void generate_sequence(const std::string& out_dir, const SequenceSynthConfig& c,
   write_camera_json(out_dir, c.width, c.height, k, c.depth_scale);
   Renderer renderer(device, RenderSettings{});
   for (const SynthObject& o : objects) renderer.add_mesh(o.mesh);
+  const CameraIntrinsics canvas_k = silhouette_canvas(k, c.width, c.height);
   constexpr size_t kBatch = 8;  // frames per render call (one compiled step for every call)
   const size_t hw = size_t(c.width) * size_t(c.height);
 
@@ -324,11 +357,23 @@ void generate_sequence(const std::string& out_dir, const SequenceSynthConfig& c,
         for (size_t i = 0; i < hw; ++i) covered[i] = im.mask[i] > 0.5f;
         bop::write_rgb(bop::rgb_path(dir, im_id), composite(im, covered, background, light));
         bop::write_depth(bop::depth_path(dir, im_id), depth_metres(im), c.depth_scale);
-        const data::ImageU8 mask = mask_where(c.width, c.height, [&](size_t i) { return covered[i]; });
+        std::vector<bool> depth_valid(hw);
+        for (size_t i = 0; i < hw; ++i) depth_valid[i] = im.depth[i] > 0;
+        // The full silhouette for scene_gt_info (synth_gt_info.h): a mask clear of the image border is all of it
+        // (one object, whose projection is connected); one that reaches the border is rendered again on the
+        // enlarged canvas, which only those frames pay for.
+        data::ImageU8 mask = mask_where(c.width, c.height, [&](size_t i) { return covered[i]; });
+        data::ImageU8 silhouette = embedded_in_canvas(mask);
+        if (reaches_border(mask)) {
+          RenderItem item = items[b];
+          item.intrinsics = canvas_k;
+          const RenderedImage large = renderer.render({item}, 3 * c.width, 3 * c.height)[0];
+          silhouette = mask_where(3 * c.width, 3 * c.height, [&](size_t i) { return large.mask[i] > 0.5f; });
+          mask = image_part(silhouette, c.width, c.height);
+        }
         bop::write_mask(bop::mask_path(dir, im_id, 0), mask);
         bop::write_mask(bop::mask_visib_path(dir, im_id, 0), mask);
-        const bop::GtInstance& gt = scene.gt[im_id][0];
-        scene.gt_info[im_id] = {gt_info_of(mask, mask, projected_box(o.mesh, gt.R_m2c, gt.t_m2c_m * 1e3, k))};
+        scene.gt_info[im_id] = {gt_info_of_canvas(silhouette, mask, depth_valid)};
       }
       const int written = std::min(first + int(kBatch), c.frames);
       if (c.progress && (written % 40 == 0 || written == c.frames))

@@ -294,7 +294,7 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
     recovered[report.im_ids[i]] = camera;
   }
   write_labels(o.out_dir, propagate_labels(first, report.im_ids, final_poses), recovered, size, models_dir, o.masks,
-               device, o.progress);
+               device, o.progress, o.scene_dir);
   report.seconds_output = seconds_since(output_start);
   report.seconds_total = seconds_since(start);
   if (chain_break.frame >= 0) {

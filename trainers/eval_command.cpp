@@ -14,6 +14,7 @@ struct EvalBopOptions {
   std::string dataset, split = "test", results, out;
   std::vector<int> symmetric;
   bool symmetric_given = false;
+  double min_visib_fract = 0.0;
 };
 
 struct EvalRelocOptions {
@@ -25,9 +26,15 @@ void run_eval_bop(const EvalBopOptions& o) {
   metrics::EvalConfig config;
   config.symmetric_obj_ids.insert(o.symmetric.begin(), o.symmetric.end());
   const auto estimates = bop::read_results_csv(o.results);
-  const eval::BopEvalSummary s = eval::evaluate_bop(o.dataset, o.split, estimates, config, !o.symmetric_given);
-  fmt::print("{} ({}): {} instances, {} estimated, {} missed; {} estimates matched no instance\n", o.dataset, o.split,
-             s.instances, s.matched, s.missed, s.unmatched_estimates);
+  const eval::BopEvalSummary s =
+      eval::evaluate_bop(o.dataset, o.split, estimates, config, !o.symmetric_given, o.min_visib_fract);
+  fmt::print("{} ({}): {} instances, {} estimated, {} missed", o.dataset, o.split, s.instances, s.matched, s.missed);
+  if (o.min_visib_fract > 0)
+    fmt::print("; {} instances below visib_fract {:g} ignored", s.ignored_instances, o.min_visib_fract);
+  fmt::print("; {} estimates left out (beyond the top n of their image and object, or no instance)\n",
+             s.unmatched_estimates);
+  fmt::print("rates: the BOP toolkit's per-threshold matching; errors, AUCs and plots: one fixed assignment "
+             "(least ADD(-S))\n");
   fmt::print("{}", s.report.table());
   if (!o.out.empty()) {
     std::filesystem::create_directories(o.out);
@@ -75,6 +82,11 @@ void register_eval(CLI::App& app) {
                                 "Object ids scored with ADD-S in ADD(-S) (default: those with symmetries in "
                                 "models_info.json)")
                     ->delimiter(',');
+    cmd->add_option("--min-visib", o.min_visib_fract,
+                    "Instances with a smaller visib_fract (scene_gt_info.json) are neither counted nor matched "
+                    "(BOP19's test targets: 0.1)")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 1.0));
     cmd->add_option("--out", o.out, "Directory for report.json and the PNG plots");
     cmd->callback([sym] {
       o.symmetric_given = sym->count() > 0;

@@ -69,12 +69,8 @@ RmtrackDataset::RmtrackDataset(const RmtrackDatasetOptions& o) : options_(o) {
     for (const bop::ContinuousSymmetry& c : it->second.symmetries_continuous)
       obj.symmetries.continuous.push_back({c.axis, c.offset_m});
     Mesh mesh = load_mesh(bop::model_path(o.root, s.obj_id));
-    const size_t vertices = mesh.vertex_count(), stride = std::max<size_t>(1, (vertices + 1999) / 2000);
-    metrics::Points points;
-    for (size_t v = 0; v < vertices; v += stride)
-      points.emplace_back(mesh.positions[3 * v] * 1e-3, mesh.positions[3 * v + 1] * 1e-3,
-                          mesh.positions[3 * v + 2] * 1e-3);
-    obj.points = std::make_shared<metrics::ModelPoints>(std::move(points));
+    // The held-out ADD(-S) and Proj2D over every PLY vertex as stored, as the BOP toolkit scores them (metrics.h).
+    obj.points = std::make_shared<metrics::ModelPoints>(bop::read_model_points_m(o.root, s.obj_id));
     obj.mesh = meshes_.add(std::move(mesh));
     objects_.emplace(s.obj_id, std::move(obj));
   }

@@ -30,7 +30,7 @@ struct RmtrackObject {
   double diameter_m = 0;
   bool symmetric = false;                        // models_info symmetries: ADD-S in ADD(-S)
   rmtrack::Symmetries symmetries;                // ... and what they are (the training target's choice)
-  std::shared_ptr<metrics::ModelPoints> points;  // at most 2000 mesh vertices, metres
+  std::shared_ptr<metrics::ModelPoints> points;  // every PLY vertex as stored, metres (the held-out metrics)
 };
 
 struct RmtrackDatasetOptions {

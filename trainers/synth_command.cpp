@@ -107,6 +107,9 @@ void register_synth(CLI::App& app) {
     cmd->add_option("--scenes", c.scenes_per_split, "Scenes per split")->capture_default_str();
     cmd->add_option("--images", c.images_per_scene, "Images per scene")->capture_default_str();
     cmd->add_option("--objects-per-image", c.objects_per_image, "Annotated objects per image")->capture_default_str();
+    cmd->add_option("--instances-per-object", c.instances_per_object,
+                    "Instances of each of those objects per image (BOP scenes with several of one object)")
+        ->capture_default_str();
     cmd->add_option("--occlusion", c.occlusion_probability, "Chance an object is put in front of an earlier one")
         ->capture_default_str();
     cmd->add_option("--depth-scale", c.depth_scale, "Depth PNG unit in mm")->capture_default_str();

@@ -307,8 +307,23 @@ TEST_F(BopTest, ResultsCsvReadsWritesAndRejectsMalformedRows) {
   test::expect_error([&] { bop::read_results_csv(path("r.csv")); }, {"r.csv:3:", "R ", "8 numbers, expected 9"});
   write_text(path("r.csv"), replace(kResults, "0 0 1000", "0 0 1e999"));
   test::expect_error([&] { bop::read_results_csv(path("r.csv")); }, {"r.csv:3:", "t ", "not a number"});
-  write_text(path("r.csv"), std::string(kResults).substr(37));
-  test::expect_error([&] { bop::read_results_csv(path("r.csv")); }, {"r.csv:1:", "expected the header"});
+  // Without the header line (the toolkit reads line 1 as data unless it holds the header): the same estimates, and
+  // a malformed first line is an error at line 1.
+  const std::string headerless = std::string(kResults).substr(std::string(kResults).find('\n') + 1);
+  ASSERT_EQ(headerless.substr(0, 3), "48,");
+  write_text(path("r.csv"), headerless);
+  const auto without = bop::read_results_csv(path("r.csv"));
+  ASSERT_EQ(without.size(), rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) {
+    EXPECT_EQ(without[i].obj_id, rows[i].obj_id);
+    EXPECT_TRUE(without[i].R == rows[i].R);
+    EXPECT_TRUE(without[i].t_m == rows[i].t_m);
+    EXPECT_EQ(without[i].score, rows[i].score);
+  }
+  write_text(path("r.csv"), replace(headerless, "48,1,1,", "48,1,"));
+  test::expect_error([&] { bop::read_results_csv(path("r.csv")); }, {"r.csv:1:", "fields, expected 7"});
+  write_text(path("r.csv"), "scene_id,im_id,obj_id,score,R,t,time\n");
+  EXPECT_TRUE(bop::read_results_csv(path("r.csv")).empty());
 }
 
 }  // namespace

@@ -15,6 +15,7 @@
 #include "data/bop.h"
 #include "data/cambridge.h"
 #include "data/event_camera.h"
+#include "data/synth_gt_info.h"
 #include "render/renderer.h"
 #include "test_support.h"
 
@@ -50,13 +51,14 @@ synth::BopSynthConfig tiny_bop(uint64_t seed) {
   return c;
 }
 
+// The BOP toolkit's box (misc.calc_2d_bbox): [x_min, y_min, x_max - x_min, y_max - y_min].
 std::array<int, 4> box_of(const data::ImageU8& m) {
   int x0 = m.width, y0 = m.height, x1 = -1, y1 = -1;
   for (int y = 0; y < m.height; ++y)
     for (int x = 0; x < m.width; ++x)
       if (m.at(x, y)) x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
   if (x1 < 0) return {-1, -1, -1, -1};
-  return {x0, y0, x1 - x0 + 1, y1 - y0 + 1};
+  return {x0, y0, x1 - x0, y1 - y0};
 }
 
 class SynthTest : public test::TempDirTest {
@@ -90,7 +92,7 @@ TEST_F(SynthTest, BopRoundTripsThroughTheReaders) {
   for (const auto& [id, m] : info) mesh_of[id] = renderer.add_mesh(load_mesh(bop::model_path(root, id)));
   EXPECT_TRUE(fs::exists(fs::path(root) / "camera.json"));
 
-  size_t occluded = 0, instances = 0;
+  size_t occluded = 0, instances = 0, truncated = 0;
   for (const std::string split : {"train", "test"}) {
     const std::string dir = bop::scene_dir(root, split, 0);
     const bop::Scene scene = bop::read_scene(dir);
@@ -127,16 +129,36 @@ TEST_F(SynthTest, BopRoundTripsThroughTheReaders) {
             for (size_t o = 0; o < 3; ++o) hidden_by_other += o != k && visible[o].pixels[i];
           }
         }
-        EXPECT_EQ(gi.px_count_all, all);
+        // px_count_all is the whole silhouette, the part outside the image too (the toolkit's calc_gt_info.py);
+        // every silhouette pixel inside the image has depth (the object's or an occluder's).
+        const std::array<int, 4> in_image = box_of(masks[k]);
+        const bool cut = in_image[0] == 0 || in_image[1] == 0 || in_image[0] + in_image[2] == 95 ||
+                         in_image[1] + in_image[3] == 71;
+        EXPECT_GE(gi.px_count_all, all);
+        if (!cut) EXPECT_EQ(gi.px_count_all, all);
+        EXPECT_EQ(gi.px_count_valid, all);
         EXPECT_EQ(gi.px_count_visib, vis);
         EXPECT_EQ(hidden_by_other, hidden) << "every hidden pixel is another object's visible pixel";
         EXPECT_GE(gi.visib_fract, 0.0);
         EXPECT_LE(gi.visib_fract, 1.0);
-        if (all > 0) {
-          EXPECT_NEAR(gi.visib_fract, double(vis) / all, 1e-12);
+        if (gi.px_count_all > 0) {
+          EXPECT_NEAR(gi.visib_fract, double(vis) / gi.px_count_all, 1e-12);
         }
-        EXPECT_EQ(gi.visib_fract<1.0, hidden> 0 || all == 0);
+        EXPECT_EQ(gi.visib_fract < 1.0, hidden > 0 || gi.px_count_all > all || all == 0);
         EXPECT_EQ(gi.bbox_visib, box_of(visible[k]));
+        if (vis > 0) {
+          // bbox_obj holds the mask's box, and reaches past the image exactly where the silhouette does.
+          EXPECT_LE(gi.bbox_obj[0], in_image[0]);
+          EXPECT_LE(gi.bbox_obj[1], in_image[1]);
+          EXPECT_GE(gi.bbox_obj[0] + gi.bbox_obj[2], in_image[0] + in_image[2]);
+          EXPECT_GE(gi.bbox_obj[1] + gi.bbox_obj[3], in_image[1] + in_image[3]);
+          const bool past = gi.bbox_obj[0] < 0 || gi.bbox_obj[1] < 0 || gi.bbox_obj[0] + gi.bbox_obj[2] > 95 ||
+                            gi.bbox_obj[1] + gi.bbox_obj[3] > 71;
+          EXPECT_EQ(past, gi.px_count_all > all);
+          truncated += past;
+        } else {
+          EXPECT_EQ(gi.bbox_obj, (std::array<int, 4>{-1, -1, -1, -1}));
+        }
         occluded += hidden > 0;
         ++instances;
 
@@ -164,6 +186,77 @@ TEST_F(SynthTest, BopRoundTripsThroughTheReaders) {
   }
   EXPECT_EQ(instances, 18u);
   EXPECT_GT(occluded, 0u) << "with occlusion_probability 1 some instance is occluded";
+  EXPECT_GT(truncated, 0u) << "objects up to 200 mm at 300 mm in a 96x72 image: some is cut by the border";
+}
+
+// scene_gt_info by hand on an 8x6 image (canvas 24x18, the image at (8, 6) in it), as the BOP toolkit's
+// calc_gt_info.py and misc.calc_2d_bbox compute it.
+TEST(SynthGtInfo, BoxesAndCountsAsTheToolkit) {
+  auto canvas_with = [](int x0, int y0, int x1, int y1) {  // image coordinates, inclusive
+    data::ImageU8 c(24, 18, 1);
+    for (int y = y0; y <= y1; ++y)
+      for (int x = x0; x <= x1; ++x) c.at(x + 8, y + 6) = 255;
+    return c;
+  };
+  const std::vector<bool> depth(48, true);
+  // Inside the image, 3 pixels wide (x 2..4) and 2 high (y 1..2): w = 4 - 2 = 2, h = 1.
+  const data::ImageU8 inside = canvas_with(2, 1, 4, 2);
+  const data::ImageU8 inside_mask = synth::image_part(inside, 8, 6);
+  EXPECT_EQ(inside_mask.at(2, 1), 255);
+  EXPECT_EQ(inside_mask.at(5, 1), 0);
+  bop::GtInfo g = synth::gt_info_of_canvas(inside, inside_mask, depth);
+  EXPECT_EQ(g.bbox_obj, (std::array<int, 4>{2, 1, 2, 1}));
+  EXPECT_EQ(g.bbox_visib, (std::array<int, 4>{2, 1, 2, 1}));
+  EXPECT_EQ(g.px_count_all, 6);
+  EXPECT_EQ(g.px_count_valid, 6);
+  EXPECT_EQ(g.px_count_visib, 6);
+  EXPECT_EQ(g.visib_fract, 1.0);
+  EXPECT_EQ(synth::mask_box(inside_mask), (std::array<int, 4>{2, 1, 2, 1}));
+
+  // Cut by the left border: x -3..1, y 2..3 is 10 pixels, 4 in the image, of which 3 have depth.
+  const data::ImageU8 cut = canvas_with(-3, 2, 1, 3);
+  const data::ImageU8 cut_mask = synth::image_part(cut, 8, 6);
+  std::vector<bool> holed = depth;
+  holed[size_t(3 * 8 + 1)] = false;  // pixel (1, 3)
+  g = synth::gt_info_of_canvas(cut, cut_mask, holed);
+  EXPECT_EQ(g.px_count_all, 10);
+  EXPECT_EQ(g.px_count_visib, 4);
+  EXPECT_EQ(g.px_count_valid, 3);
+  EXPECT_DOUBLE_EQ(g.visib_fract, 0.4);
+  EXPECT_EQ(g.bbox_obj, (std::array<int, 4>{-3, 2, 4, 1}));
+  EXPECT_EQ(g.bbox_visib, (std::array<int, 4>{0, 2, 1, 1}));
+
+  // Wholly outside (below the image): a silhouette, nothing visible, both boxes -1.
+  const data::ImageU8 outside = canvas_with(1, 7, 3, 9);
+  g = synth::gt_info_of_canvas(outside, synth::image_part(outside, 8, 6), depth);
+  EXPECT_EQ(g.px_count_all, 9);
+  EXPECT_EQ(g.px_count_visib, 0);
+  EXPECT_EQ(g.px_count_valid, 0);
+  EXPECT_EQ(g.visib_fract, 0.0);
+  EXPECT_EQ(g.bbox_obj, (std::array<int, 4>{-1, -1, -1, -1}));
+  EXPECT_EQ(g.bbox_visib, (std::array<int, 4>{-1, -1, -1, -1}));
+  test::expect_error([&] { synth::image_part(outside, 8, 5); }, {"24x18 canvas for a 8x5 image"});
+}
+
+// --instances-per-object 2: each chosen object twice per image, all annotated, with their own masks.
+TEST_F(SynthTest, BopPlacesSeveralInstancesOfOneObject) {
+  synth::BopSynthConfig c = tiny_bop(3);
+  c.splits = {"test"};
+  c.images_per_scene = 2;
+  c.objects_per_image = 2;
+  c.instances_per_object = 2;
+  synth::generate_bop(path("bop"), c, test::device());
+  const bop::Scene scene = bop::read_scene(bop::scene_dir(path("bop"), "test", 0));
+  for (const auto& [im_id, gts] : scene.gt) {
+    ASSERT_EQ(gts.size(), 4u);
+    std::map<int, int> count;
+    for (const auto& g : gts) ++count[g.obj_id];
+    EXPECT_EQ(count.size(), 2u);
+    for (const auto& [obj_id, n] : count) EXPECT_EQ(n, 2) << "object " << obj_id;
+    EXPECT_NE((gts[0].t_m2c_m - gts[1].t_m2c_m).norm(), 0.0) << "two poses";
+    ASSERT_EQ(scene.gt_info.at(im_id).size(), 4u);
+    EXPECT_TRUE(fs::exists(bop::mask_visib_path(scene.dir, im_id, 3)));
+  }
 }
 
 TEST_F(SynthTest, BopIsDeterministicBySeed) {
