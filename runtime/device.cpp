@@ -179,6 +179,17 @@ InstanceHandle create_instance(bool validation) {
     auto create = reinterpret_cast<PFN_vkCreateDebugUtilsMessengerEXT>(
         vkGetInstanceProcAddr(handle.instance, "vkCreateDebugUtilsMessengerEXT"));
     check_vk(create(handle.instance, &messenger, nullptr, &handle.messenger), "vkCreateDebugUtilsMessengerEXT");
+    // A test hook (cli.validation_error_fails): one message of error severity through the messenger, as the
+    // layer sends them, so a test can check that a validation error fails the run without an invalid call.
+    if (env_flag("VKPOSE_TEST_INJECT_VALIDATION_ERROR")) {
+      auto submit = reinterpret_cast<PFN_vkSubmitDebugUtilsMessageEXT>(
+          vkGetInstanceProcAddr(handle.instance, "vkSubmitDebugUtilsMessageEXT"));
+      VkDebugUtilsMessengerCallbackDataEXT data{VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CALLBACK_DATA_EXT};
+      data.pMessageIdName = "vkpose-test-injected";
+      data.pMessage = "injected by VKPOSE_TEST_INJECT_VALIDATION_ERROR=1";
+      submit(handle.instance, VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT,
+             VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT, &data);
+    }
   }
   return handle;
 }

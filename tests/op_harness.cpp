@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "runtime/graph.h"
 #include "test_support.h"
@@ -35,7 +37,45 @@ std::vector<std::vector<float>> make_inputs(const OpCase& c, uint64_t seed) {
   return inputs;
 }
 
-double relative_error(double got, double want) { return std::abs(got - want) / (1.0 + std::abs(want)); }
+// The error of a whole tensor, relative to its scale: max_i |got_i - want_i| / max_i |want_i|. A small-valued
+// tensor (the gradient through a mean over many elements, a softmax over many classes) is held to the same
+// relative precision as a large one; only a reference that is zero (max |want| <= zero_below, the reference's
+// own rounding) is compared absolutely.
+struct TensorError {
+  double error = 0;   // the measure above
+  size_t at = 0;      // the element where |got - want| is largest
+  double scale = 0;   // max_i |want_i|
+};
+
+// A float64 forward reference this small is zero but for its rounding (inputs are of order 1).
+constexpr double kForwardZero = 1e-12;
+
+TensorError tensor_error(const std::vector<float>& got, const Values& want, double zero_below) {
+  TensorError e;
+  double worst = 0;
+  for (size_t i = 0; i < want.size(); ++i) {
+    e.scale = std::max(e.scale, std::abs(want[i]));
+    double d = std::abs(double(got[i]) - want[i]);
+    if (!std::isfinite(d)) {  // a NaN would otherwise compare as no error at all
+      e.error = std::numeric_limits<double>::infinity();
+      e.at = i;
+      return e;
+    }
+    if (d > worst) worst = d, e.at = i;
+  }
+  e.error = e.scale > zero_below ? worst / e.scale : worst;
+  return e;
+}
+
+// Fails the test when the all-zero tensor would be within `tolerance` of `want`: such a case cannot tell a
+// kernel that writes nothing from a correct one, so the case, not the op, has to change.
+void expect_zeros_fail(const Values& want, double zero_below, double tolerance, const std::string& what) {
+  double zeros = tensor_error(std::vector<float>(want.size(), 0.0f), want, zero_below).error;
+  EXPECT_GT(zeros, tolerance) << "defective case: an all-zero " << what << " would pass (its error " << zeros
+                              << " is within the tolerance " << tolerance
+                              << "); change the case's shapes, input scales or weights so the reference is not "
+                                 "zero, or leave out what is zero whatever the inputs (no_grad, check_grad)";
+}
 
 class OpHarness : public testing::TestWithParam<size_t> {};
 class OpGradient : public testing::TestWithParam<size_t> {};
@@ -61,15 +101,12 @@ TEST_P(OpHarness, ForwardMatchesFloat64Reference) {
   for (auto& v : inputs) ref_inputs.push_back(to_double(v));
   Values want = c.reference(ref_inputs);
   ASSERT_EQ(got.size(), want.size()) << "output size";
-  double worst = 0;
-  size_t worst_at = 0;
-  for (size_t i = 0; i < got.size(); ++i) {
-    ASSERT_TRUE(std::isfinite(got[i])) << "non-finite output at " << i;
-    double e = relative_error(got[i], want[i]);
-    if (e > worst) worst = e, worst_at = i;
-  }
-  EXPECT_LE(worst, c.forward_tolerance) << "at element " << worst_at << ": got " << got[worst_at] << " want "
-                                        << want[worst_at];
+  for (size_t i = 0; i < got.size(); ++i) ASSERT_TRUE(std::isfinite(got[i])) << "non-finite output at " << i;
+  expect_zeros_fail(want, kForwardZero, c.forward_tolerance, "output");
+  TensorError e = tensor_error(got, want, kForwardZero);
+  RecordProperty("forward_error", std::to_string(e.error));
+  EXPECT_LE(e.error, c.forward_tolerance) << "at element " << e.at << ": got " << got[e.at] << " want " << want[e.at]
+                                          << " (max |want| " << e.scale << ")";
 }
 
 // d/dx of sum(y * w) for a fixed random w: the device's backward against central differences of the
@@ -95,24 +132,30 @@ TEST_P(OpGradient, GradientMatchesFiniteDifferences) {
     for (size_t i = 0; i < out.size(); ++i) s += out[i] * double(w[i]);
     return s;
   };
+  // The rounding of a central difference: that of the objective's terms, divided by the step. A gradient
+  // below it is zero as far as finite differences can tell.
+  double terms = 0;
+  Values y0 = c.reference(ref_inputs);
+  for (size_t i = 0; i < y0.size(); ++i) terms += std::abs(y0[i] * double(w[i]));
+  double fd_zero = std::numeric_limits<double>::epsilon() * (1.0 + terms) / c.fd_step;
   for (size_t k = 0; k < inputs.size(); ++k) {
     if (std::find(c.no_grad.begin(), c.no_grad.end(), int(k)) != c.no_grad.end()) continue;
     Tensor gk = g.grad(tensors[k]);
     ASSERT_TRUE(gk.valid()) << "input " << k << " got no gradient";
     std::vector<float> got = g.read(gk);
-    double worst = 0;
-    size_t worst_at = 0;
-    double worst_want = 0;
+    ASSERT_EQ(got.size(), inputs[k].size()) << "input " << k << " gradient size";
+    Values want(got.size());
     for (size_t i = 0; i < got.size(); ++i) {
       std::vector<Values> plus = ref_inputs, minus = ref_inputs;
       plus[k][i] += c.fd_step;
       minus[k][i] -= c.fd_step;
-      double want = (objective(plus) - objective(minus)) / (2 * c.fd_step);
-      double e = relative_error(got[i], want);
-      if (e > worst) worst = e, worst_at = i, worst_want = want;
+      want[i] = (objective(plus) - objective(minus)) / (2 * c.fd_step);
     }
-    EXPECT_LE(worst, c.grad_tolerance) << "input " << k << " element " << worst_at << ": got " << got[worst_at]
-                                       << " want " << worst_want;
+    expect_zeros_fail(want, fd_zero, c.grad_tolerance, "gradient of input " + std::to_string(k));
+    TensorError e = tensor_error(got, want, fd_zero);
+    RecordProperty("grad_error_" + std::to_string(k), std::to_string(e.error));
+    EXPECT_LE(e.error, c.grad_tolerance) << "input " << k << " element " << e.at << ": got " << got[e.at] << " want "
+                                         << want[e.at] << " (max |want| " << e.scale << ")";
   }
 }
 

@@ -22,8 +22,12 @@ struct OpCase {
   double lo = -1.0, hi = 1.0;       // input value range
   // Inputs drawn from a custom generator instead (e.g. away from a kink); given (input index, values).
   std::function<void(int, std::vector<float>&)> adjust_input;
-  double forward_tolerance = 1e-4;  // max |device - reference| / (1 + |reference|)
-  double grad_tolerance = 2e-3;     // same measure for gradients
+  // Per tensor: max_i |device_i - reference_i| / max_i |reference_i|, absolute where the reference is zero up
+  // to its rounding (see op_harness.cpp). A case in which an all-zero result would be within its tolerance fails
+  // as defective; leave out a gradient that is zero whatever the inputs (no_grad, check_grad). The worst errors
+  // are recorded as test properties (--gtest_output=xml:...).
+  double forward_tolerance = 1e-4;
+  double grad_tolerance = 2e-3;     // same measure for each input's gradient
   double fd_step = 1e-6;
   bool check_grad = true;         // false: forward-only (no gradient test is instantiated for the case)
 };

@@ -108,8 +108,12 @@ OpCase flow_loss_case(int64_t B, int64_t side) {
 }  // namespace
 
 VKPOSE_OP_CASES(rmtrack_loss) {
+  // One cell: the loss is S w / (w + 1e-6), whose gradient to the weight is only the epsilon's, S 1e-6 / (w + 1e-6)^2,
+  // a difference of two terms of size S / w that float32 cannot resolve; the 2x3 case checks the weight's gradient.
+  OpCase one_cell = flow_loss_case(1, 1);
+  one_cell.no_grad = {2};
   return {rotate_case(1, 1, 0.0), rotate_case(3, 7, 1.0), rotate_case(2, 5, 1.15),
-          point_matching_case(1, 1), point_matching_case(3, 11), flow_loss_case(1, 1), flow_loss_case(2, 3)};
+          point_matching_case(1, 1), point_matching_case(3, 11), one_cell, flow_loss_case(2, 3)};
 }
 
 // The flow target against float64 on the host: the rendering's xyz read back, each object pixel's model point

@@ -119,7 +119,9 @@ VKPOSE_OP_CASES(attention) {
   using K = AttentionKind;
   std::vector<OpCase> cases;
   // label, {B, H, Lq, Lk, D, Dv}
+  // One key: its weight is 1 whatever the query and the key, so only the value has a gradient.
   cases.push_back(sdpa_case({"b1_h1_q1_k1_d5", {1, 1, 1, 1, 5, 5}}));
+  cases.back().no_grad = {0, 1};
   cases.push_back(sdpa_case({"b1_h1_q7_k5_d5", {1, 1, 7, 5, 5, 5}}));
   cases.push_back(sdpa_case({"b2_h3_q5_k7_d16", {2, 3, 5, 7, 16, 16}}));
   cases.push_back(sdpa_case({"b2_h3_q4_k6_d5_dv3", {2, 3, 4, 6, 5, 3}}));
@@ -152,11 +154,13 @@ VKPOSE_OP_CASES(attention) {
       sdpa_case({"mask_inf_key_mask_b2_h1_q9_k10_d8", {2, 1, 9, 10, 8, 8}, K::Softmax, 0, true, {2, 1, 9, 10}, true}));
   // Sparsemax attention: inputs in [-2, 2] spread the scores enough for sparse supports.
   cases.push_back(sdpa_case({"b1_h1_q1_k1_d5", {1, 1, 1, 1, 5, 5}, K::Sparsemax}));
+  cases.back().no_grad = {0, 1};  // one key, as above
   cases.push_back(sdpa_case({"b2_h3_q5_k7_d16", {2, 3, 5, 7, 16, 16}, K::Sparsemax, 0, false, {}, false, -2, 2}));
   cases.push_back(sdpa_case({"b2_h3_q4_k6_d5_dv3", {2, 3, 4, 6, 5, 3}, K::Sparsemax, 0, false, {}, false, -2, 2}));
   cases.push_back(sdpa_case({"b1_h1_q3_k197_d5_dv4", {1, 1, 3, 197, 5, 4}, K::Sparsemax, 0, false, {}, false, -2, 2}));
   cases.push_back(sdpa_case({"b1_h2_q37_k3_d5", {1, 2, 37, 3, 5, 5}, K::Sparsemax, 0, false, {}, false, -2, 2}));
-  cases.push_back(sdpa_case({"b1_h1_q2_k3_d130_dv140", {1, 1, 2, 3, 130, 140}, K::Sparsemax, 0.5f}));
+  // Scale 0.1: with 0.5 both supports were one key, and the query and key gradients zero.
+  cases.push_back(sdpa_case({"b1_h1_q2_k3_d130_dv140", {1, 1, 2, 3, 130, 140}, K::Sparsemax, 0.1f}));
   cases.push_back(sdpa_case({"b1_h1_q3_k5_d8_dv136", {1, 1, 3, 5, 8, 136}, K::Sparsemax, 0, false, {}, false, -2, 2}));
   cases.push_back(sdpa_case({"masks_b2_h3_q5_k7_d5", {2, 3, 5, 7, 5, 5}, K::Sparsemax, 0, true, {5, 7}, false, -2, 2}));
   // nn.MultiheadAttention: label, B, Lq, Lk, E, H, self, key mask, causal

@@ -43,11 +43,14 @@ VKPOSE_OP_CASES(bilinear_pool) {
   BilinearPoolOptions sqrt_only{.signed_sqrt = true, .l2_normalize = false};
   BilinearPoolOptions l2_only{.signed_sqrt = false, .l2_normalize = true};
   BilinearPoolOptions mean_only{.signed_sqrt = false, .l2_normalize = false};
+  // One channel at one location: the output is 1 whatever the value, so there is no gradient to check.
+  OpCase one_value = pool_case({1, 1, 1, 1}, 0, {}, 0.2, 1.0);
+  one_value.check_grad = false;
   return {
       pool_case({2, 5, 3, 4}, 0),
       pool_case({2, 3, 5, 7}, 4),
       pool_case({1, 6, 2, 3}, 0),
-      pool_case({1, 1, 1, 1}, 0, {}, 0.2, 1.0),  // one channel at one location: the output is 1
+      one_value,
       pool_case({2, 3, 3, 3}, 5, sqrt_only),
       pool_case({2, 3, 3, 3}, 5, l2_only),
       pool_case({2, 3, 3, 3}, 5, mean_only),

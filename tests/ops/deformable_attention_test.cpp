@@ -144,6 +144,15 @@ VKPOSE_OP_CASES(deformable_attention) {
   // D 4: vec4 row loads (the int64 variants need D % 8 == 0).
   cases.push_back(core_case("b1_l3x3_m2_d4_q3_p2", 1, {{3, 3}}, 2, 4, 3, 2, P::Atomic));
   cases.push_back(core_case("b1_l1x1_m1_d1_q1_p1", 1, {{1, 1}}, 1, 1, 1, 1, P::Deterministic));
+  // Its one location wholly off the 1x1 map would make everything zero: pixel coordinates k + f with k -1 or 0
+  // instead, partly on the map, f in [0.15, 0.85] as above.
+  cases.back().adjust_input = [](int index, std::vector<float>& v) {
+    if (index != 1) return;
+    for (float& x : v) {
+      double u = double(x), k = std::floor(u), f = 0.15 + 0.7 * (u - k);  // u in [-1, 1): k is -1 or 0
+      x = float(k + f + 0.5);
+    }
+  };
   cases.push_back(border_case());
   cases.push_back(module_case("ref2d_b2_q3_l3x4_2x3_c6_m2_p2", 2, 3, {{3, 4}, {2, 3}}, 6, 2, 2, 2, false));
   cases.push_back(module_case("box_b2_q3_l3x4_2x3_c6_m2_p2", 2, 3, {{3, 4}, {2, 3}}, 6, 2, 2, 4, false));

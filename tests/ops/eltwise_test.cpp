@@ -80,6 +80,9 @@ VKPOSE_OP_CASES(eltwise) {
   }
   for (Shape s : std::vector<Shape>{{1}, {257}, {3, 5, 7}}) {
     cases.push_back(unary_case("relu", s, [](Tensor x) { return relu(x); }, [](double x) { return x > 0 ? x : 0; }));
+    // A single negative value would make the output and its gradient zero.
+    if (s == Shape{1})
+      cases.back().adjust_input = [](int, std::vector<float>& v) { v[0] = std::abs(v[0]) + 0.05f; };
     cases.push_back(unary_case("elu", s, [](Tensor x) { return elu(x, 0.7f); },
                                [](double x) { return x > 0 ? x : 0.7 * (std::exp(x) - 1); }));
     cases.push_back(unary_case("gelu", s, [](Tensor x) { return gelu(x); }, gelu_ref));

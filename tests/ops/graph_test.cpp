@@ -143,15 +143,21 @@ OpCase pixel_graph_case(Kind kind, int64_t batch, int64_t n, int64_t c_in, int64
 }
 
 VKPOSE_OP_CASES(graph) {
+  // One node: its adjacency is 1 and its normalized Laplacian 0 whatever the features or the degree, so the
+  // gradients are zero; forward only, and the Laplacian rescaled (to -1) so the output is not zero either.
+  OpCase one_node = adjacency_case({1, 1, 4}, 1e-6f);
+  one_node.check_grad = false;
+  OpCase one_node_laplacian = laplacian_case("rescaled_normalized_laplacian", {1, 1}, 2.0f);
+  one_node_laplacian.check_grad = false;
   std::vector<OpCase> cases = {
       adjacency_case({7, 5}, 1e-6f),
       adjacency_case({2, 7, 5}, 1e-6f),
       adjacency_case({1, 9, 3}, 0.05f),
-      adjacency_case({1, 1, 4}, 1e-6f),  // one node
+      one_node,
       adjacency_case({2, 6, 5}, 1e-6f, true),
       laplacian_case("normalized_laplacian", {7, 7}, 2.0f),
       laplacian_case("normalized_laplacian", {2, 7, 7}, 2.0f),
-      laplacian_case("normalized_laplacian", {1, 1}, 2.0f),
+      one_node_laplacian,
       laplacian_case("rescaled_normalized_laplacian", {2, 7, 7}, 2.0f),
       laplacian_case("rescaled_normalized_laplacian", {1, 9, 9}, 1.6f),
       laplacian_case("rescaled_laplacian", {2, 7, 7}, 2.0f),

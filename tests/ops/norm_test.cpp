@@ -56,7 +56,13 @@ OpCase layer_norm_case(Shape s, bool has_gamma, bool has_beta) {
 
 VKPOSE_OP_CASES(norm) {
   std::vector<OpCase> cases;
-  for (Shape s : std::vector<Shape>{{1}, {1, 1}, {5, 7}, {3, 4, 129}, {2, 1000}}) {
+  // Over one column x - mean is 0 and the output is beta whatever x and gamma: their gradients are zero, so only
+  // beta's is checked, and without the affine parameters the output is zero too (no such case).
+  for (Shape s : std::vector<Shape>{{1}, {1, 1}}) {
+    cases.push_back(layer_norm_case(s, true, true));
+    cases.back().no_grad = {0, 1};
+  }
+  for (Shape s : std::vector<Shape>{{5, 7}, {3, 4, 129}, {2, 1000}}) {
     cases.push_back(layer_norm_case(s, true, true));
     cases.push_back(layer_norm_case(s, false, false));
   }

@@ -39,8 +39,11 @@ OpCase sparsemax_ties_case(Shape s, double levels) {
 
 VKPOSE_OP_CASES(sparsemax) {
   std::vector<OpCase> cases;
-  for (Shape s : std::vector<Shape>{{1}, {4, 1}, {3, 2}, {5, 7}, {2, 3, 129}})
+  for (Shape s : std::vector<Shape>{{1}, {4, 1}, {3, 2}, {5, 7}, {2, 3, 129}}) {
     cases.push_back(sparsemax_case(s, -1, 1));
+    // A row of one is 1 whatever its value: no gradient to check.
+    if (s.back() == 1) cases.back().check_grad = false;
+  }
   // A wider spread: supports of a few elements.
   cases.push_back(sparsemax_case({6, 7}, -3.0, 3.0));
   cases.push_back(sparsemax_case({3, 129}, -4.0, 4.0));

@@ -31,6 +31,23 @@ TEST(Device, UnknownSelectorListsAvailableDevices) {
   EXPECT_THROW(Device::open({.selector = "97"}), Error);
 }
 
+// The premise of test_main.cpp's listener and of vkpose's exit status 3: an error the validation layer reports
+// reaches Device::validation_error_count(). vkResetFences with no fence breaks
+// VUID-vkResetFences-fenceCount-arraylength, which the layer's parameter checks catch (it prints one
+// "[vkpose validation error]"); the count is put back, so the listener does not fail this test for it.
+TEST(Device, ValidationLayerErrorsAreCounted) {
+  VkDevice dev = test::device()->handle();
+  VkFenceCreateInfo info{VK_STRUCTURE_TYPE_FENCE_CREATE_INFO};
+  VkFence fence = VK_NULL_HANDLE;
+  ASSERT_EQ(vkCreateFence(dev, &info, nullptr, &fence), VK_SUCCESS);
+  int before = Device::validation_error_count().load();
+  vkResetFences(dev, 0, &fence);
+  int reported = Device::validation_error_count().load() - before;
+  Device::validation_error_count() -= reported;
+  vkDestroyFence(dev, fence, nullptr);
+  EXPECT_GE(reported, 1);
+}
+
 TEST(Kernels, RegistryHoldsEmbeddedShaders) {
   auto names = Kernels::names();
   EXPECT_NE(std::find(names.begin(), names.end(), "runtime/fill"), names.end());
