@@ -5,7 +5,8 @@
 #      a new trajectory (test split);
 #   2. `vkpose train rmtrack` (demo config): every step renders each object at a freshly perturbed pose inside the
 #      recorded step, crops the frame at the same window, and trains the ViT with DeepIM's point-matching loss;
-#      its validation is one refinement on the held-out sequence (rotation and translation errors printed);
+#      its validation is one refinement on chunks of consecutive frames carved out of the training scenes and
+#      never trained on (the test sequence is read only by step 3);
 #   3. `vkpose track`: tracks the held-out sequence from 10 noisy first poses, each frame refined twice by the
 #      network and then aligned to the frame in 3 render-and-compare steps by optical flow (not in the paper; see
 #      the README), writes BOP CSV + overlay PNGs, and prints ADD(-S) / Proj2D for the network + alignment, the
@@ -25,7 +26,7 @@ mkdir -p "$out"
 # cosine decay, perturbations a little wider than the tracking's first-frame noise and per-frame motion, and
 # DeepIM's point-matching loss (one-iteration ADD(-S) < 0.1d after 800 steps: 38% vs 31% with the label MSE).
 ./build/vkpose train rmtrack --dataset "$data" --split train --model demo --depth 2 --steps 2500 --lr 1e-3 \
-  --rotation-deg 10 --xy-m 0.015 --z-m 0.03 --loss point-matching --val-split test --val-scenes 0 --val-every 500 \
+  --rotation-deg 10 --xy-m 0.015 --z-m 0.03 --loss point-matching --val-every 500 \
   --checkpoint "$out/rmtrack_demo.ckpt" --checkpoint-every 500 "$@"
 # The first pose is as far off as the training perturbation (10 deg, 15 mm, 30 mm sigmas): from there the
 # alignment alone loses some starts, and the network brings them into its reach.

@@ -1,6 +1,7 @@
 // `vkpose ablate poselectr`: the paper's ablation (paper 003 sec. 4.5) at the demo size: PoseLecTr, PoseLecTr+
 // (Chebyshev), PoseLecTr* (no spatial attention), PoseLecTr# (no distillation), each trained by the same schedule on
-// the same crops, then one table of held-out ADD(-S) accuracies next to the mean-pose baseline.
+// the same crops, each epoch selected on the validation crops, then one table of validation and test ADD(-S)
+// accuracies next to the test's mean-pose baseline and box prior.
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <vector>
@@ -8,6 +9,7 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "trainers/poselectr_train.h"
+#include "trainers/validation_cli.h"
 
 namespace vkp::cli {
 
@@ -25,7 +27,9 @@ void register_ablate(CLI::App& app) {
   cmd->add_option("--epochs", epochs, "Epochs per variant")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--steps-per-epoch", o.steps_per_epoch, "Steps per epoch (default: one pass)");
   cmd->add_option("--max-train", o.max_train_items, "At most this many training crops (0: all)")->capture_default_str();
-  cmd->add_option("--max-test", o.max_test_items, "At most this many held-out crops (0: all)")->capture_default_str();
+  cmd->add_option("--max-val", o.max_val_items, "At most this many validation crops (0: all)")->capture_default_str();
+  cmd->add_option("--max-test", o.max_test_items, "At most this many test crops (0: all)")->capture_default_str();
+  add_bop_validation_options(*cmd, o.validation);
   cmd->add_option("--image-size", image_size, "Square crop side, a multiple of 16 (default: the demo's 64)");
   cmd->add_option("--lr", o.model.lr, "Initial Adam learning rate")->capture_default_str();
   cmd->add_option("--crop-jitter", o.crop_jitter, "Training-crop jitter (train poselectr --crop-jitter)")
@@ -56,25 +60,28 @@ void register_ablate(CLI::App& app) {
       std::fflush(stdout);
       PoseLecTrCallbacks cb;
       cb.epoch = [](const PoseLecTrEpochReport& r) {
-        fmt::print("epoch {}: loss {:.4f}, held-out ADD(-S) {:.1f}%, median errors {:.1f} deg / {:.1f} mm\n", r.epoch,
-                   r.train_loss, 100 * r.add_accuracy, r.rotation_error_deg_median,
-                   1e3 * r.translation_error_m_median);
+        fmt::print("epoch {}: loss {:.4f}, validation ADD(-S) {:.1f}%, median errors {:.1f} deg / {:.1f} mm\n", r.epoch,
+                   r.train_loss, 100 * r.add_accuracy, r.rotation_error_deg_median, 1e3 * r.translation_error_m_median);
         std::fflush(stdout);
       };
       rows.push_back({v, train_poselectr(device, run, cb)});
     }
-    fmt::print("\n| variant | ADD(-S) < 0.1 d | best epoch | median rot. err. (deg) | median trans. err. (mm) | s/step |\n"
-               "|---|---|---|---|---|---|\n");
+    fmt::print(
+        "\n| variant | validation ADD(-S) < 0.1 d | selected epoch | test ADD(-S) < 0.1 d | test median rot. err. "
+        "(deg) | test median trans. err. (mm) | s/step |\n|---|---|---|---|---|---|---|\n");
     for (const Row& r : rows) {
-      const PoseLecTrEpochReport& best = r.result.epochs[size_t(std::max(r.result.best_epoch, 1) - 1)];
-      fmt::print("| {} | {:.1f}% | {} | {:.1f} | {:.1f} | {:.2f} |\n", poselectr_paper_name(r.variant),
-                 100 * r.result.best_add_accuracy, r.result.best_epoch, best.rotation_error_deg_median,
-                 1e3 * best.translation_error_m_median, r.result.seconds_per_step);
+      const PoseLecTrEpochReport& test = r.result.test.model;
+      fmt::print("| {} | {:.1f}% | {} | {:.1f}% | {:.1f} | {:.1f} | {:.2f} |\n", poselectr_paper_name(r.variant),
+                 100 * r.result.validation.model.add_accuracy, r.result.best_epoch, 100 * test.add_accuracy,
+                 test.rotation_error_deg_median, 1e3 * test.translation_error_m_median, r.result.seconds_per_step);
     }
-    fmt::print("| mean pose (baseline) | {:.1f}% | | | | |\n", 100 * rows.front().result.baseline_add_accuracy);
-    const PoseLecTrEpochReport& prior = rows.front().result.box_prior;
-    fmt::print("| box prior (mean rotation and translation code in the crop's box) | {:.1f}% | | {:.1f} | {:.1f} | |\n",
-               100 * prior.add_accuracy, prior.rotation_error_deg_median, 1e3 * prior.translation_error_m_median);
+    const BopPoseSplitScores& first = rows.front().result.test;
+    fmt::print("| test: mean pose (baseline) | | | {:.1f}% | | | |\n", 100 * first.mean_pose.add_accuracy);
+    fmt::print(
+        "| test: box prior (mean rotation and translation code in the crop's box) | | | {:.1f}% | {:.1f} | {:.1f} | "
+        "|\n",
+        100 * first.box_prior.add_accuracy, first.box_prior.rotation_error_deg_median,
+        1e3 * first.box_prior.translation_error_m_median);
   });
 }
 

@@ -1,5 +1,7 @@
 #include "trainers/bop_pose_common.h"
 
+#include <fmt/format.h>
+
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 #include <algorithm>
@@ -8,11 +10,10 @@
 #include <cstdio>
 #include <memory>
 #include <numeric>
-#include <fmt/format.h>
 
 #include "data/image.h"
-#include "render/mesh.h"
 #include "runtime/error.h"
+#include "trainers/rmtrack_data.h"
 
 namespace vkp {
 
@@ -48,14 +49,12 @@ PoseObjects load_pose_objects(const std::string& root, const std::set<int>& ids)
   for (int obj_id : ids) {
     auto it = info.find(obj_id);
     if (it == info.end()) fail("bop pose: object {} is not in '{}'", obj_id, bop::models_info_path(root));
-    const Mesh mesh = load_mesh(bop::model_path(root, obj_id));
     metrics::ObjectModel m;
     m.obj_id = obj_id;
     m.diameter_m = it->second.diameter_m;
-    const size_t stride = std::max<size_t>(1, mesh.vertex_count() / 1000);
-    for (size_t v = 0; v < mesh.vertex_count(); v += stride)  // the PLY is in mm
-      m.points_m.emplace_back(mesh.positions[3 * v] * 1e-3, mesh.positions[3 * v + 1] * 1e-3,
-                              mesh.positions[3 * v + 2] * 1e-3);
+    // Every vertex of the PLY as stored, as the BOP toolkit scores ADD(-S) (metrics.h), so held-out numbers are
+    // the ones `vkpose eval bop` and the toolkit give.
+    m.points_m = bop::read_model_points_m(root, obj_id);
     if (it->second.symmetric()) objects.config.symmetric_obj_ids.insert(obj_id);
     objects.models.push_back(std::move(m));
   }
@@ -113,9 +112,41 @@ void print_box_prior_comparison(const std::string& model_name, const BopPoseEpoc
   fmt::print(
       "  box prior (each object's mean rotation and mean box translation code in the instance's own box: the "
       "model's output if it ignored the pixels) {:.1f}%\n"
-      "  median errors: {} {:.1f} deg / {:.1f} mm, box prior {:.1f} deg / {:.1f} mm\n",
-      100 * box_prior.add_accuracy, model_name, model.rotation_error_deg_median, 1e3 * model.translation_error_m_median,
-      box_prior.rotation_error_deg_median, 1e3 * box_prior.translation_error_m_median);
+      "  median errors: {} {:.3f} d ADD(-S), {:.1f} deg / {:.1f} mm; box prior {:.3f} d, {:.1f} deg / {:.1f} mm\n",
+      100 * box_prior.add_accuracy, model_name, model.add_error_median_d, model.rotation_error_deg_median,
+      1e3 * model.translation_error_m_median, box_prior.add_error_median_d, box_prior.rotation_error_deg_median,
+      1e3 * box_prior.translation_error_m_median);
+}
+
+void print_validation_and_test(const std::string& model_name, int selected_epoch, const BopPoseSplitScores& validation,
+                               const BopPoseSplitScores& test, const std::string& test_source) {
+  const BopPoseEpochReport& v = validation.model;
+  fmt::print(
+      "\nvalidation ({} instances of {} training-split images, never trained on), epoch {} (selected: the least "
+      "median ADD(-S) error, {:.3f} d): {} {:.1f}% ADD(-S) < 0.1 d ({:.1f} deg / {:.1f} mm), box prior {:.1f}%, mean "
+      "pose {:.1f}%\n",
+      validation.instances, validation.images, selected_epoch, v.add_error_median_d, model_name, 100 * v.add_accuracy,
+      v.rotation_error_deg_median, 1e3 * v.translation_error_m_median, 100 * validation.box_prior.add_accuracy,
+      100 * validation.mean_pose.add_accuracy);
+  fmt::print("\ntest ({}; {} instances of {} images), scored once with epoch {}'s weights:\n{}", test_source,
+             test.instances, test.images, selected_epoch,
+             pose_comparison_table(test.model_report, test.mean_pose_report, model_name));
+  fmt::print("test ADD(-S) accuracy at 0.1 d over {} instances: {} {:.1f}%, mean-pose baseline {:.1f}%\n",
+             test.instances, model_name, 100 * test.model.add_accuracy, 100 * test.mean_pose.add_accuracy);
+  print_box_prior_comparison(model_name, test.model, test.box_prior);
+}
+
+std::map<std::string, double> bop_pose_metrics(const BopPoseSplitScores& validation, const BopPoseSplitScores& test) {
+  std::map<std::string, double> m;
+  for (const auto& [prefix, s] :
+       {std::pair{std::string("val_"), &validation}, std::pair{std::string("test_"), &test}}) {
+    m[prefix + "add_accuracy"] = s->model.add_accuracy;
+    m[prefix + "add_error_median_d"] = s->model.add_error_median_d;
+    m[prefix + "mean_pose_add_accuracy"] = s->mean_pose.add_accuracy;
+    m[prefix + "box_prior_add_accuracy"] = s->box_prior.add_accuracy;
+    m[prefix + "box_prior_add_error_median_d"] = s->box_prior.add_error_median_d;
+  }
+  return m;
 }
 
 Eigen::Vector3d box_translation_code(const Eigen::Vector3d& t, const Eigen::Matrix3d& K, const Eigen::Vector2d& c,
@@ -171,13 +202,83 @@ BopPoseCallbacks printing_callbacks() {
   };
   cb.epoch = [](const BopPoseEpochReport& r) {
     fmt::print(
-        "epoch {}: mean loss {:.4f}, lr {:g}; held-out ADD(-S) < 0.1 d {:.1f}%, median rotation error "
-        "{:.1f} deg, median translation error {:.1f} mm ({:.1f} s)\n",
-        r.epoch, r.train_loss, r.lr, 100 * r.add_accuracy, r.rotation_error_deg_median,
+        "epoch {}: mean loss {:.4f}, lr {:g}; validation ADD(-S) < 0.1 d {:.1f}%, median ADD(-S) {:.3f} d, "
+        "median rotation error {:.1f} deg, median translation error {:.1f} mm ({:.1f} s)\n",
+        r.epoch, r.train_loss, r.lr, 100 * r.add_accuracy, r.add_error_median_d, r.rotation_error_deg_median,
         1e3 * r.translation_error_m_median, r.seconds);
     std::fflush(stdout);
   };
   return cb;
+}
+
+std::optional<std::array<int, 4>> usable_box(const bop::GtInfo& info, double min_visib_fract) {
+  if (info.visib_fract < min_visib_fract) return std::nullopt;
+  const std::array<int, 4> box = info.bbox_obj[2] > 0 ? info.bbox_obj : info.bbox_visib;
+  if (box[2] <= 0 || box[3] <= 0) return std::nullopt;
+  return box;
+}
+
+std::vector<BopImageKey> usable_images(const std::string& root, const std::string& split, double min_visib_fract,
+                                       const std::string& who) {
+  std::vector<BopImageKey> keys;
+  for (int scene_id : list_scenes(root, split)) {
+    const std::string dir = bop::scene_dir(root, split, scene_id);
+    const bop::Scene scene = bop::read_scene(dir);
+    if (scene.gt_info.empty()) fail("{}: scene '{}' has no scene_gt_info.json (the trainer needs its boxes)", who, dir);
+    for (const auto& [im_id, instances] : scene.gt) {
+      const auto& infos = scene.gt_info.at(im_id);  // read_scene checked: one per instance
+      if (std::any_of(infos.begin(), infos.end(), [&](const bop::GtInfo& i) { return usable_box(i, min_visib_fract); }))
+        keys.push_back({scene_id, im_id});
+    }
+  }
+  return keys;
+}
+
+namespace {
+
+// Splits `keys` into those `held` marks and the rest, in order.
+void separate(const std::vector<BopImageKey>& keys, const std::vector<bool>& held, std::vector<BopImageKey>& kept,
+              std::vector<BopImageKey>& out) {
+  kept.clear();
+  for (size_t i = 0; i < keys.size(); ++i) (held[i] ? out : kept).push_back(keys[i]);
+}
+
+std::vector<bool> carve_images(const std::vector<BopImageKey>& keys, const ValidationCarve& carve) {
+  std::vector<SequenceFrame> frames;
+  for (const BopImageKey& k : keys) frames.push_back({k.scene_id, k.im_id});
+  return carve_validation_chunks(frames, carve);
+}
+
+}  // namespace
+
+BopSplits split_bop_images(const std::string& root, const std::string& train_split, const std::string& test_split,
+                           double min_visib_fract, const BopValidation& validation, const std::string& who) {
+  BopSplits s;
+  std::vector<BopImageKey> all = usable_images(root, train_split, min_visib_fract, who);
+  if (all.empty()) fail("{}: no usable images in '{}/{}'", who, root, train_split);
+  s.test_split = test_split != train_split && std::filesystem::is_directory(std::filesystem::path(root) / test_split);
+  if (!s.test_split) {  // 20% of the training images, as every 5th was before the validation split came
+    std::vector<BopImageKey> rest;
+    separate(all, carve_images(all, {.fraction = 0.2, .chunk = validation.carve.chunk}), rest, s.test);
+    all = std::move(rest);
+  }
+  std::vector<bool> held(all.size(), false);
+  if (!validation.scenes.empty()) {
+    const std::set<int> scenes(validation.scenes.begin(), validation.scenes.end());
+    std::set<int> present;
+    for (size_t i = 0; i < all.size(); ++i) {
+      held[i] = scenes.count(all[i].scene_id) > 0;
+      if (held[i]) present.insert(all[i].scene_id);
+    }
+    for (int scene : scenes)
+      if (!present.count(scene))
+        fail("{}: validation scene {} has no usable images in '{}/{}'", who, scene, root, train_split);
+  } else {
+    held = carve_images(all, validation.carve);
+  }
+  separate(all, held, s.train, s.val);
+  if (s.train.empty()) fail("{}: the validation scenes take every training image of '{}/{}'", who, root, train_split);
+  return s;
 }
 
 ShuffledOrder::ShuffledOrder(size_t n, uint64_t seed, const std::string& stream)

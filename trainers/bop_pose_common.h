@@ -3,9 +3,11 @@
 // object models the metrics need, the mean-pose baseline, ADD(-S) in diameters, the paper-style comparison table
 // and the CPU 6-D rotation.
 #include <Eigen/Core>
+#include <array>
 #include <filesystem>
 #include <functional>
 #include <map>
+#include <optional>
 #include <set>
 #include <string>
 #include <utility>
@@ -14,6 +16,7 @@
 #include "data/bop.h"
 #include "data/metrics.h"
 #include "runtime/random.h"
+#include "trainers/validation_split.h"
 
 namespace vkp {
 
@@ -51,12 +54,13 @@ class MeanPoseBaseline {
   int all_ = 0;
 };
 
-// One epoch of a BOP pose trainer, scored on the held-out instances.
+// One epoch of a BOP pose trainer scored on the validation instances (selection and early stopping watch the
+// median error), or the selected weights (or a baseline) scored on a split's instances.
 struct BopPoseEpochReport {
   int epoch = 0;
   double train_loss = 0, lr = 0;
-  double add_accuracy = 0;        // ADD(-S) < 0.1 d over every held-out instance
-  double add_error_median_d = 0;  // median ADD(-S) error in diameters (early stopping watches it)
+  double add_accuracy = 0;        // ADD(-S) < 0.1 d over every scored instance
+  double add_error_median_d = 0;  // median ADD(-S) error in diameters
   double rotation_error_deg_median = 0, translation_error_m_median = 0;
   double seconds = 0;
 };
@@ -97,25 +101,38 @@ struct BopPoseCallbacks {
 // Prints messages, progress (every 5 s and at the end of an epoch) and one line per epoch to stdout.
 BopPoseCallbacks printing_callbacks();
 
-// The training and held-out sets: the test split's items when that split exists under `root` (returns true), else
-// every 5th training item (false); then at most max_train and max_test items of each (0: all). load(split) reads one.
-template <typename Item, typename Load>
-bool split_train_held_out(const std::string& root, const std::string& train_split, const std::string& test_split,
-                          int max_train, int max_test, Load&& load, std::vector<Item>& train, std::vector<Item>& test) {
-  train = load(train_split);
-  bool held_out_split = false;
-  if (test_split != train_split && std::filesystem::is_directory(std::filesystem::path(root) / test_split)) {
-    test = load(test_split);
-    held_out_split = true;
-  } else {
-    std::vector<Item> kept;
-    for (size_t i = 0; i < train.size(); ++i) (i % 5 == 4 ? test : kept).push_back(std::move(train[i]));
-    train = std::move(kept);
-  }
-  if (max_train > 0 && train.size() > size_t(max_train)) train.resize(size_t(max_train));
-  if (max_test > 0 && test.size() > size_t(max_test)) test.resize(size_t(max_test));
-  return held_out_split;
-}
+// An image of a BOP split.
+struct BopImageKey {
+  int scene_id = 0, im_id = 0;
+  auto operator<=>(const BopImageKey&) const = default;
+};
+
+// The box the BOP trainers give an instance (bbox_obj, else bbox_visib), or none when the instance is less than
+// min_visib_fract visible or has no box.
+std::optional<std::array<int, 4>> usable_box(const bop::GtInfo& info, double min_visib_fract);
+
+// The images of `split` with at least one instance that has a usable_box, by scene then image id. Reads the
+// scenes' JSON files, no image; `who` names the trainer in errors.
+std::vector<BopImageKey> usable_images(const std::string& root, const std::string& split, double min_visib_fract,
+                                       const std::string& who);
+
+// Where the validation split comes from: these scenes of the training split when given, else chunks of
+// consecutive images of each training scene (trainers/validation_split.h).
+struct BopValidation {
+  std::vector<int> scenes;
+  ValidationCarve carve;
+};
+
+// The held-out protocol's images. Validation: out of the training split (BopValidation), never trained on; the
+// trainers select their epoch on it. Test: the test split when it exists under `root` (test_split: then `test` is
+// empty, since the test split is listed, like it is read, only for the final evaluation), else 20% of the
+// training split in chunks of images, carved out before the validation split.
+struct BopSplits {
+  std::vector<BopImageKey> train, val, test;
+  bool test_split = false;
+};
+BopSplits split_bop_images(const std::string& root, const std::string& train_split, const std::string& test_split,
+                           double min_visib_fract, const BopValidation& validation, const std::string& who);
 
 // Indices 0 .. n-1, a fresh Fisher-Yates shuffle per pass.
 class ShuffledOrder {
@@ -137,10 +154,26 @@ bop::PoseEstimate pose_estimate(int scene_id, int im_id, int obj_id, const metri
 std::string pose_comparison_table(const metrics::PoseReport& model, const metrics::PoseReport& baseline,
                                   const std::string& model_name);
 
-// Two lines under the table: the box prior's ADD(-S) accuracy, then the model's (its best epoch's) median rotation and
+// Two lines under the table: the box prior's ADD(-S) accuracy, then the model's median ADD(-S), rotation and
 // translation errors next to the box prior's.
 void print_box_prior_comparison(const std::string& model_name, const BopPoseEpochReport& model,
                                 const BopPoseEpochReport& box_prior);
+
+// A split scored once: the model (the selected epoch's weights) next to the mean-pose baseline and the box prior,
+// both fitted on the training images.
+struct BopPoseSplitScores {
+  size_t images = 0, instances = 0;
+  BopPoseEpochReport model, mean_pose, box_prior;
+  metrics::PoseReport model_report, mean_pose_report;  // per object, for pose_comparison_table
+};
+
+// The selected epoch's line on the validation split, then the test split's table and the lines under it, labelled
+// "test"; `test_source` says where the test images came from.
+void print_validation_and_test(const std::string& model_name, int selected_epoch, const BopPoseSplitScores& validation,
+                               const BopPoseSplitScores& test, const std::string& test_source);
+
+// The figures `vkpose sweep` ranks: val_* of the selected epoch (what a sweep should rank by) and test_*.
+std::map<std::string, double> bop_pose_metrics(const BopPoseSplitScores& validation, const BopPoseSplitScores& test);
 
 // The rotation taking the camera's optical axis (0, 0, 1) to the viewing ray through `pixel` (the smallest such,
 // about the axis perpendicular to both). A crop centred on a pixel off the principal point sees the object turned by

@@ -7,6 +7,8 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
+#include <map>
 #include <numeric>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -23,7 +25,6 @@
 #include "runtime/step.h"
 #include "trainers/checkpoint.h"
 #include "trainers/safetensors.h"
-#include "trainers/sweep.h"
 
 namespace vkp {
 
@@ -56,25 +57,32 @@ std::array<float, 4> quaternion_target(const Eigen::Quaterniond& q, const Eigen:
 // scene-dependent), the quaternion as is, on the hemisphere of the training set's mean rotation.
 struct PoseTargets {
   Eigen::Vector3d translation_mean = Eigen::Vector3d::Zero(), translation_std = Eigen::Vector3d::Ones();
+  Eigen::Quaterniond reference = Eigen::Quaterniond::Identity();  // the hemisphere's
   std::vector<float> rotation;     // [n, 4]
   std::vector<float> translation;  // [n, 3]
 };
 
-PoseTargets pose_targets(const std::vector<CameraPoseLabel>& labels) {
+// The targets of `labels`, standardized by their own statistics, or by `fitted`'s (the training set's) when given.
+PoseTargets pose_targets(const std::vector<CameraPoseLabel>& labels, const PoseTargets* fitted = nullptr) {
   const size_t n = labels.size();
   PoseTargets t;
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero(), sq = Eigen::Vector3d::Zero();
-  for (const auto& l : labels) sum += l.position_m;
-  t.translation_mean = sum / double(n);
-  for (const auto& l : labels) sq += (l.position_m - t.translation_mean).cwiseAbs2();
-  t.translation_std = (sq / double(n)).cwiseSqrt();
-  for (int a = 0; a < 3; ++a)
-    if (t.translation_std[a] < 1e-9) t.translation_std[a] = 1.0;
-  const CameraPoseLabel reference = mean_pose(labels);
+  if (fitted) {
+    t.translation_mean = fitted->translation_mean, t.translation_std = fitted->translation_std;
+    t.reference = fitted->reference;
+  } else {
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero(), sq = Eigen::Vector3d::Zero();
+    for (const auto& l : labels) sum += l.position_m;
+    t.translation_mean = sum / double(n);
+    for (const auto& l : labels) sq += (l.position_m - t.translation_mean).cwiseAbs2();
+    t.translation_std = (sq / double(n)).cwiseSqrt();
+    for (int a = 0; a < 3; ++a)
+      if (t.translation_std[a] < 1e-9) t.translation_std[a] = 1.0;
+    t.reference = mean_pose(labels).q;
+  }
   t.rotation.resize(n * 4);
   t.translation.resize(n * 3);
   for (size_t i = 0; i < n; ++i) {
-    auto q = quaternion_target(labels[i].q, reference.q);
+    auto q = quaternion_target(labels[i].q, t.reference);
     std::copy(q.begin(), q.end(), t.rotation.begin() + std::ptrdiff_t(i * 4));
     Eigen::Vector3d v = (labels[i].position_m - t.translation_mean).cwiseQuotient(t.translation_std);
     for (int a = 0; a < 3; ++a) t.translation[i * 3 + size_t(a)] = float(v[a]);
@@ -232,12 +240,24 @@ CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, c
                                         const std::vector<float>& predict_features, const std::string& model_path,
                                         const std::function<void(const CameraPoseEpoch&)>& progress,
                                         const ParameterStore* feature_extractor) {
+  return train_camera_pose(
+      device, c, train_features, dim, train_labels, {}, [&] { return predict_features; }, model_path, progress,
+      feature_extractor);
+}
+
+CameraPoseTrainResult train_camera_pose(
+    const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& c, const std::vector<float>& train_features,
+    int64_t dim, const std::vector<CameraPoseLabel>& train_labels, const CameraPoseValidation& validation,
+    const std::function<std::vector<float>()>& test_features, const std::string& model_path,
+    const std::function<void(const CameraPoseEpoch&)>& progress, const ParameterStore* feature_extractor) {
   const int64_t n = int64_t(train_labels.size());
   if (n == 0) fail("camera-pose: no training samples");
-  if (int64_t(train_features.size()) != n * dim)
+  if (dim <= 0 || int64_t(train_features.size()) != n * dim)
     fail("camera-pose: {} feature values for {} samples of {} dimensions", train_features.size(), n, dim);
-  if (dim <= 0 || predict_features.size() % size_t(dim) != 0)
-    fail("camera-pose: prediction features ({} values) are not rows of {}", predict_features.size(), dim);
+  const int64_t val_rows = int64_t(validation.labels.size());
+  if (int64_t(validation.features.size()) != val_rows * dim)
+    fail("camera-pose: {} validation feature values for {} samples of {} dimensions", validation.features.size(),
+         val_rows, dim);
   if (c.batch <= 0 || c.epochs < 0) fail("camera-pose: batch {} and epochs {} must be positive", c.batch, c.epochs);
   CameraPoseTrainResult result;
   auto lsa_start = Clock::now();
@@ -245,8 +265,11 @@ CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, c
   result.lsa_seconds = seconds_since(lsa_start);
   const int64_t k = result.lsa.components;
   std::vector<float> z = result.lsa.transform(train_features, n);
+  const std::vector<float> val_z =
+      val_rows ? result.lsa.transform(validation.features, val_rows) : std::vector<float>{};
 
   PoseTargets targets = pose_targets(train_labels);
+  const PoseTargets val_targets = pose_targets(validation.labels, &targets);
   result.translation_mean = targets.translation_mean;
   result.translation_std = targets.translation_std;
   const std::vector<float>& rot_targets = targets.rotation;
@@ -283,10 +306,44 @@ CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, c
   eval.retain(trans_out);
   CompiledStep eval_step = eval.compile();
 
+  std::vector<float> bx(size_t(batch * k)), br(size_t(batch * 4)), bt(size_t(batch * 3));
+  // The raw outputs (quaternion, standardized translation) for the `rows` rows of LSA features `pz`.
+  auto run_eval = [&](const std::vector<float>& pz, int64_t rows, std::vector<float>& rot, std::vector<float>& trans) {
+    rot.clear();
+    trans.clear();
+    for (int64_t first = 0; first < rows; first += batch) {
+      const int64_t count = std::min(batch, rows - first);
+      std::fill(bx.begin(), bx.end(), 0.0f);
+      std::copy_n(pz.begin() + first * k, count * k, bx.begin());
+      eval_step.upload(eval_x, bx);
+      eval_step.run();
+      const std::vector<float> r = eval_step.read(rot_out), t = eval_step.read(trans_out);
+      rot.insert(rot.end(), r.begin(), r.begin() + count * 4);
+      trans.insert(trans.end(), t.begin(), t.begin() + count * 3);
+    }
+  };
+  auto poses_of = [&](const std::vector<float>& rot, const std::vector<float>& trans) {
+    std::vector<CameraPoseLabel> out;
+    for (size_t b = 0; b < rot.size() / 4; ++b) {
+      CameraPoseLabel p;
+      Eigen::Quaterniond q(rot[b * 4], rot[b * 4 + 1], rot[b * 4 + 2], rot[b * 4 + 3]);
+      p.q = q.norm() > 0 ? q.normalized() : Eigen::Quaterniond::Identity();
+      for (int a = 0; a < 3; ++a)
+        p.position_m[a] = result.translation_mean[a] + result.translation_std[a] * double(trans[b * 3 + size_t(a)]);
+      out.push_back(p);
+    }
+    return out;
+  };
+  auto mse = [](const std::vector<float>& a, const std::vector<float>& b) {
+    double sum = 0;
+    for (size_t i = 0; i < a.size(); ++i) sum += (double(a[i]) - b[i]) * (double(a[i]) - b[i]);
+    return a.empty() ? std::nan("") : sum / double(a.size());
+  };
+
   Rng rng(c.seed, "camera_pose.order");
   std::vector<int64_t> order(static_cast<size_t>(n));
   std::iota(order.begin(), order.end(), 0);
-  std::vector<float> bx(size_t(batch * k)), br(size_t(batch * 4)), bt(size_t(batch * 3));
+  std::vector<float> val_rot, val_trans;
   auto start = Clock::now();
   for (int epoch = 1; epoch <= c.epochs; ++epoch) {
     for (size_t i = order.size(); i-- > 1;) std::swap(order[i], order[rng.below(i + 1)]);
@@ -308,31 +365,28 @@ CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, c
       rot_sum += lr_value;
       trans_sum += lt_value;
     }
-    CameraPoseEpoch e{epoch, rot_sum / result.steps_per_epoch, trans_sum / result.steps_per_epoch,
+    run_eval(val_z, val_rows, val_rot, val_trans);
+    CameraPoseEpoch e{epoch,
+                      rot_sum / result.steps_per_epoch,
+                      trans_sum / result.steps_per_epoch,
+                      mse(val_rot, val_targets.rotation),
+                      mse(val_trans, val_targets.translation),
                       seconds_since(start)};
     result.epochs.push_back(e);
     if (progress) progress(e);
   }
   result.train_seconds = seconds_since(start);
+  run_eval(val_z, val_rows, val_rot, val_trans);
+  result.val_predictions = poses_of(val_rot, val_trans);
 
+  // The test features, asked for now that training is over, predicted once.
+  const std::vector<float> predict_features = test_features ? test_features() : std::vector<float>{};
+  if (predict_features.size() % size_t(dim) != 0)
+    fail("camera-pose: test features ({} values) are not rows of {}", predict_features.size(), dim);
   const int64_t rows = int64_t(predict_features.size()) / dim;
-  std::vector<float> pz = result.lsa.transform(predict_features, rows);
-  for (int64_t first = 0; first < rows; first += batch) {
-    const int64_t count = std::min(batch, rows - first);
-    std::fill(bx.begin(), bx.end(), 0.0f);
-    std::copy_n(pz.begin() + first * k, count * k, bx.begin());
-    eval_step.upload(eval_x, bx);
-    eval_step.run();
-    std::vector<float> r = eval_step.read(rot_out), t = eval_step.read(trans_out);
-    for (int64_t b = 0; b < count; ++b) {
-      CameraPoseLabel p;
-      Eigen::Quaterniond q(r[size_t(b * 4)], r[size_t(b * 4 + 1)], r[size_t(b * 4 + 2)], r[size_t(b * 4 + 3)]);
-      p.q = q.norm() > 0 ? q.normalized() : Eigen::Quaterniond::Identity();
-      for (int a = 0; a < 3; ++a)
-        p.position_m[a] = result.translation_mean[a] + result.translation_std[a] * double(t[size_t(b * 3 + a)]);
-      result.predictions.push_back(p);
-    }
-  }
+  std::vector<float> test_rot, test_trans;
+  run_eval(result.lsa.transform(predict_features, rows), rows, test_rot, test_trans);
+  result.predictions = poses_of(test_rot, test_trans);
 
   if (!model_path.empty()) {
     SafeTensorsFile file;
@@ -366,29 +420,43 @@ double RelocalizationErrors::mean_rotation_deg() const { return mean(rotation_de
 double RelocalizationErrors::rmse_translation_m() const { return metrics::error_stats(translation_m).rms; }
 double RelocalizationErrors::rmse_rotation_deg() const { return metrics::error_stats(rotation_deg).rms; }
 
-void report_relocalization(const std::string& model_name, const std::vector<CameraPoseLabel>& truth,
-                           const std::vector<CameraPoseLabel>& predicted,
-                           const std::vector<CameraPoseLabel>& train_labels, const std::string& metrics_path) {
+std::map<std::string, double> report_relocalization(const std::string& split, const std::string& model_name,
+                                                    const std::vector<CameraPoseLabel>& truth,
+                                                    const std::vector<CameraPoseLabel>& predicted,
+                                                    const std::vector<CameraPoseLabel>& train_labels,
+                                                    const std::string& prefix) {
   const RelocalizationErrors model = relocalization_errors(truth, predicted);
   const RelocalizationErrors mean =
       relocalization_errors(truth, std::vector<CameraPoseLabel>(truth.size(), mean_pose(train_labels)));
-  fmt::print("held-out ({} images)       median translation  median rotation  mean translation  mean rotation"
-             "  RMSE translation  RMSE rotation\n",
-             truth.size());
+  const std::string title = fmt::format("{} ({} images)", split, truth.size());
+  fmt::print(
+      "{:<28} median translation  median rotation  mean translation  mean rotation  RMSE translation  RMSE "
+      "rotation\n",
+      title);
   for (const auto& [name, e] : {std::pair{model_name, &model}, std::pair{std::string("training-set mean pose"), &mean}})
     fmt::print("  {:<26} {:>10.3f} m  {:>12.2f} deg  {:>14.3f} m  {:>10.2f} deg  {:>14.3f} m  {:>10.2f} deg\n", name,
                e->median_translation_m(), e->median_rotation_deg(), e->mean_translation_m(), e->mean_rotation_deg(),
                e->rmse_translation_m(), e->rmse_rotation_deg());
   fmt::print("rotation error is 2 acos(|<q, q^>|)\n");
-  if (!metrics_path.empty())
-    write_run_metrics(metrics_path, {{"median_translation_m", model.median_translation_m()},
-                                     {"median_rotation_deg", model.median_rotation_deg()},
-                                     {"mean_translation_m", model.mean_translation_m()},
-                                     {"mean_rotation_deg", model.mean_rotation_deg()},
-                                     {"rmse_translation_m", model.rmse_translation_m()},
-                                     {"rmse_rotation_deg", model.rmse_rotation_deg()},
-                                     {"baseline_median_translation_m", mean.median_translation_m()},
-                                     {"baseline_median_rotation_deg", mean.median_rotation_deg()}});
+  return {{prefix + "median_translation_m", model.median_translation_m()},
+          {prefix + "median_rotation_deg", model.median_rotation_deg()},
+          {prefix + "mean_translation_m", model.mean_translation_m()},
+          {prefix + "mean_rotation_deg", model.mean_rotation_deg()},
+          {prefix + "rmse_translation_m", model.rmse_translation_m()},
+          {prefix + "rmse_rotation_deg", model.rmse_rotation_deg()},
+          {prefix + "baseline_median_translation_m", mean.median_translation_m()},
+          {prefix + "baseline_median_rotation_deg", mean.median_rotation_deg()}};
+}
+
+std::vector<bool> carve_image_sequences(const std::vector<std::string>& image_paths, const ValidationCarve& carve) {
+  std::map<std::string, int> sequence_of;
+  std::vector<SequenceFrame> frames;
+  for (size_t i = 0; i < image_paths.size(); ++i) {
+    const std::string dir = std::filesystem::path(image_paths[i]).parent_path().string();
+    const int sequence = sequence_of.emplace(dir, int(sequence_of.size())).first->second;
+    frames.push_back({sequence, int64_t(i)});
+  }
+  return carve_validation_chunks(frames, carve);
 }
 
 RelocalizationErrors relocalization_errors(const std::vector<CameraPoseLabel>& truth,

@@ -5,11 +5,13 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <functional>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
 
 #include "models/camera_pose_cnn.h"
+#include "trainers/validation_split.h"
 
 namespace vkp {
 
@@ -50,23 +52,42 @@ std::vector<float> extract_vgg19_fc7(const std::shared_ptr<Device>& device, cons
 struct CameraPoseEpoch {
   int epoch = 0;
   double rotation_loss = 0, translation_loss = 0;  // mean MSE over the epoch's steps (normalized targets)
-  double seconds = 0;                              // since training started
+  // The same MSEs of the validation features (eval mode: no dropout); NaN without a validation split.
+  double val_rotation_loss = 0, val_translation_loss = 0;
+  double seconds = 0;  // since training started
+};
+
+// A validation split (carved out of the training images, never trained on): rows of features and their poses.
+struct CameraPoseValidation {
+  std::vector<float> features;
+  std::vector<CameraPoseLabel> labels;
 };
 
 struct CameraPoseTrainResult {
   LsaProjection lsa;
   Eigen::Vector3d translation_mean = Eigen::Vector3d::Zero(), translation_std = Eigen::Vector3d::Ones();
   std::vector<CameraPoseEpoch> epochs;
-  std::vector<CameraPoseLabel> predictions;  // for the `predict` features, quaternions normalized
+  std::vector<CameraPoseLabel> val_predictions;  // of the validation features, after the last epoch
+  std::vector<CameraPoseLabel> predictions;      // of the test features, quaternions normalized
   double lsa_seconds = 0, train_seconds = 0;
   int batch = 0, steps_per_epoch = 0;
 };
 
 // Fits the LSA on `train_features` ([n, dim]), trains both regressors (translations standardized per axis,
-// quaternions on the hemisphere of the training set's mean rotation), then predicts a pose for every row of
-// `predict_features`. Writes the model (LSA, target statistics, both regressors' parameters, config in the metadata) to
-// `model_path` if given, with `feature_extractor`'s parameters under "vgg19." when given (a fine-tuned VGG19: the
-// model's features cannot be computed without it).
+// quaternions on the hemisphere of the training set's mean rotation) for config.epochs (the paper's fixed schedule:
+// no epoch is selected), scoring the validation features after each epoch; then asks for the test features, once,
+// and predicts a pose for each of their rows. Writes the model (LSA, target statistics, both regressors'
+// parameters, config in the metadata) to `model_path` if given, with `feature_extractor`'s parameters under
+// "vgg19." when given (a fine-tuned VGG19: the model's features cannot be computed without it).
+CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& config,
+                                        const std::vector<float>& train_features, int64_t dim,
+                                        const std::vector<CameraPoseLabel>& train_labels,
+                                        const CameraPoseValidation& validation,
+                                        const std::function<std::vector<float>()>& test_features,
+                                        const std::string& model_path = "",
+                                        const std::function<void(const CameraPoseEpoch&)>& progress = {},
+                                        const ParameterStore* feature_extractor = nullptr);
+// The same without a validation split, predicting `predict_features`.
 CameraPoseTrainResult train_camera_pose(const std::shared_ptr<Device>& device, const CameraPoseCnnConfig& config,
                                         const std::vector<float>& train_features, int64_t dim,
                                         const std::vector<CameraPoseLabel>& train_labels,
@@ -89,10 +110,17 @@ RelocalizationErrors relocalization_errors(const std::vector<CameraPoseLabel>& t
 // Mean position, and the rotation maximizing sum <q, q_i>^2 (largest eigenvector of sum q_i q_i^T, Markley 2007).
 CameraPoseLabel mean_pose(const std::vector<CameraPoseLabel>& labels);
 
-// The held-out table of a relocalization trainer: `model_name`'s median / mean errors next to predicting the mean
-// training pose for every image; with `metrics_path`, the same figures as the JSON `vkpose sweep` ranks.
-void report_relocalization(const std::string& model_name, const std::vector<CameraPoseLabel>& truth,
-                           const std::vector<CameraPoseLabel>& predicted,
-                           const std::vector<CameraPoseLabel>& train_labels, const std::string& metrics_path);
+// A relocalization trainer's table of one split (`split`: "validation", "test"): `model_name`'s median / mean errors
+// next to predicting the mean training pose for every image. Returns the same figures as the metrics `vkpose
+// sweep` ranks, named `prefix` + figure ("val_", "test_").
+std::map<std::string, double> report_relocalization(const std::string& split, const std::string& model_name,
+                                                    const std::vector<CameraPoseLabel>& truth,
+                                                    const std::vector<CameraPoseLabel>& predicted,
+                                                    const std::vector<CameraPoseLabel>& train_labels,
+                                                    const std::string& prefix);
+
+// The validation frames of a list of training images: chunks of consecutive images of each sequence (the directory
+// of the image's path, "seq1/frame00001.png"), in list order (trainers/validation_split.h).
+std::vector<bool> carve_image_sequences(const std::vector<std::string>& image_paths, const ValidationCarve& carve);
 
 }  // namespace vkp

@@ -45,7 +45,7 @@ void register_eval_rmtrack(CLI::App& eval) {
   cmd->callback([] {
     train.resolve_model();
     config.train = train.config;
-    config.train.val_every_nth_image = 0;  // the test sequences are the held-out data
+    config.train.val_carve.fraction = 0;  // the test sequences are the held-out data
     config.track.init_noise = {init_noise[0], init_noise[1], init_noise[2], 0.5};
     auto device = Device::open({.selector = device_selector});
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());

@@ -60,19 +60,26 @@ EventPoseSamples load_event_pose_samples(const std::string& sequence_dir, int si
 EventPoseTrainResult train_event_pose(const std::shared_ptr<Device>& device, const EventPoseTransformerConfig& c,
                                       const EventPoseSamples& samples, const std::vector<size_t>& train_all,
                                       const std::vector<size_t>& test,
-                                      const std::function<void(const EventPoseEpoch&)>& progress) {
+                                      const std::function<void(const EventPoseEpoch&)>& progress,
+                                      const ValidationCarve& validation) {
   if (train_all.size() < 2) fail("event-pose: {} training samples; at least 2 are needed", train_all.size());
   if (c.batch <= 0 || c.epochs < 0) fail("event-pose: batch {} and epochs {} must be positive", c.batch, c.epochs);
   const size_t pixels = size_t(samples.size) * size_t(samples.size);
   if (samples.images.size() != pixels * samples.labels.size())
     fail("event-pose: {} image bytes for {} samples of {}x{}", samples.images.size(), samples.labels.size(),
          samples.size, samples.size);
-  // The last 10% of the training list (at least one) is the validation set of the plateau schedule.
-  const size_t val_count = std::max<size_t>(1, train_all.size() / 10);
-  std::vector<size_t> train(train_all.begin(), train_all.end() - std::ptrdiff_t(val_count));
-  std::vector<size_t> val(train_all.end() - std::ptrdiff_t(val_count), train_all.end());
+  // The validation set of the plateau schedule and of the selection: chunks of consecutive samples of the training
+  // list, so that a validation image's neighbours in time, near duplicates, are not trained on.
+  if (!(validation.fraction > 0)) fail("event-pose: the epoch is selected on a validation split; its fraction is 0");
+  std::vector<SequenceFrame> frames;
+  for (size_t i : train_all) frames.push_back({0, int64_t(i)});
+  const std::vector<bool> held = carve_validation_chunks(frames, validation);
+  std::vector<size_t> train, val;
+  for (size_t k = 0; k < train_all.size(); ++k) (held[k] ? val : train).push_back(train_all[k]);
 
   EventPoseTrainResult result;
+  result.train = train;
+  result.val = val;
   result.train_samples = train.size();
   result.val_samples = val.size();
   const int64_t batch = std::min<int64_t>(c.batch, int64_t(train.size()));
@@ -178,19 +185,25 @@ EventPoseTrainResult train_event_pose(const std::shared_ptr<Device>& device, con
   // The test set sees the weights of the best validation epoch, not of the last one.
   if (!best_values.empty()) store->restore(best_values);
 
-  std::vector<float> p = predict(test);
-  for (size_t k = 0; k < test.size(); ++k) {
-    const float* o = p.data() + k * size_t(outputs);
-    CameraPoseLabel l;
-    for (int a = 0; a < 3; ++a) l.position_m[a] = t_mean[a] + t_std[a] * double(o[a]);
-    if (c.rotation == RotationHead::Euler) {
-      l.q = quaternion_from_euler_xyz(Eigen::Vector3d(o[3], o[4], o[5]));
-    } else {
-      Eigen::Quaterniond q(o[3], o[4], o[5], o[6]);
-      l.q = q.norm() > 0 ? q.normalized() : Eigen::Quaterniond::Identity();
+  auto poses_of = [&](const std::vector<size_t>& list) {
+    const std::vector<float> p = predict(list);
+    std::vector<CameraPoseLabel> out;
+    for (size_t k = 0; k < list.size(); ++k) {
+      const float* o = p.data() + k * size_t(outputs);
+      CameraPoseLabel l;
+      for (int a = 0; a < 3; ++a) l.position_m[a] = t_mean[a] + t_std[a] * double(o[a]);
+      if (c.rotation == RotationHead::Euler) {
+        l.q = quaternion_from_euler_xyz(Eigen::Vector3d(o[3], o[4], o[5]));
+      } else {
+        Eigen::Quaterniond q(o[3], o[4], o[5], o[6]);
+        l.q = q.norm() > 0 ? q.normalized() : Eigen::Quaterniond::Identity();
+      }
+      out.push_back(l);
     }
-    result.predictions.push_back(l);
-  }
+    return out;
+  };
+  result.val_predictions = poses_of(val);
+  result.predictions = poses_of(test);  // the first and only time the test samples are read
   return result;
 }
 

@@ -2,7 +2,9 @@
 // Training of paper 000's event-camera pose transformer (models/event_pose_transformer.h) on one Event Camera
 // Dataset sequence: SP-LSTM event images (data/event_image.h), random or novel split, MSE on the pose vector
 // (translation standardized per axis; Euler angles in radians or the w >= 0 quaternion), Adam with
-// ReduceLROnPlateau on a validation loss (the last 10% of the training list, kept out of training).
+// ReduceLROnPlateau on a validation loss. The validation samples are chunks of consecutive samples (in time) of the
+// training list, kept out of training (trainers/validation_split.h); the epoch of least validation loss is selected
+// and its weights predict the test samples, once, after training.
 #include <functional>
 #include <memory>
 #include <string>
@@ -10,6 +12,7 @@
 
 #include "models/event_pose_transformer.h"
 #include "trainers/camera_pose_train.h"
+#include "trainers/validation_split.h"
 
 namespace vkp {
 
@@ -32,7 +35,9 @@ struct EventPoseEpoch {
 
 struct EventPoseTrainResult {
   std::vector<EventPoseEpoch> epochs;
-  std::vector<CameraPoseLabel> predictions;  // one per `test` index
+  std::vector<size_t> train, val;                // the sample indices trained on and validated on
+  std::vector<CameraPoseLabel> val_predictions;  // one per `val` index, with the selected epoch's weights
+  std::vector<CameraPoseLabel> predictions;      // one per `test` index, the same weights
   int steps_per_epoch = 0, batch = 0;
   size_t train_samples = 0, val_samples = 0;
   double train_seconds = 0;
@@ -43,9 +48,11 @@ struct EventPoseTrainResult {
 Eigen::Vector3d euler_xyz_from_quaternion(const Eigen::Quaterniond& q);
 Eigen::Quaterniond quaternion_from_euler_xyz(const Eigen::Vector3d& angles);
 
+// `train` and `test` index `samples` (in time order); `validation` is carved out of `train` by sample index.
 EventPoseTrainResult train_event_pose(const std::shared_ptr<Device>& device, const EventPoseTransformerConfig& config,
                                       const EventPoseSamples& samples, const std::vector<size_t>& train,
                                       const std::vector<size_t>& test,
-                                      const std::function<void(const EventPoseEpoch&)>& progress = {});
+                                      const std::function<void(const EventPoseEpoch&)>& progress = {},
+                                      const ValidationCarve& validation = {});
 
 }  // namespace vkp

@@ -1,5 +1,7 @@
 #include "trainers/poselectr_train.h"
 
+#include <fmt/ranges.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -15,6 +17,7 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
+#include "runtime/parameters.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
 #include "trainers/bop_pose_common.h"
@@ -103,45 +106,53 @@ std::vector<float> crop_planar(const data::ImageU8& rgb, Eigen::Vector2d centre,
   return resample_planar(rgb, centre.x() - side / 2, centre.y() - side / 2, side / size, side / size, size, size);
 }
 
+// The usable instances of the images `keys` of `split` (each scene's JSON files read once), cropped.
 std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std::string& split,
-                                      const bop::ModelsInfo& models) {
+                                      const std::vector<BopImageKey>& keys, const bop::ModelsInfo& models) {
   std::vector<PoseLecTrItem> items;
   const int size = o.model.image_width;
-  for (int scene_id : list_scenes(o.data, split)) {
-    const std::string dir = bop::scene_dir(o.data, split, scene_id);
-    bop::Scene scene = bop::read_scene(dir);
-    if (scene.gt_info.empty()) fail("poselectr: scene '{}' has no scene_gt_info.json (the crops need its boxes)", dir);
-    for (const auto& [im_id, instances] : scene.gt) {
-      const auto& infos = scene.gt_info.at(im_id);  // read_scene checked: one per instance
-      std::shared_ptr<data::ImageU8> rgb;
-      for (size_t k = 0; k < instances.size(); ++k) {
-        const bop::GtInfo& info = infos[k];
-        if (info.visib_fract < o.min_visib_fract) continue;
-        std::array<int, 4> box = info.bbox_obj[2] > 0 ? info.bbox_obj : info.bbox_visib;
-        if (box[2] <= 0 || box[3] <= 0) continue;
-        if (!rgb) rgb = std::make_shared<data::ImageU8>(bop::read_rgb(bop::rgb_path(dir, im_id)));
-        PoseLecTrItem item;
-        item.scene_id = scene_id;
-        item.im_id = im_id;
-        item.obj_id = instances[k].obj_id;
-        item.gt = {instances[k].R_m2c, instances[k].t_m2c_m};
-        item.K = scene.camera.at(im_id).K;
-        item.crop_centre_px = {box[0] + box[2] / 2.0, box[1] + box[3] / 2.0};
-        item.crop_side_px = o.crop_scale * std::max(box[2], box[3]);
-        auto model = models.find(item.obj_id);
-        if (model == models.end() || !(model->second.diameter_m > 0))
-          fail("poselectr: object {} of scene '{}' has no diameter in '{}'", item.obj_id, dir,
-               bop::models_info_path(o.data));
-        item.diameter_m = model->second.diameter_m;
-        item.translation_code =
-            box_translation_code(item.gt.t_m, item.K, item.crop_centre_px, item.crop_side_px, item.diameter_m);
-        item.example.image = crop_planar(*rgb, item.crop_centre_px, item.crop_side_px, size);
-        if (o.crop_jitter > 0) item.rgb = rgb;
-        items.push_back(std::move(item));
-      }
+  bop::Scene scene;
+  int scene_id = -1;
+  for (const BopImageKey& key : keys) {
+    if (key.scene_id != scene_id) {
+      scene = bop::read_scene(bop::scene_dir(o.data, split, key.scene_id));
+      scene_id = key.scene_id;
+    }
+    const auto& instances = scene.gt.at(key.im_id);
+    const auto& infos = scene.gt_info.at(key.im_id);  // usable_images checked the scene has them
+    std::shared_ptr<data::ImageU8> rgb;
+    for (size_t k = 0; k < instances.size(); ++k) {
+      const std::optional<std::array<int, 4>> box = usable_box(infos[k], o.min_visib_fract);
+      if (!box) continue;
+      if (!rgb) rgb = std::make_shared<data::ImageU8>(bop::read_rgb(bop::rgb_path(scene.dir, key.im_id)));
+      PoseLecTrItem item;
+      item.scene_id = key.scene_id;
+      item.im_id = key.im_id;
+      item.obj_id = instances[k].obj_id;
+      item.gt = {instances[k].R_m2c, instances[k].t_m2c_m};
+      item.K = scene.camera.at(key.im_id).K;
+      item.crop_centre_px = {(*box)[0] + (*box)[2] / 2.0, (*box)[1] + (*box)[3] / 2.0};
+      item.crop_side_px = o.crop_scale * std::max((*box)[2], (*box)[3]);
+      auto model = models.find(item.obj_id);
+      if (model == models.end() || !(model->second.diameter_m > 0))
+        fail("poselectr: object {} of scene '{}' has no diameter in '{}'", item.obj_id, scene.dir,
+             bop::models_info_path(o.data));
+      item.diameter_m = model->second.diameter_m;
+      item.translation_code =
+          box_translation_code(item.gt.t_m, item.K, item.crop_centre_px, item.crop_side_px, item.diameter_m);
+      item.example.image = crop_planar(*rgb, item.crop_centre_px, item.crop_side_px, size);
+      if (o.crop_jitter > 0) item.rgb = rgb;
+      items.push_back(std::move(item));
     }
   }
   return items;
+}
+
+// Distinct images of `items`.
+size_t image_count(const std::vector<PoseLecTrItem>& items) {
+  std::set<BopImageKey> keys;
+  for (const PoseLecTrItem& it : items) keys.insert({it.scene_id, it.im_id});
+  return keys.size();
 }
 
 }  // namespace
@@ -216,64 +227,82 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
     fail("poselectr: BOP training uses single frames (T = 1); the config has T = {}", o.model.frames);
   if (o.model.image_width != o.model.image_height)
     fail("poselectr: crops are square; the config's input is {}x{}", o.model.image_width, o.model.image_height);
+  if (o.validation.scenes.empty() && !(o.validation.carve.fraction > 0))
+    fail("poselectr: early stopping watches a validation split: give it a fraction of the training images or scenes");
   // Output directories first: a missing one should fail now, not after the first epoch.
   if (!o.out_dir.empty()) std::filesystem::create_directories(o.out_dir);
   if (!o.checkpoint.empty() && std::filesystem::path(o.checkpoint).has_parent_path())
     std::filesystem::create_directories(std::filesystem::path(o.checkpoint).parent_path());
   const bop::ModelsInfo models_info = bop::read_models_info(bop::models_info_path(o.data));
-  std::vector<PoseLecTrItem> train, test;
-  const bool held_out_split = split_train_held_out(
-      o.data, o.train_split, o.test_split, o.max_train_items, o.max_test_items,
-      [&](const std::string& split) { return load_items(o, split, models_info); }, train, test);
+  // Only the training split is read here: the test split waits for the final evaluation.
+  const BopSplits splits =
+      split_bop_images(o.data, o.train_split, o.test_split, o.min_visib_fract, o.validation, "poselectr");
+  std::vector<PoseLecTrItem> train = load_items(o, o.train_split, splits.train, models_info);
+  if (o.max_train_items > 0 && train.size() > size_t(o.max_train_items)) train.resize(size_t(o.max_train_items));
+  std::vector<PoseLecTrItem> val =
+      evenly_spread(load_items(o, o.train_split, splits.val, models_info), size_t(o.max_val_items));
   if (train.empty()) fail("poselectr: no usable instances in '{}/{}'", o.data, o.train_split);
-  if (test.empty()) fail("poselectr: no held-out instances in '{}'", o.data);
+  if (val.empty()) fail("poselectr: no validation instances in '{}/{}'", o.data, o.train_split);
   const int batch = o.model.batch;
   if (int(train.size()) < batch) fail("poselectr: {} training instances, fewer than the batch {}", train.size(), batch);
   std::set<int> obj_ids;
-  for (const auto* set : {&train, &test})
+  for (const auto* set : {&train, &val})
     for (const PoseLecTrItem& item : *set) obj_ids.insert(item.obj_id);
   const PoseObjects objects = load_pose_objects(o.data, obj_ids);
-  say(fmt::format("poselectr: {} training and {} held-out crops ({}) of {}x{} from {} ({:.1f} s)", train.size(),
-                  test.size(), held_out_split ? "split " + o.test_split : "every 5th training crop",
-                  o.model.image_width, o.model.image_height, o.data, seconds_since(run_start)));
 
   // Standardize all nine targets (6D rotation, translation code) by the training set's mean and spread, so the
   // rotation's entries (spread ~0.1-0.4 for modest rotation ranges) weigh in the loss as much as the translation's.
   const PoseLecTrTargets targets = PoseLecTrTargets::fit(train, o.allocentric, o.crop_jitter, o.seed);
-  for (auto* set : {&train, &test})
-    for (auto& it : *set) it.example.target = targets.encode(it, it.box());
-  for (auto& it : test) it.rgb.reset();  // held-out crops are never jittered
+  for (auto& it : train) it.example.target = targets.encode(it, it.box());
+  for (auto& it : val) it.rgb.reset();  // held-out crops are never jittered
 
   PoseLecTrTrainResult result;
   result.train_items = train.size();
-  result.test_items = test.size();
+  result.test_split = splits.test_split;
   auto estimate_of = [](const PoseLecTrItem& it, const metrics::Pose& pose) {
     return pose_estimate(it.scene_id, it.im_id, it.obj_id, pose);
   };
 
-  // The mean-pose baseline (trainers/bop_pose_common.h).
-  std::vector<bop::PoseEstimate> baseline_estimates;
-  {
-    MeanPoseBaseline mean_pose;
-    for (const auto& it : train) mean_pose.add(it.obj_id, it.gt);
-    metrics::PoseEvaluator evaluator(objects.models, objects.config);
-    for (const auto& it : test) {
+  // The baselines (trainers/bop_pose_common.h), fitted on the training crops, on `items`: the mean pose (its
+  // estimates to `estimates` when given), and the box prior, what the model gives if it uses its crop's box and no
+  // pixels.
+  MeanPoseBaseline mean_pose;
+  BoxPrior prior;
+  for (const auto& it : train) {
+    mean_pose.add(it.obj_id, it.gt);
+    prior.add(it.obj_id, it.gt, it.translation_code);
+  }
+  auto score_baselines = [&](const std::vector<PoseLecTrItem>& items, const PoseObjects& known,
+                             BopPoseSplitScores& scores, std::vector<bop::PoseEstimate>* estimates) {
+    metrics::PoseEvaluator mean(known.models, known.config), box(known.models, known.config);
+    for (const auto& it : items) {
       const metrics::Pose pose = mean_pose.predict(it.obj_id);
-      evaluator.add(it.obj_id, it.gt, pose, it.K);
-      baseline_estimates.push_back(estimate_of(it, pose));
+      mean.add(it.obj_id, it.gt, pose, it.K);
+      if (estimates) estimates->push_back(estimate_of(it, pose));
+      box.add(it.obj_id, it.gt, prior.predict(it.obj_id, it.K, it.crop_centre_px, it.crop_side_px, it.diameter_m),
+              it.K);
     }
-    result.baseline_report = evaluator.report();
-    result.baseline_add_accuracy = metrics::accuracy_below(add_s_in_diameters(evaluator, objects), 0.1);
-  }
-  {  // The box prior (trainers/bop_pose_common.h): what the model gives if it uses its crop's box and no pixels.
-    BoxPrior prior;
-    for (const auto& it : train) prior.add(it.obj_id, it.gt, it.translation_code);
-    metrics::PoseEvaluator evaluator(objects.models, objects.config);
-    for (const auto& it : test)
-      evaluator.add(it.obj_id, it.gt, prior.predict(it.obj_id, it.K, it.crop_centre_px, it.crop_side_px, it.diameter_m),
-                    it.K);
-    score_frames(evaluator, objects, result.box_prior);
-  }
+    scores.images = image_count(items);
+    scores.instances = items.size();
+    scores.mean_pose_report = mean.report();
+    score_frames(mean, known, scores.mean_pose);
+    score_frames(box, known, scores.box_prior);
+  };
+  score_baselines(val, objects, result.validation, nullptr);
+  say(fmt::format(
+      "poselectr: {} training and {} validation crops ({} of split {}) of {}x{} from {}; test: {} ({:.1f} s)",
+      train.size(), val.size(),
+      o.validation.scenes.empty() ? fmt::format("{:g}% of the images in chunks of {}",
+                                                100 * o.validation.carve.fraction, o.validation.carve.chunk)
+                                  : fmt::format("scenes {}", fmt::join(o.validation.scenes, ",")),
+      o.train_split, o.model.image_width, o.model.image_height, o.data,
+      splits.test_split ? "split " + o.test_split + ", read after training"
+                        : fmt::format("{} training-split images carved out in chunks", splits.test.size()),
+      seconds_since(run_start)));
+  say(fmt::format("poselectr: validation baselines: mean pose {:.1f}% ADD(-S) < 0.1 d (median {:.3f} d), box prior "
+                  "{:.1f}% (median {:.3f} d)",
+                  100 * result.validation.mean_pose.add_accuracy, result.validation.mean_pose.add_error_median_d,
+                  100 * result.validation.box_prior.add_accuracy, result.validation.box_prior.add_error_median_d));
 
   auto store = std::make_shared<ParameterStore>(o.seed);
   say("poselectr: building and compiling the training and evaluation steps");
@@ -283,27 +312,27 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
   say(fmt::format("poselectr: {} nodes per training step, compiled in {:.1f} s", trainer.nodes(),
                   seconds_since(compile_start)));
 
-  // Scores the held-out crops; fills `report` and returns the full report and the estimates.
-  auto evaluate = [&](PoseLecTrEpochReport& report, std::vector<bop::PoseEstimate>& estimates) {
-    metrics::PoseEvaluator scoring(objects.models, objects.config);
-    estimates.clear();
-    for (size_t first = 0; first < test.size(); first += size_t(batch)) {
+  // Scores the model on `items`; fills `report` and returns the per-object report (estimates when asked).
+  auto evaluate = [&](const std::vector<PoseLecTrItem>& items, const PoseObjects& known, PoseLecTrEpochReport& report,
+                      std::vector<bop::PoseEstimate>* estimates) {
+    metrics::PoseEvaluator scoring(known.models, known.config);
+    for (size_t first = 0; first < items.size(); first += size_t(batch)) {
       std::vector<const PoseLecTrExample*> b;  // the last batch repeats its last crop
-      for (size_t i = 0; i < size_t(batch); ++i) b.push_back(&test[std::min(first + i, test.size() - 1)].example);
+      for (size_t i = 0; i < size_t(batch); ++i) b.push_back(&items[std::min(first + i, items.size() - 1)].example);
       evaluator.run(b);
       std::vector<float> pred = evaluator.predictions();
-      for (size_t i = 0; i < size_t(batch) && first + i < test.size(); ++i) {
-        const PoseLecTrItem& it = test[first + i];
+      for (size_t i = 0; i < size_t(batch) && first + i < items.size(); ++i) {
+        const PoseLecTrItem& it = items[first + i];
         const metrics::Pose est = targets.decode(&pred[9 * i], it, it.box());
         scoring.add(it.obj_id, it.gt, est, it.K);
-        estimates.push_back(estimate_of(it, est));
+        if (estimates) estimates->push_back(estimate_of(it, est));
       }
     }
-    score_frames(scoring, objects, report);
+    score_frames(scoring, known, report);
     return scoring.report();
   };
 
-  // Sec. 4.3: lr halved every epoch, early stopping on the held-out median ADD(-S) error (continuous, so it sees
+  // Sec. 4.3: lr halved every epoch, early stopping on the validation median ADD(-S) error (continuous, so it sees
   // progress before the accuracy at 0.1 d moves).
   MultiplicativeLR schedule(o.model.lr, o.model.lr_decay_per_epoch);
   EarlyStopping stopping(o.model.early_stopping_patience, 0.0, MetricMode::Min);
@@ -312,6 +341,7 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
   std::vector<PoseLecTrExample> jittered(size_t(o.crop_jitter > 0 ? batch : 0));
   const int steps_per_epoch = o.steps_per_epoch > 0 ? o.steps_per_epoch : std::max(1, int(train.size()) / batch);
   double train_seconds = 0;
+  std::vector<float> best_weights;  // the selected epoch's parameters
   int steps_done = 0;
   for (int epoch = 0; epoch < o.model.epochs; ++epoch) {
     const auto epoch_start = Clock::now();
@@ -340,17 +370,16 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
     report.epoch = epoch + 1;
     report.train_loss = loss_sum / steps_per_epoch;
     report.lr = schedule.lr();
-    std::vector<bop::PoseEstimate> estimates;
-    metrics::PoseReport full = evaluate(report, estimates);
+    metrics::PoseReport full = evaluate(val, objects, report, nullptr);
     report.seconds = seconds_since(epoch_start);
     result.epochs.push_back(report);
     if (cb.epoch) cb.epoch(report);
     stopping.update(report.add_error_median_d);
     if (stopping.improved()) {
       result.best_epoch = epoch + 1;
-      result.best_add_accuracy = report.add_accuracy;
-      result.report = std::move(full);
-      result.estimates = std::move(estimates);
+      result.validation.model = report;
+      result.validation.model_report = std::move(full);
+      best_weights = store->snapshot();
       if (!o.checkpoint.empty())
         save_checkpoint(o.checkpoint, *store, trainer.optimizer(),
                         {.step = uint64_t(steps_done), .epoch = uint64_t(epoch + 1), .config_json = "{}", .extra = {}});
@@ -362,13 +391,31 @@ PoseLecTrTrainResult train_poselectr(std::shared_ptr<Device> device, const PoseL
     schedule.step();
   }
   result.seconds_per_step = steps_done ? train_seconds / steps_done : 0;
+  if (best_weights.empty()) fail("poselectr: no epoch had a finite median validation ADD(-S) error");
+  store->restore(best_weights);
+
+  // The test split, read and scored once, with the selected epoch's weights.
+  const std::vector<BopImageKey> test_keys =
+      splits.test_split ? usable_images(o.data, o.test_split, o.min_visib_fract, "poselectr") : splits.test;
+  std::vector<PoseLecTrItem> test =
+      load_items(o, splits.test_split ? o.test_split : o.train_split, test_keys, models_info);
+  if (o.max_test_items > 0 && test.size() > size_t(o.max_test_items)) test.resize(size_t(o.max_test_items));
+  if (test.empty()) fail("poselectr: no test instances in '{}'", o.data);
+  for (auto& it : test) it.rgb.reset();
+  std::set<int> test_ids;
+  for (const PoseLecTrItem& it : test) test_ids.insert(it.obj_id);
+  const PoseObjects test_objects = load_pose_objects(o.data, test_ids);
+  std::vector<bop::PoseEstimate> baseline_estimates;
+  score_baselines(test, test_objects, result.test, &baseline_estimates);
+  result.test.model_report = evaluate(test, test_objects, result.test.model, &result.estimates);
+  result.test.model.epoch = result.best_epoch;
   if (!o.out_dir.empty()) {
     const std::filesystem::path dir(o.out_dir);
     bop::write_results_csv((dir / "poselectr_results.csv").string(), result.estimates);
     bop::write_results_csv((dir / "mean_pose_results.csv").string(), baseline_estimates);
-    result.report.write_json((dir / "report.json").string());
-    say(fmt::format("poselectr: wrote poselectr_results.csv, mean_pose_results.csv and report.json to {}{}", o.out_dir,
-                    held_out_split ? "" : " (held-out crops come from the training split)"));
+    result.test.model_report.write_json((dir / "report.json").string());
+    say(fmt::format("poselectr: wrote poselectr_results.csv, mean_pose_results.csv and report.json (the test) to {}{}",
+                    o.out_dir, splits.test_split ? "" : " (the test crops come from the training split)"));
   }
   result.seconds = seconds_since(run_start);
   return result;

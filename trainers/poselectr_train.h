@@ -11,11 +11,13 @@
 // targets are standardized by the training set's mean and spread, so the rotation's entries weigh in the loss as much
 // as the translation's; the loss is the MSE of the standardized 6D rotation plus that of the translation code.
 //
-// Evaluation scores the held-out crops with data/metrics.h (ADD, ADD-S, ADD(-S) per object, paper 003 tables 1-2)
-// next to the mean-pose baseline: every held-out instance gets the mean training pose of its object (chordal mean
-// rotation, mean translation), the best a model that ignores the image and its box can do; and next to the
-// box prior (the mean rotation and translation code in each crop's own box), what the model gives if it uses the box
-// it is given and nothing of the pixels.
+// Each epoch is scored on validation crops carved out of the training split; early stopping and the selection watch
+// their median ADD(-S) error. The selected epoch's weights score the test crops once, at the end (nothing of the
+// test split is read before), with data/metrics.h (ADD, ADD-S, ADD(-S) per object, paper 003 tables 1-2) next to
+// the mean-pose baseline: every instance gets the mean training pose of its object (chordal mean rotation, mean
+// translation), the best a model that ignores the image and its box can do; and next to the box prior (the mean
+// rotation and translation code in each crop's own box), what the model gives if it uses the box it is given and
+// nothing of the pixels.
 #include <Eigen/Core>
 #include <array>
 #include <functional>
@@ -117,10 +119,13 @@ PoseLecTrExample jittered_example(const PoseLecTrItem& item, double jitter, int 
 
 struct PoseLecTrTrainOptions {
   std::string data;                   // BOP root
-  std::string train_split = "train";  // held out: test_split when it exists, else every 5th training item
+  std::string train_split = "train";  // the validation images are carved out of it (`validation`)
+  // Scored once, after training, with the selected epoch's weights; absent: 20% of the training images, in chunks.
   std::string test_split = "test";
+  BopValidation validation;  // the split early stopping and the epoch's selection watch
   PoseLecTrConfig model = PoseLecTrConfig::demo();
   int max_train_items = 0;  // 0: all
+  int max_val_items = 200;  // evenly spread over the validation crops (0: all)
   int max_test_items = 200;
   int steps_per_epoch = 0;  // 0: one pass over the training items
   double crop_scale = 1.2;
@@ -130,26 +135,25 @@ struct PoseLecTrTrainOptions {
   bool allocentric = false;
   double min_visib_fract = 0.1;
   uint64_t seed = 1;
-  std::string checkpoint;  // written after the best epoch when set
-  // When set: poselectr_results.csv (the best epoch's estimates) and mean_pose_results.csv (the baseline's), BOP
-  // results files that `vkpose eval bop --split <test split>` scores, and report.json of the best epoch.
+  std::string checkpoint;  // written after the best validation epoch when set
+  // When set: poselectr_results.csv (the test estimates) and mean_pose_results.csv (the baseline's), BOP results
+  // files that `vkpose eval bop --split <test split>` scores, and report.json of the test.
   std::string out_dir;
 };
 
 using PoseLecTrEpochReport = BopPoseEpochReport;
 
 struct PoseLecTrTrainResult {
-  size_t train_items = 0, test_items = 0;
-  std::vector<PoseLecTrEpochReport> epochs;
-  int best_epoch = -1;
-  double best_add_accuracy = 0;
-  double baseline_add_accuracy = 0;  // the mean training pose of the object for every held-out item
-  // The box prior (scored like an epoch): the object's mean rotation and mean translation code in each crop's own
-  // box, what the model gives if it ignores the pixels. The mean-pose baseline does not know the box; this does.
-  PoseLecTrEpochReport box_prior;
-  metrics::PoseReport report;           // held-out crops at the best epoch
-  metrics::PoseReport baseline_report;  // the same crops, the mean-pose baseline
-  std::vector<bop::PoseEstimate> estimates;  // of the best epoch
+  size_t train_items = 0;
+  bool test_split = false;  // the test crops are the test split's (else carved out of the training split)
+  std::vector<PoseLecTrEpochReport> epochs;  // scored on the validation split
+  int best_epoch = -1;  // the least median validation ADD(-S) error (early stopping's best): its weights are tested
+  // The selected epoch on the validation crops, and the test crops scored once with its weights; each next to the
+  // mean-pose baseline (the mean training pose of the object, which does not know the box) and the box prior (the
+  // object's mean rotation and mean translation code in each crop's own box: what the model gives if it ignores
+  // the pixels), fitted on the training crops.
+  BopPoseSplitScores validation, test;
+  std::vector<bop::PoseEstimate> estimates;  // of the test
   double seconds_per_step = 0, seconds = 0;
   std::vector<float> losses;  // per step
 };

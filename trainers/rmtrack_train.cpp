@@ -2,13 +2,14 @@
 
 #include <fmt/format.h>
 
+#include <Eigen/Geometry>
 #include <charconv>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
+#include <set>
 
 #include "render/image_io.h"
 #include "runtime/device.h"
@@ -189,7 +190,8 @@ std::string rmtrack_train_config_json(const RmtrackTrainConfig& c) {
       {"scenes", c.scenes},
       {"val_split", c.val_split},
       {"val_scenes", c.val_scenes},
-      {"val_every_nth_image", c.val_every_nth_image},
+      {"val_fraction", c.val_carve.fraction},
+      {"val_chunk", c.val_carve.chunk},
       {"min_visib_fract", c.min_visib_fract},
       {"batch", c.batch},
       {"lr", c.lr},
@@ -224,26 +226,36 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
   if (c.batch < 1) fail("rmtrack: batch {} must be positive", c.batch);
   if (c.steps < 1) fail("rmtrack: steps {} must be positive", c.steps);
   if (c.warmup_steps < 0) fail("rmtrack: warmup steps {} must not be negative", c.warmup_steps);
-  if (c.checkpoint_every < 0 || c.val_every < 0 || c.val_every_nth_image < 0 || c.val_frames < 0)
-    fail("rmtrack: checkpoint_every, val_every, val_every_nth_image and val_frames must not be negative");
-  RmtrackDataset data({.root = c.dataset, .split = c.split, .scenes = c.scenes, .min_visib_fract = c.min_visib_fract});
-
-  // Training and held-out samples.
-  std::vector<size_t> train, held_out;
+  if (c.checkpoint_every < 0 || c.val_every < 0 || c.val_frames < 0)
+    fail("rmtrack: checkpoint_every, val_every and val_frames must not be negative");
   const bool separate_val = !c.val_scenes.empty();
-  for (size_t i = 0; i < data.samples().size(); ++i) {
-    const int n = c.val_every_nth_image;
-    const bool held = !separate_val && n > 0 && data.samples()[i].im_id % n == n - 1;
-    (held ? held_out : train).push_back(i);
+  const std::string val_split = c.val_split.empty() ? c.split : c.val_split;
+  RmtrackDatasetOptions train_options{
+      .root = c.dataset, .split = c.split, .scenes = c.scenes, .min_visib_fract = c.min_visib_fract};
+  if (separate_val && val_split == c.split) {  // the validation scenes leave the training scenes
+    const std::set<int> held(c.val_scenes.begin(), c.val_scenes.end());
+    for (int scene : c.scenes)
+      if (held.count(scene)) fail("rmtrack: scene {} is both a training and a validation scene", scene);
+    if (train_options.scenes.empty()) train_options.scenes = list_scenes(c.dataset, c.split);
+    std::erase_if(train_options.scenes, [&](int scene) { return held.count(scene) > 0; });
+    if (train_options.scenes.empty()) fail("rmtrack: the validation scenes take every scene of split '{}'", c.split);
   }
+  RmtrackDataset data(train_options);
+
+  // Training and held-out samples: the validation scenes' (another dataset), or chunks of the training scenes.
+  std::vector<size_t> train, held_out;
+  std::vector<bool> held(data.samples().size(), false);
+  if (!separate_val) {
+    std::vector<SequenceFrame> frames;
+    for (const RmtrackSample& s : data.samples()) frames.push_back({s.scene_id, s.im_id});
+    held = carve_validation_chunks(frames, c.val_carve);
+  }
+  for (size_t i = 0; i < data.samples().size(); ++i) (held[i] ? held_out : train).push_back(i);
   if (train.empty()) fail("rmtrack: every sample of '{}' is held out for validation", c.dataset);
   std::unique_ptr<RmtrackDataset> val_data;
   if (separate_val) {
-    val_data =
-        std::make_unique<RmtrackDataset>(RmtrackDatasetOptions{.root = c.dataset,
-                                                               .split = c.val_split.empty() ? c.split : c.val_split,
-                                                               .scenes = c.val_scenes,
-                                                               .min_visib_fract = c.min_visib_fract});
+    val_data = std::make_unique<RmtrackDataset>(RmtrackDatasetOptions{
+        .root = c.dataset, .split = val_split, .scenes = c.val_scenes, .min_visib_fract = c.min_visib_fract});
     for (size_t i = 0; i < val_data->samples().size(); ++i) held_out.push_back(i);
   }
   RmtrackDataset& vdata = val_data ? *val_data : data;
@@ -335,7 +347,9 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
       it = make_item(data, sample, rmtrack::perturb_pose(sample.gt, c.perturbation, rng), sample.gt,
                      c.symmetric_target);
     }
-    result.zero_prediction_loss += pipeline.zero_prediction_loss(items) / double(c.steps - result.first_step);
+    const double zero_loss = pipeline.zero_prediction_loss(items);
+    result.zero_prediction_losses.push_back(float(zero_loss));
+    result.zero_prediction_loss += zero_loss / double(c.steps - result.first_step);
     pipeline.optimizer()->set_lr(rmtrack_learning_rate(c, s));
     const float loss = pipeline.run(items);
     if (!std::isfinite(loss)) fail("rmtrack: loss became {} at step {}", loss, s);

@@ -16,6 +16,7 @@
 #include "models/rmtrack_flow_pose.h"
 #include "models/rmtrack_geometry.h"
 #include "models/rmtrack_loss.h"
+#include "trainers/validation_split.h"
 
 namespace vkp {
 
@@ -25,11 +26,13 @@ struct RmtrackTrainConfig {
   std::string dataset;  // BOP layout root
   std::string split = "train";
   std::vector<int> scenes;  // empty: all scenes of the split
-  // Held out for validation: these scenes of val_split when given, else every val_every_nth_image-th image (by
-  // position within its scene) of the training scenes, which training then never draws. 0 disables validation.
+  // Held out for validation, never drawn for training: these whole scenes of val_split when given (of the training
+  // split, they leave the training scenes), else chunks of consecutive images of the training scenes
+  // (trainers/validation_split.h: neighbouring frames of a sequence are near duplicates, so every n-th image would
+  // validate on frames whose neighbours train). val_carve.fraction 0 without val_scenes: no validation.
   std::string val_split;  // empty: the training split
   std::vector<int> val_scenes;
-  int val_every_nth_image = 10;
+  ValidationCarve val_carve;
   int val_frames = 64;  // at most this many held-out samples per validation, evenly spread
   int val_every = 200;  // steps between validations (0: only after the last step)
   double min_visib_fract = 0.1;
@@ -108,8 +111,9 @@ struct RmtrackTrainResult {
   std::vector<float> flow_losses;
   double zero_flow_loss = 0;
   // The loss of predicting "no change" (a zero label) on the same batches, under the same loss: the level a model
-  // must get below.
+  // must get below. Its mean over the steps, and each step's (beside `losses`).
   double zero_prediction_loss = 0;
+  std::vector<float> zero_prediction_losses;
   std::vector<RmtrackValidation> validations;
   size_t train_samples = 0, val_samples = 0;
   double wall_ms_per_step = 0;    // host view, validation and checkpoints excluded

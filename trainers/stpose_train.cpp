@@ -1,5 +1,7 @@
 #include "trainers/stpose_train.h"
 
+#include <fmt/ranges.h>
+
 #include <algorithm>
 #include <cctype>
 #include <chrono>
@@ -20,6 +22,7 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
+#include "runtime/parameters.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
 #include "trainers/rmtrack_data.h"
@@ -185,33 +188,37 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-std::vector<STPoseImage> load_images(const STPoseTrainOptions& o, const std::string& split, int max_instances) {
+// The images `keys` of `split` (each scene's JSON files read once), with at most max_instances usable instances.
+std::vector<STPoseImage> load_images(const STPoseTrainOptions& o, const std::string& split,
+                                     const std::vector<BopImageKey>& keys, int max_instances) {
   std::vector<STPoseImage> images;
-  for (int scene_id : list_scenes(o.data, split)) {
-    const std::string dir = bop::scene_dir(o.data, split, scene_id);
-    bop::Scene scene = bop::read_scene(dir);
-    if (scene.gt_info.empty()) fail("stpose: scene '{}' has no scene_gt_info.json (the queries need its boxes)", dir);
-    for (const auto& [im_id, instances] : scene.gt) {
-      const auto& infos = scene.gt_info.at(im_id);
-      STPoseImage im;
-      im.scene_id = scene_id;
-      im.im_id = im_id;
-      im.K = scene.camera.at(im_id).K;
-      for (size_t k = 0; k < instances.size() && int(im.instances.size()) < max_instances; ++k) {
-        const bop::GtInfo& info = infos[k];
-        if (info.visib_fract < o.min_visib_fract) continue;
-        std::array<int, 4> box = info.bbox_obj[2] > 0 ? info.bbox_obj : info.bbox_visib;
-        if (box[2] <= 0 || box[3] <= 0) continue;
-        im.instances.push_back({instances[k].obj_id, 0, 0.0, {instances[k].R_m2c, instances[k].t_m2c_m},
-                                {double(box[0]), double(box[1]), double(box[2]), double(box[3])}});
-      }
-      if (im.instances.empty()) continue;
-      data::ImageU8 rgb = bop::read_rgb(bop::rgb_path(dir, im_id));
-      im.width_px = rgb.width, im.height_px = rgb.height;
-      im.image = resample_planar(rgb, 0, 0, double(rgb.width) / o.model.image_width,
-                                 double(rgb.height) / o.model.image_height, o.model.image_width, o.model.image_height);
-      images.push_back(std::move(im));
+  bop::Scene scene;
+  int scene_id = -1;
+  for (const BopImageKey& key : keys) {
+    if (key.scene_id != scene_id) {
+      scene = bop::read_scene(bop::scene_dir(o.data, split, key.scene_id));
+      scene_id = key.scene_id;
     }
+    const auto& instances = scene.gt.at(key.im_id);
+    const auto& infos = scene.gt_info.at(key.im_id);  // usable_images checked the scene has them
+    STPoseImage im;
+    im.scene_id = key.scene_id;
+    im.im_id = key.im_id;
+    im.K = scene.camera.at(key.im_id).K;
+    for (size_t k = 0; k < instances.size() && int(im.instances.size()) < max_instances; ++k) {
+      const std::optional<std::array<int, 4>> box = usable_box(infos[k], o.min_visib_fract);
+      if (!box) continue;
+      im.instances.push_back({instances[k].obj_id,
+                              0,
+                              0.0,
+                              {instances[k].R_m2c, instances[k].t_m2c_m},
+                              {double((*box)[0]), double((*box)[1]), double((*box)[2]), double((*box)[3])}});
+    }
+    const data::ImageU8 rgb = bop::read_rgb(bop::rgb_path(scene.dir, key.im_id));
+    im.width_px = rgb.width, im.height_px = rgb.height;
+    im.image = resample_planar(rgb, 0, 0, double(rgb.width) / o.model.image_width,
+                               double(rgb.height) / o.model.image_height, o.model.image_width, o.model.image_height);
+    images.push_back(std::move(im));
   }
   return images;
 }
@@ -247,6 +254,23 @@ std::array<float, 4> normalized_box(const std::array<double, 4>& px, const STPos
           float(px[2] / im.width_px), float(px[3] / im.height_px)};
 }
 
+// Every instance of `images` with its ground-truth box as the query.
+std::vector<STPoseQueries> ground_truth_queries(const std::vector<STPoseImage>& images) {
+  std::vector<STPoseQueries> out;
+  for (const STPoseImage& im : images) {
+    STPoseQueries q{&im, {}};
+    for (const STPoseInstance& inst : im.instances) q.boxes.push_back(normalized_box(inst.box_px, im));
+    out.push_back(std::move(q));
+  }
+  return out;
+}
+
+// What a split's images come from, for the messages.
+std::string describe_validation(const BopValidation& v) {
+  if (!v.scenes.empty()) return fmt::format("scenes {}", fmt::join(v.scenes, ","));
+  return fmt::format("{:g}% in chunks of {} images", 100 * v.carve.fraction, v.carve.chunk);
+}
+
 }  // namespace
 
 STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrainOptions& o,
@@ -256,19 +280,30 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
   };
   const auto run_start = Clock::now();
   if (!o.out_dir.empty()) std::filesystem::create_directories(o.out_dir);
+  if (o.validation.scenes.empty() && !(o.validation.carve.fraction > 0))
+    fail("stpose: the epoch is selected on a validation split: give it a fraction of the training images or scenes");
+  // The detector's boxes of the test images, read now so that a bad file fails before training; used at the end.
+  std::map<std::array<int, 3>, std::array<double, 4>> detected;
+  if (o.boxes == STPoseBoxSource::Detector) {
+    if (o.detector_boxes.empty()) fail("stpose: box source 'detector' needs a detector box file");
+    detected = read_detector_boxes(o.detector_boxes);
+  }
   const int max_q = int(o.model.queries);
-  std::vector<STPoseImage> train, test;
-  const bool held_out_split = split_train_held_out(
-      o.data, o.train_split, o.test_split, o.max_train_images, o.max_test_images,
-      [&](const std::string& split) { return load_images(o, split, max_q); }, train, test);
-  if (train.empty()) fail("stpose: no usable images in '{}/{}'", o.data, o.train_split);
-  if (test.empty()) fail("stpose: no held-out images in '{}'", o.data);
+  // Only the training split is read here: the test split waits for the final evaluation.
+  const BopSplits splits =
+      split_bop_images(o.data, o.train_split, o.test_split, o.min_visib_fract, o.validation, "stpose");
+  std::vector<BopImageKey> train_keys = splits.train;
+  if (o.max_train_images > 0 && train_keys.size() > size_t(o.max_train_images))
+    train_keys.resize(size_t(o.max_train_images));
+  std::vector<STPoseImage> train = load_images(o, o.train_split, train_keys, max_q);
+  std::vector<STPoseImage> val =
+      load_images(o, o.train_split, evenly_spread(splits.val, size_t(o.max_val_images)), max_q);
   const int batch = o.model.batch;
   if (int(train.size()) < batch) fail("stpose: {} training images, fewer than the batch {}", train.size(), batch);
 
-  // Object classes: the ids of the training instances, ascending.
+  // Object classes: the ids of the training split's instances, ascending.
   std::set<int> obj_ids;
-  for (const auto* set : {&train, &test})
+  for (const auto* set : {&train, &val})
     for (const STPoseImage& im : *set)
       for (const STPoseInstance& inst : im.instances) obj_ids.insert(inst.obj_id);
   const PoseObjects objects = load_pose_objects(o.data, obj_ids);
@@ -276,21 +311,33 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
   for (int id : obj_ids) class_of.emplace(id, int(class_of.size()));
   STPoseConfig model = o.model;
   model.classes = int64_t(class_of.size());
-  std::map<int, double> diameter;
-  for (const metrics::ObjectModel& m : objects.models) diameter[m.obj_id] = m.diameter_m;
-  size_t test_instances = 0;
-  for (auto* set : {&train, &test})
-    for (STPoseImage& im : *set)
-      for (STPoseInstance& inst : im.instances) {
-        inst.class_index = class_of.at(inst.obj_id);
+  // Each instance's class and diameter; an object the training split never shows has no class-specific head, so its
+  // instances are dropped (and counted).
+  auto annotate = [&](std::vector<STPoseImage>& images, const PoseObjects& known) {
+    std::map<int, double> diameter;
+    for (const metrics::ObjectModel& m : known.models) diameter[m.obj_id] = m.diameter_m;
+    size_t dropped = 0;
+    for (STPoseImage& im : images)
+      dropped += std::erase_if(im.instances, [&](STPoseInstance& inst) {
+        auto c = class_of.find(inst.obj_id);
+        if (c == class_of.end() && model.class_specific) return true;
+        inst.class_index = c == class_of.end() ? 0 : c->second;
         inst.diameter_m = diameter.at(inst.obj_id);
-      }
-  for (const STPoseImage& im : test) test_instances += im.instances.size();
+        return false;
+      });
+    std::erase_if(images, [](const STPoseImage& im) { return im.instances.empty(); });
+    return dropped;
+  };
+  annotate(train, objects);
+  annotate(val, objects);
+  if (val.empty())
+    fail("stpose: no validation images in '{}/{}' ({})", o.data, o.train_split, describe_validation(o.validation));
 
   // The translation head's standardization, from the training instances' targets in their ground-truth boxes.
   Eigen::Vector3d t_mean = Eigen::Vector3d::Zero(), t_var = Eigen::Vector3d::Zero();
   size_t train_instances = 0;
   MeanPoseBaseline mean_pose;
+  BoxPrior prior;
   auto target_of = [&](const STPoseImage& im, const STPoseInstance& inst) {
     return stpose_translation_target(model.translation, im, inst, normalized_box(inst.box_px, im));
   };
@@ -299,79 +346,54 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
       t_mean += target_of(im, inst);
       ++train_instances;
       mean_pose.add(inst.obj_id, inst.gt);
+      prior.add(inst.obj_id, inst.gt,
+                stpose_translation_target(STPoseTranslation::BoxCode, im, inst, normalized_box(inst.box_px, im)));
     }
   t_mean /= double(train_instances);
   for (const STPoseImage& im : train)
     for (const STPoseInstance& inst : im.instances) t_var += (target_of(im, inst) - t_mean).cwiseAbs2();
   const Eigen::Vector3d t_std = (t_var / double(train_instances)).cwiseSqrt().cwiseMax(1e-3);
   for (int k = 0; k < 3; ++k) model.translation_mean[size_t(k)] = float(t_mean[k]), model.translation_std[size_t(k)] = float(t_std[k]);
-  say(fmt::format("stpose: {} training images ({} instances), {} held-out images ({} instances, {}) at {}x{} from {} "
-                  "({:.1f} s)",
-                  train.size(), train_instances, test.size(), test_instances,
-                  held_out_split ? "split " + o.test_split : "every 5th training image", model.image_width,
-                  model.image_height, o.data, seconds_since(run_start)));
 
   STPoseTrainResult result;
   result.train_images = train.size();
-  result.test_images = test.size();
-  result.test_instances = test_instances;
+  result.test_split = splits.test_split;
+  const std::vector<STPoseQueries> val_queries = ground_truth_queries(val);
 
-  // The mean-pose baseline on the held-out instances.
-  std::vector<bop::PoseEstimate> baseline_estimates;
-  {
-    metrics::PoseEvaluator evaluator(objects.models, objects.config);
-    for (const STPoseImage& im : test)
-      for (const STPoseInstance& inst : im.instances) {
-        const metrics::Pose pose = mean_pose.predict(inst.obj_id);
-        evaluator.add(inst.obj_id, inst.gt, pose, im.K);
-        baseline_estimates.push_back(pose_estimate(im.scene_id, im.im_id, inst.obj_id, pose));
-      }
-    result.baseline_report = evaluator.report();
-    result.baseline_add_accuracy = metrics::accuracy_below(add_s_in_diameters(evaluator, objects), 0.1);
-    say(fmt::format("stpose: mean-pose baseline, held-out ADD(-S) < 0.1 d: {:.1f}%", 100 * result.baseline_add_accuracy));
-  }
-
-  // Held-out query boxes: the ground truth, or the detector's box of the object (the ground truth where it has none).
-  std::vector<STPoseQueries> test_queries;
-  {
-    std::map<std::array<int, 3>, std::array<double, 4>> detected;
-    if (o.boxes == STPoseBoxSource::Detector) {
-      if (o.detector_boxes.empty()) fail("stpose: box source 'detector' needs a detector box file");
-      detected = read_detector_boxes(o.detector_boxes);
-    }
-    size_t missing = 0;
-    for (const STPoseImage& im : test) {
-      STPoseQueries q{&im, {}};
-      for (const STPoseInstance& inst : im.instances) {
-        auto it = detected.find({im.scene_id, im.im_id, inst.obj_id});
-        if (o.boxes == STPoseBoxSource::Detector && it == detected.end()) ++missing;
-        q.boxes.push_back(normalized_box(it == detected.end() ? inst.box_px : it->second, im));
-      }
-      test_queries.push_back(std::move(q));
-    }
-    if (missing) say(fmt::format("stpose: {} held-out instances have no detector box; they use the ground truth", missing));
-  }
-
-  {  // The box prior, on the boxes the held-out queries use; a box's code is taken in its query square.
-    BoxPrior prior;
-    for (const STPoseImage& im : train)
-      for (const STPoseInstance& inst : im.instances)
-        prior.add(inst.obj_id, inst.gt,
-                  stpose_translation_target(STPoseTranslation::BoxCode, im, inst, normalized_box(inst.box_px, im)));
-    metrics::PoseEvaluator evaluator(objects.models, objects.config);
-    for (const STPoseQueries& q : test_queries)
+  // The two baselines, fitted on the training instances, on `queries`' instances; the box prior's translation code
+  // is taken in each query's square. The mean pose's estimates go to `estimates` when given.
+  auto score_baselines = [&](const std::vector<STPoseQueries>& queries, const PoseObjects& known,
+                             BopPoseSplitScores& scores, std::vector<bop::PoseEstimate>* estimates) {
+    metrics::PoseEvaluator mean(known.models, known.config), box(known.models, known.config);
+    scores.images = queries.size();
+    for (const STPoseQueries& q : queries)
       for (size_t j = 0; j < q.image->instances.size(); ++j) {
         const STPoseInstance& inst = q.image->instances[j];
+        const metrics::Pose pose = mean_pose.predict(inst.obj_id);
+        mean.add(inst.obj_id, inst.gt, pose, q.image->K);
+        if (estimates) estimates->push_back(pose_estimate(q.image->scene_id, q.image->im_id, inst.obj_id, pose));
         const QuerySquare sq = query_square(q.boxes[j], *q.image);
-        evaluator.add(inst.obj_id, inst.gt, prior.predict(inst.obj_id, q.image->K, sq.centre_px, sq.side_px,
-                                                          inst.diameter_m),
-                      q.image->K);
+        box.add(inst.obj_id, inst.gt, prior.predict(inst.obj_id, q.image->K, sq.centre_px, sq.side_px, inst.diameter_m),
+                q.image->K);
+        ++scores.instances;
       }
-    score_frames(evaluator, objects, result.box_prior);
-    say(fmt::format("stpose: box prior (mean rotation and box translation code in each query's box), held-out "
-                    "ADD(-S) < 0.1 d: {:.1f}%",
-                    100 * result.box_prior.add_accuracy));
-  }
+    scores.mean_pose_report = mean.report();
+    score_frames(mean, known, scores.mean_pose);
+    score_frames(box, known, scores.box_prior);
+  };
+  score_baselines(val_queries, objects, result.validation, nullptr);
+  say(
+      fmt::format("stpose: {} training images ({} instances), {} validation images ({} instances; {} of split {}) at "
+                  "{}x{} from {}; test: {} ({:.1f} s)",
+                  train.size(), train_instances, val.size(), result.validation.instances,
+                  describe_validation(o.validation), o.train_split, model.image_width, model.image_height, o.data,
+                  splits.test_split ? "split " + o.test_split + ", read after training"
+                                    : fmt::format("{} training-split images carved out in chunks", splits.test.size()),
+                  seconds_since(run_start)));
+  say(fmt::format("stpose: validation baselines: mean pose {:.1f}% ADD(-S) < 0.1 d (median {:.3f} d), box prior "
+                  "(mean rotation and box translation code in each query's box) {:.1f}% (median {:.3f} d)",
+                  100 * result.validation.mean_pose.add_accuracy, result.validation.mean_pose.add_error_median_d,
+                  100 * result.validation.box_prior.add_accuracy, result.validation.box_prior.add_error_median_d));
 
   auto store = std::make_shared<ParameterStore>(o.seed);
   say("stpose: building and compiling the training and evaluation steps");
@@ -384,24 +406,25 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
                   "compiled in {:.1f} s",
                   result.tokens, result.kept_tokens, trainer.nodes(), seconds_since(compile_start)));
 
-  auto evaluate = [&](BopPoseEpochReport& report, std::vector<bop::PoseEstimate>& estimates) {
-    metrics::PoseEvaluator scoring(objects.models, objects.config);
-    estimates.clear();
-    for (size_t first = 0; first < test_queries.size(); first += size_t(batch)) {
+  // Scores the model on `queries`; fills `report` and returns the per-object report (estimates when asked).
+  auto evaluate = [&](const std::vector<STPoseQueries>& queries, const PoseObjects& known, BopPoseEpochReport& report,
+                      std::vector<bop::PoseEstimate>* estimates) {
+    metrics::PoseEvaluator scoring(known.models, known.config);
+    for (size_t first = 0; first < queries.size(); first += size_t(batch)) {
       std::vector<STPoseQueries> b;  // the last batch repeats its last image
-      for (size_t i = 0; i < size_t(batch); ++i) b.push_back(test_queries[std::min(first + i, test_queries.size() - 1)]);
+      for (size_t i = 0; i < size_t(batch); ++i) b.push_back(queries[std::min(first + i, queries.size() - 1)]);
       evaluator.run(b);
       const auto poses = evaluator.poses();
-      for (size_t i = 0; i < size_t(batch) && first + i < test_queries.size(); ++i) {
+      for (size_t i = 0; i < size_t(batch) && first + i < queries.size(); ++i) {
         const STPoseImage& im = *b[i].image;
         for (size_t j = 0; j < im.instances.size(); ++j) {
           const STPoseInstance& inst = im.instances[j];
           scoring.add(inst.obj_id, inst.gt, poses[i][j], im.K);
-          estimates.push_back(pose_estimate(im.scene_id, im.im_id, inst.obj_id, poses[i][j]));
+          if (estimates) estimates->push_back(pose_estimate(im.scene_id, im.im_id, inst.obj_id, poses[i][j]));
         }
       }
     }
-    score_frames(scoring, objects, report);
+    score_frames(scoring, known, report);
     return scoring.report();
   };
 
@@ -409,6 +432,7 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
   Rng rng(o.seed, "stpose.jitter");
   const int steps_per_epoch = o.steps_per_epoch > 0 ? o.steps_per_epoch : std::max(1, int(train.size()) / batch);
   double train_seconds = 0, best_error = INFINITY;
+  std::vector<float> best_weights;  // the selected epoch's parameters
   int steps_done = 0;
   for (int epoch = 0; epoch < model.epochs; ++epoch) {
     const auto epoch_start = Clock::now();
@@ -443,26 +467,59 @@ STPoseTrainResult train_stpose(std::shared_ptr<Device> device, const STPoseTrain
     report.epoch = epoch + 1;
     report.train_loss = loss_sum / steps_per_epoch;
     report.lr = model.lr;
-    std::vector<bop::PoseEstimate> estimates;
-    metrics::PoseReport full = evaluate(report, estimates);
+    metrics::PoseReport full = evaluate(val_queries, objects, report, nullptr);
     report.seconds = seconds_since(epoch_start);
     result.epochs.push_back(report);
     if (cb.epoch) cb.epoch(report);
-    if (report.add_error_median_d < best_error || result.best_epoch < 0) {  // the best epoch by median ADD(-S) error
+    if (report.add_error_median_d < best_error || result.best_epoch < 0) {  // by median validation ADD(-S) error
       best_error = report.add_error_median_d;
       result.best_epoch = epoch + 1;
-      result.best_add_accuracy = report.add_accuracy;
-      result.report = std::move(full);
-      result.estimates = std::move(estimates);
+      result.validation.model = report;
+      result.validation.model_report = std::move(full);
+      best_weights = store->snapshot();
     }
   }
   result.seconds_per_step = steps_done ? train_seconds / steps_done : 0;
+  store->restore(best_weights);
+
+  // The test split, read and scored once, with the selected epoch's weights.
+  std::vector<BopImageKey> test_keys =
+      splits.test_split ? usable_images(o.data, o.test_split, o.min_visib_fract, "stpose") : splits.test;
+  if (o.max_test_images > 0 && test_keys.size() > size_t(o.max_test_images))
+    test_keys.resize(size_t(o.max_test_images));
+  std::vector<STPoseImage> test = load_images(o, splits.test_split ? o.test_split : o.train_split, test_keys, max_q);
+  std::set<int> test_ids;
+  for (const STPoseImage& im : test)
+    for (const STPoseInstance& inst : im.instances) test_ids.insert(inst.obj_id);
+  const PoseObjects test_objects = load_pose_objects(o.data, test_ids);
+  if (const size_t dropped = annotate(test, test_objects))
+    say(fmt::format("stpose: {} test instances show objects the training split does not; they are not scored",
+                    dropped));
+  if (test.empty()) fail("stpose: no test images in '{}'", o.data);
+  std::vector<STPoseQueries> test_queries = ground_truth_queries(test);
+  if (o.boxes == STPoseBoxSource::Detector) {  // the detector's box of the object, the ground truth where it has none
+    size_t missing = 0;
+    for (STPoseQueries& q : test_queries)
+      for (size_t j = 0; j < q.boxes.size(); ++j) {
+        auto it = detected.find({q.image->scene_id, q.image->im_id, q.image->instances[j].obj_id});
+        if (it == detected.end())
+          ++missing;
+        else
+          q.boxes[j] = normalized_box(it->second, *q.image);
+      }
+    if (missing) say(fmt::format("stpose: {} test instances have no detector box; they use the ground truth", missing));
+  }
+  std::vector<bop::PoseEstimate> baseline_estimates;
+  score_baselines(test_queries, test_objects, result.test, &baseline_estimates);
+  result.test.model_report = evaluate(test_queries, test_objects, result.test.model, &result.estimates);
+  result.test.model.epoch = result.best_epoch;
   if (!o.out_dir.empty()) {
     const std::filesystem::path dir(o.out_dir);
     bop::write_results_csv((dir / "stpose_results.csv").string(), result.estimates);
     bop::write_results_csv((dir / "mean_pose_results.csv").string(), baseline_estimates);
-    result.report.write_json((dir / "report.json").string());
-    say(fmt::format("stpose: wrote stpose_results.csv, mean_pose_results.csv and report.json to {}", o.out_dir));
+    result.test.model_report.write_json((dir / "report.json").string());
+    say(fmt::format("stpose: wrote stpose_results.csv, mean_pose_results.csv and report.json (the test) to {}",
+                    o.out_dir));
   }
   result.seconds = seconds_since(run_start);
   return result;

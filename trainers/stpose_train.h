@@ -9,8 +9,10 @@
 // translation = mean Euclidean distance, rotation = mean geodesic angle (MATH.md) over the real queries. With the
 // box-code translation (STPoseTranslation::BoxCode) the translation target is the code in the query's box (the
 // jittered box when training on jittered boxes) and its distance is taken in standardized units.
-// Evaluation scores the held-out instances (last decoder layer) with data/metrics.h next to the mean-pose baseline
-// (trainers/bop_pose_common.h).
+// Each epoch is scored on a validation split carved out of the training images (last decoder layer, data/metrics.h);
+// the epoch of least median ADD(-S) error is selected, and its weights score the test split once, at the end, next
+// to the mean-pose baseline and the box prior (trainers/bop_pose_common.h). Nothing of the test split is read
+// before then.
 #include <Eigen/Core>
 #include <array>
 #include <memory>
@@ -96,33 +98,37 @@ const char* stpose_box_source_name(STPoseBoxSource s);  // "gt", "jitter", "dete
 
 struct STPoseTrainOptions {
   std::string data;                   // BOP root
-  std::string train_split = "train";  // held out: test_split when it exists, else every 5th training image
+  std::string train_split = "train";  // the validation images are carved out of it (`validation`)
+  // Scored once, after training, with the selected epoch's weights; absent: 20% of the training images, in chunks.
   std::string test_split = "test";
+  BopValidation validation;  // the split the epoch is selected on
   STPoseConfig model = STPoseConfig::demo();
   int max_train_images = 0;  // 0: all
+  int max_val_images = 100;  // evenly spread over the validation images (0: all)
   int max_test_images = 100;
   int steps_per_epoch = 0;  // 0: one pass over the training images
   double min_visib_fract = 0.1;
   STPoseBoxSource boxes = STPoseBoxSource::GroundTruth;
   double jitter = 0.1;  // Jittered: centre and size moved by up to this fraction of the box's size
   // Detector: a CSV of scene_id,im_id,obj_id,x,y,w,h[,score] (pixels; a header line is skipped), the
-  // highest-scoring box of an object in an image taken as its query at evaluation (training uses the ground truth).
+  // highest-scoring box of an object in a test image taken as its query (training and validation use the ground
+  // truth: the file's ids are the test split's).
   std::string detector_boxes;
   uint64_t seed = 1;
-  std::string out_dir;  // stpose_results.csv, mean_pose_results.csv, report.json (for `vkpose eval bop`)
+  std::string out_dir;  // stpose_results.csv, mean_pose_results.csv, report.json of the test (for `vkpose eval bop`)
 };
 
 struct STPoseTrainResult {
-  size_t train_images = 0, test_images = 0, test_instances = 0;
+  size_t train_images = 0;
+  bool test_split = false;  // the test images are the test split's (else carved out of the training split)
   int64_t tokens = 0, kept_tokens = 0;
-  std::vector<BopPoseEpochReport> epochs;
-  int best_epoch = -1;
-  double best_add_accuracy = 0, baseline_add_accuracy = 0;
-  metrics::PoseReport report, baseline_report;
-  // The box prior (trainers/bop_pose_common.h) on the held-out instances' query boxes: the mean rotation and box
-  // translation code, what the model gives if it reads its query boxes and no pixels.
-  BopPoseEpochReport box_prior;
-  std::vector<bop::PoseEstimate> estimates;
+  std::vector<BopPoseEpochReport> epochs;  // scored on the validation split
+  int best_epoch = -1;                     // the least median validation ADD(-S) error: its weights are tested
+  // The selected epoch on the validation split, and the test split scored once with its weights; each next to the
+  // mean-pose baseline and the box prior (the mean rotation and box translation code in each query's box: what the
+  // model gives if it reads its query boxes and no pixels), fitted on the training images.
+  BopPoseSplitScores validation, test;
+  std::vector<bop::PoseEstimate> estimates;  // of the test
   double seconds_per_step = 0, seconds = 0;
   std::vector<float> losses;
 };

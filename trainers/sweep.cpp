@@ -111,7 +111,16 @@ std::map<std::string, double> read_run_metrics(const std::string& path) {
   return out;
 }
 
+void check_sweep_metric(const std::string& metric) {
+  if (metric.starts_with("test_"))
+    fail(
+        "sweep: --metric {} is a test-split figure; ranking by it selects the point on the test split. Rank by a "
+        "validation figure ({}) and read the chosen run's test figures",
+        metric, "val_" + metric.substr(5));
+}
+
 std::string format_sweep_table(std::vector<SweepRow> rows, const std::string& metric, bool maximize) {
+  check_sweep_metric(metric);
   for (const SweepRow& r : rows)
     if (!r.metrics.count(metric))
       fail("sweep: the run {} reported no '{}' (it has: {})", grid_point_name(r.point), metric, [&] {

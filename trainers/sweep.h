@@ -3,7 +3,8 @@
 // a list of axes `key=v1,v2,...`, each key a long option of the command (`lr` -> `--lr`); every combination is one
 // run of the command with those options added, and each run writes its final figures as a flat JSON object (the
 // commands' `--metrics FILE`). `vkpose sweep` (sweep_command.cpp) runs the points, skipping those whose metrics
-// file exists, so an interrupted sweep resumes where it stopped.
+// file exists, so an interrupted sweep resumes where it stopped. Runs are ranked by a validation figure (val_*,
+// from the validation split each trainer carves out of its training data), never by a test one (test_*).
 #include <map>
 #include <string>
 #include <vector>
@@ -31,6 +32,11 @@ struct SweepRow {
   std::map<std::string, std::string> point;
   std::map<std::string, double> metrics;
 };
+// Refuses (an Error) to rank by a figure of the test split: the training commands name those test_*, and a sweep
+// that picks its point by one selects on the data it then reports. Rank by a validation figure (val_*) or a
+// training one, and read the test figures of the chosen point.
+void check_sweep_metric(const std::string& metric);
+
 // Rows sorted by `metric`, best first (lowest unless `maximize`); a row without the metric is an Error naming it.
 // Columns: the grid keys, then `metric`, then the other metrics in name order.
 std::string format_sweep_table(std::vector<SweepRow> rows, const std::string& metric, bool maximize);

@@ -55,6 +55,7 @@ std::string last_lines(const std::string& path, size_t n) {
 }
 
 void run_sweep(const SweepOptions& o) {
+  check_sweep_metric(o.metric);  // before any run
   std::vector<GridAxis> axes;
   for (const std::string& g : o.grid) axes.push_back(parse_grid_axis(g));
   const std::vector<std::map<std::string, std::string>> points = expand_grid(axes);
@@ -104,7 +105,10 @@ void register_sweep(CLI::App& app) {
       "sweep", "Run a training command over a hyper-parameter grid (resumable) and rank the points by a metric");
   static SweepOptions o;
   cmd->add_option("--grid", o.grid, "An axis key=v1,v2,... (the command's --key); repeat for more axes")->required();
-  cmd->add_option("--metric", o.metric, "The figure of each run's --metrics JSON to rank by")->required();
+  cmd->add_option("--metric", o.metric,
+                  "The figure of each run's --metrics JSON to rank by: a validation one (val_*) or a training one; "
+                  "test_* figures are refused")
+      ->required();
   cmd->add_flag("--maximize", o.maximize, "Higher is better (default: lower)");
   cmd->add_option("--out", o.out, "Directory of each point's metrics JSON and log")->required();
   cmd->add_option("command", o.command, "After --: the vkpose command to run, e.g. train camera-pose --data D")

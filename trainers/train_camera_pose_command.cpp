@@ -1,5 +1,6 @@
 // `vkpose train camera-pose --data DIR`: paper 001 (VGG19 fc7 -> LSA -> two small CNNs) on a Cambridge Landmarks
-// scene directory (dataset_train.txt, dataset_test.txt, images), real or from `vkpose synth landmarks`.
+// scene directory (dataset_train.txt, dataset_test.txt, images), real or from `vkpose synth landmarks`. Validation:
+// chunks of consecutive training images of each sequence, never trained on; the test list is read after training.
 #include <fmt/ranges.h>
 
 #include <CLI/CLI.hpp>
@@ -10,6 +11,8 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "trainers/camera_pose_train.h"
+#include "trainers/sweep.h"
+#include "trainers/validation_cli.h"
 
 namespace vkp::cli {
 
@@ -23,6 +26,7 @@ struct CameraPoseOptions {
   int64_t components = 0, vgg_width_divisor = 0, classifier_width = 0;
   double lr = 0;
   uint64_t seed = 1;
+  ValidationCarve validation;
 };
 
 std::vector<CameraPoseLabel> labels_of(const std::vector<cambridge::Frame>& frames) {
@@ -56,24 +60,24 @@ void run(const CameraPoseOptions& o) {
 
   namespace fs = std::filesystem;
   const fs::path root(o.data);
-  auto train_frames = cambridge::read_frames((root / "dataset_train.txt").string());
-  auto test_frames = cambridge::read_frames((root / "dataset_test.txt").string());
-  if (o.max_train > 0 && int(train_frames.size()) > o.max_train) {
-    std::vector<cambridge::Frame> kept;  // evenly spread
-    for (int i = 0; i < o.max_train; ++i)
-      kept.push_back(train_frames[size_t(i) * train_frames.size() / size_t(o.max_train)]);
-    train_frames = kept;
-  }
-  if (train_frames.empty() || test_frames.empty())
-    fail("train camera-pose: '{}' has {} training and {} test frames; both are needed", o.data, train_frames.size(),
-         test_frames.size());
+  // Only dataset_train.txt now: the test list and its images are read once training is over.
+  auto listed =
+      evenly_spread(cambridge::read_frames((root / "dataset_train.txt").string()), size_t(std::max(0, o.max_train)));
+  std::vector<std::string> listed_images;
+  for (const auto& f : listed) listed_images.push_back(f.image);
+  const std::vector<bool> held = carve_image_sequences(listed_images, o.validation);
+  std::vector<cambridge::Frame> train_frames, val_frames;
+  for (size_t i = 0; i < listed.size(); ++i) (held[i] ? val_frames : train_frames).push_back(listed[i]);
+  if (train_frames.empty()) fail("train camera-pose: '{}' has no training frames", o.data);
 
   auto device = Device::open({.selector = o.device});
   fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
-  fmt::print("camera-pose ({} config): {} train / {} test images at {}x{}, VGG19 widths /{} classifier {}{}\n",
-             o.demo ? "demo" : "paper", train_frames.size(), test_frames.size(), c.image_size, c.image_size,
-             c.vgg.width_divisor, c.vgg.classifier_width,
-             o.vgg_weights.empty() ? " (random init: no --vgg-weights)" : "");
+  fmt::print(
+      "camera-pose ({} config): {} train / {} validation images ({:g}% of dataset_train.txt in chunks of {} "
+      "consecutive images of a sequence, never trained on) at {}x{}, VGG19 widths /{} classifier {}{}\n",
+      o.demo ? "demo" : "paper", train_frames.size(), val_frames.size(), 100 * o.validation.fraction,
+      o.validation.chunk, c.image_size, c.image_size, c.vgg.width_divisor, c.vgg.classifier_width,
+      o.vgg_weights.empty() ? " (random init: no --vgg-weights)" : "");
   if (c.vgg_finetune.epochs > 0)
     fmt::print("vgg19 fine-tuned on the training poses first: {} epochs, Adam lr {}, batch {} (the paper keeps "
                "ImageNet's VGG19 fixed: --vgg-finetune-epochs 0)\n",
@@ -97,7 +101,7 @@ void run(const CameraPoseOptions& o) {
       std::fflush(stdout);
     };
   };
-  const auto train_labels = labels_of(train_frames), test_labels = labels_of(test_frames);
+  const auto train_labels = labels_of(train_frames), val_labels = labels_of(val_frames);
   const int finetune_every = std::max(1, c.vgg_finetune.epochs / 10);
   auto vgg = prepare_vgg19(device, c, paths(train_frames), train_labels, o.vgg_weights, [&](const VggFinetuneEpoch& e) {
     if (e.epoch == 1 || e.epoch % finetune_every == 0 || e.epoch == c.vgg_finetune.epochs) {
@@ -106,15 +110,26 @@ void run(const CameraPoseOptions& o) {
     }
   });
   std::vector<float> train_features = extract_vgg19_fc7(device, c, vgg, paths(train_frames), report("train"));
-  std::vector<float> test_features = extract_vgg19_fc7(device, c, vgg, paths(test_frames), report("test"));
+  CameraPoseValidation validation;
+  validation.labels = val_labels;
+  if (!val_frames.empty())
+    validation.features = extract_vgg19_fc7(device, c, vgg, paths(val_frames), report("validation"));
   const int64_t dim = int64_t(train_features.size() / train_frames.size());
 
+  std::vector<cambridge::Frame> test_frames;
+  auto read_test_features = [&] {  // after training: the test list, its images, their features
+    test_frames = cambridge::read_frames((root / "dataset_test.txt").string());
+    if (test_frames.empty()) fail("train camera-pose: '{}' has no test frames", o.data);
+    return extract_vgg19_fc7(device, c, vgg, paths(test_frames), report("test"));
+  };
   const int every = std::max(1, c.epochs / 20);
   CameraPoseTrainResult r = train_camera_pose(
-      device, c, train_features, dim, train_labels, test_features, o.model, [&](const CameraPoseEpoch& e) {
+      device, c, train_features, dim, train_labels, validation, read_test_features, o.model,
+      [&](const CameraPoseEpoch& e) {
         if (e.epoch == 1 || e.epoch % every == 0 || e.epoch == c.epochs) {
-          fmt::print("epoch {:>4}  loss rotation {:.5f}  translation {:.5f}  {:.1f} s\n", e.epoch, e.rotation_loss,
-                     e.translation_loss, e.seconds);
+          fmt::print("epoch {:>4}  loss rotation {:.5f}  translation {:.5f}  validation {:.5f} / {:.5f}  {:.1f} s\n",
+                     e.epoch, e.rotation_loss, e.translation_loss, e.val_rotation_loss, e.val_translation_loss,
+                     e.seconds);
           std::fflush(stdout);
         }
       },
@@ -122,7 +137,14 @@ void run(const CameraPoseOptions& o) {
   fmt::print("lsa: {} -> {} components ({} requested) in {:.2f} s; {} steps/epoch of batch {}; training {:.1f} s\n",
              dim, r.lsa.components, c.lsa.components, r.lsa_seconds, r.steps_per_epoch, r.batch, r.train_seconds);
 
-  report_relocalization("camera-pose CNN", test_labels, r.predictions, train_labels, o.metrics);
+  std::map<std::string, double> metrics;
+  if (!val_frames.empty())
+    metrics =
+        report_relocalization("validation", "camera-pose CNN", val_labels, r.val_predictions, train_labels, "val_");
+  fmt::print("the last epoch's weights (no epoch is selected), test scored once:\n");
+  metrics.merge(
+      report_relocalization("test", "camera-pose CNN", labels_of(test_frames), r.predictions, train_labels, "test_"));
+  if (!o.metrics.empty()) write_run_metrics(o.metrics, metrics);
   if (!o.predictions.empty()) {
     std::vector<cambridge::Frame> out = test_frames;
     for (size_t i = 0; i < out.size(); ++i) {
@@ -163,7 +185,8 @@ void register_train_camera_pose(CLI::App& train) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--vgg-finetune-lr", o.vgg_finetune_lr, "Adam learning rate of the VGG19 fine-tuning (1e-4)")
       ->check(CLI::PositiveNumber);
-  cmd->add_option("--max-train", o.max_train, "Use at most N training images (evenly spread)");
+  cmd->add_option("--max-train", o.max_train, "Use at most N training images (evenly spread; validation included)");
+  add_validation_carve_options(*cmd, o.validation, "images");
   cmd->add_option("--vgg-weights", o.vgg_weights, "torchvision vgg19 weights (safetensors); else random init");
   cmd->add_option("--model", o.model, "Write the trained model (LSA + both CNNs, a fine-tuned VGG19 too) here (safetensors)");
   cmd->add_option("--predictions", o.predictions, "Write test predictions in dataset_test.txt's format");

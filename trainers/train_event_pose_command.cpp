@@ -6,8 +6,9 @@
 #include "data/event_image.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
-#include "runtime/random.h"
 #include "trainers/event_pose_train.h"
+#include "trainers/sweep.h"
+#include "trainers/validation_cli.h"
 
 namespace vkp::cli {
 
@@ -19,6 +20,7 @@ struct EventPoseOptions {
   int epochs = 0, batch = 0, image_size = 0, width_divisor = 0;
   double lr = 0;
   uint64_t seed = 1;
+  ValidationCarve validation;
 };
 
 void run(const EventPoseOptions& o) {
@@ -44,10 +46,6 @@ void run(const EventPoseOptions& o) {
     split = data::novel_split(samples.labels.size());
   else
     fail("train event-pose: --split '{}' is not random or novel", o.split);
-  if (o.split == "random") {  // random_split lists ascend; train in a shuffled order and keep a random val tail
-    Rng rng(c.seed, "event_pose.split");
-    for (size_t i = split.train.size(); i-- > 1;) std::swap(split.train[i], split.train[rng.below(i + 1)]);
-  }
 
   auto device = Device::open({.selector = o.device});
   fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
@@ -61,19 +59,36 @@ void run(const EventPoseOptions& o) {
   fmt::print("Adam lr {} (ReduceLROnPlateau x0.1, patience {}), batch {}, {} epochs, MSE\n", c.lr, c.plateau_patience,
              c.batch, c.epochs);
   std::fflush(stdout);
-  EventPoseTrainResult r = train_event_pose(device, c, samples, split.train, split.test, [](const EventPoseEpoch& e) {
-    fmt::print("epoch {:>4}  loss {:.5f}  val {:.5f}  lr {:.1e}  {:.1f} s\n", e.epoch, e.train_loss, e.val_loss, e.lr,
-               e.seconds);
-    std::fflush(stdout);
-  });
-  fmt::print("{} train / {} validation samples, {} steps/epoch of batch {}, training {:.1f} s; test with the weights of "
-             "epoch {} (lowest validation loss)\n",
-             r.train_samples, r.val_samples, r.steps_per_epoch, r.batch, r.train_seconds, r.best_epoch);
+  EventPoseTrainResult r = train_event_pose(
+      device, c, samples, split.train, split.test,
+      [](const EventPoseEpoch& e) {
+        fmt::print("epoch {:>4}  loss {:.5f}  validation {:.5f}  lr {:.1e}  {:.1f} s\n", e.epoch, e.train_loss,
+                   e.val_loss, e.lr, e.seconds);
+        std::fflush(stdout);
+      },
+      o.validation);
+  const double selected_val_loss = r.best_epoch > 0 ? r.epochs[size_t(r.best_epoch - 1)].val_loss : std::nan("");
+  fmt::print(
+      "{} train / {} validation samples ({:g}% of the training samples in chunks of {} consecutive ones, never "
+      "trained on), {} steps/epoch of batch {}, training {:.1f} s; selected: epoch {} (lowest validation loss, "
+      "{:.5f})\n",
+      r.train_samples, r.val_samples, 100 * o.validation.fraction, o.validation.chunk, r.steps_per_epoch, r.batch,
+      r.train_seconds, r.best_epoch, selected_val_loss);
 
-  std::vector<CameraPoseLabel> truth, train_labels;
-  for (size_t i : split.test) truth.push_back(samples.labels[i]);
-  for (size_t i : split.train) train_labels.push_back(samples.labels[i]);
-  report_relocalization("event-pose transformer", truth, r.predictions, train_labels, o.metrics);
+  auto labels_at = [&](const std::vector<size_t>& indices) {
+    std::vector<CameraPoseLabel> out;
+    for (size_t i : indices) out.push_back(samples.labels[i]);
+    return out;
+  };
+  const std::vector<CameraPoseLabel> train_labels = labels_at(r.train);
+  std::map<std::string, double> metrics = report_relocalization(
+      "validation", "event-pose transformer", labels_at(r.val), r.val_predictions, train_labels, "val_");
+  fmt::print("test, scored once with epoch {}'s weights:\n", r.best_epoch);
+  metrics.merge(report_relocalization("test", "event-pose transformer", labels_at(split.test), r.predictions,
+                                      train_labels, "test_"));
+  metrics["val_loss"] = selected_val_loss;
+  metrics["best_epoch"] = double(r.best_epoch);
+  if (!o.metrics.empty()) write_run_metrics(o.metrics, metrics);
   if (!o.predictions.empty()) {
     std::vector<event_camera::StampedPose> out;
     for (size_t k = 0; k < split.test.size(); ++k)
@@ -102,6 +117,7 @@ void register_train_event_pose(CLI::App& train) {
   cmd->add_option("--rotation", o.rotation, "Rotation head: euler (paper) or quaternion");
   cmd->add_option("--image-size", o.image_size, "Square event image side (paper 224)")->check(CLI::PositiveNumber);
   cmd->add_option("--predictions", o.predictions, "Write test predictions in groundtruth.txt's format");
+  add_validation_carve_options(*cmd, o.validation, "samples");
   cmd->add_option("--seed", o.seed, "Seed (initialization, split, order)")->capture_default_str();
   cmd->add_option("--device", o.device, "Device index or name substring");
   cmd->callback([] { run(o); });

@@ -1,4 +1,5 @@
-// `vkpose train poselectr`: PoseLecTr (paper 003) on a BOP-layout dataset, held-out ADD(-S) next to the mean pose.
+// `vkpose train poselectr`: PoseLecTr (paper 003) on a BOP-layout dataset, early stopping on a validation split
+// carved out of the training images, the test split's ADD(-S) next to the mean pose and the box prior.
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <memory>
@@ -7,6 +8,7 @@
 #include "runtime/error.h"
 #include "trainers/poselectr_train.h"
 #include "trainers/sweep.h"
+#include "trainers/validation_cli.h"
 
 namespace vkp::cli {
 
@@ -39,14 +41,19 @@ void register_train_poselectr(CLI::App& train) {
   cmd->add_flag("--allocentric", allocentric_rotation,
                 "Rotation target relative to the crop's viewing ray (default: in the camera frame)");
   cmd->add_option("--max-train", o.max_train_items, "At most this many training crops (0: all)")->capture_default_str();
-  cmd->add_option("--max-test", o.max_test_items, "At most this many held-out crops (0: all)")->capture_default_str();
-  cmd->add_option("--train-split", o.train_split, "Training split")->capture_default_str();
-  cmd->add_option("--test-split", o.test_split, "Held-out split (absent: every 5th training crop)")
+  cmd->add_option("--max-val", o.max_val_items, "At most this many validation crops, evenly spread (0: all)")
       ->capture_default_str();
+  cmd->add_option("--max-test", o.max_test_items, "At most this many test crops (0: all)")->capture_default_str();
+  cmd->add_option("--train-split", o.train_split, "Training split (the validation images are carved out of it)")
+      ->capture_default_str();
+  cmd->add_option("--test-split", o.test_split,
+                  "Test split, scored once after training (absent: 20% of the training images, in chunks)")
+      ->capture_default_str();
+  add_bop_validation_options(*cmd, o.validation);
   cmd->add_option("--seed", o.seed, "Seed for initialization and order")->capture_default_str();
-  cmd->add_option("--checkpoint", o.checkpoint, "Write the best epoch's parameters here (safetensors)");
+  cmd->add_option("--checkpoint", o.checkpoint, "Write the best validation epoch's parameters here (safetensors)");
   cmd->add_option("--out", o.out_dir,
-                  "Write the held-out estimates (poselectr_results.csv), the baseline's (mean_pose_results.csv) and "
+                  "Write the test estimates (poselectr_results.csv), the baseline's (mean_pose_results.csv) and "
                   "report.json here, for `vkpose eval bop`");
   cmd->add_option("--crop-scale", o.crop_scale, "Crop side / the larger side of the object's box")
       ->capture_default_str();
@@ -83,19 +90,16 @@ void register_train_poselectr(CLI::App& train) {
                o.crop_jitter > 0 ? fmt::format("; training crops jittered by {:g}", o.crop_jitter) : "");
     PoseLecTrCallbacks cb = printing_callbacks();
     PoseLecTrTrainResult r = train_poselectr(device, o, cb);
-    fmt::print("\nheld-out crops, epoch {} (the best):\n{}", r.best_epoch,
-               pose_comparison_table(r.report, r.baseline_report, poselectr_paper_name(*parsed)));
-    fmt::print("held-out ADD(-S) accuracy at 0.1 d over {} crops: {} {:.1f}%, mean-pose baseline {:.1f}%\n",
-               r.test_items, poselectr_paper_name(*parsed), 100 * r.best_add_accuracy, 100 * r.baseline_add_accuracy);
-    print_box_prior_comparison(poselectr_paper_name(*parsed), r.epochs[size_t(r.best_epoch - 1)], r.box_prior);
+    print_validation_and_test(poselectr_paper_name(*parsed), r.best_epoch, r.validation, r.test,
+                              r.test_split ? "split " + o.test_split : "training-split images carved out");
     fmt::print("{} training steps, {:.3f} s per step; loss first {:.4f}, last {:.4f}; {:.1f} s in all\n",
                r.losses.size(), r.seconds_per_step, r.losses.front(), r.losses.back(), r.seconds);
-    if (!metrics.empty())
-      write_run_metrics(metrics, {{"add_accuracy", r.best_add_accuracy},
-                                  {"baseline_add_accuracy", r.baseline_add_accuracy},
-                                  {"box_prior_add_accuracy", r.box_prior.add_accuracy},
-                                  {"best_epoch", double(r.best_epoch)},
-                                  {"final_loss", double(r.losses.back())}});
+    if (!metrics.empty()) {
+      std::map<std::string, double> m = bop_pose_metrics(r.validation, r.test);
+      m["best_epoch"] = double(r.best_epoch);
+      m["final_loss"] = double(r.losses.back());
+      write_run_metrics(metrics, m);
+    }
   });
 }
 

@@ -1,4 +1,6 @@
 // `vkpose train rmtrack`: RMTrack on a BOP-layout dataset with the renderer inside the recorded training step.
+#include <fmt/ranges.h>
+
 #include <CLI/CLI.hpp>
 
 #include "runtime/device.h"
@@ -6,6 +8,7 @@
 #include "trainers/rmtrack_cli.h"
 #include "trainers/rmtrack_train.h"
 #include "trainers/sweep.h"
+#include "trainers/validation_cli.h"
 
 namespace vkp::cli {
 
@@ -122,11 +125,15 @@ void register_train_rmtrack(CLI::App& train) {
   cmd->add_option("--dataset", config.dataset, "BOP-layout dataset root")->required();
   cmd->add_option("--split", config.split, "Training split")->capture_default_str();
   cmd->add_option("--scenes", config.scenes, "Training scene ids (default: all of the split)")->delimiter(',');
-  cmd->add_option("--val-split", config.val_split, "Split of --val-scenes (default: the training split)");
+  cmd->add_option("--val-split", config.val_split,
+                  "Split of --val-scenes (default: the training split, whose other scenes then train); not the split "
+                  "you report test results on");
   cmd->add_option("--val-scenes", config.val_scenes, "Held-out scene ids for validation")->delimiter(',');
-  cmd->add_option("--val-every-nth-image", config.val_every_nth_image,
-                  "Without --val-scenes: hold out images with im_id % N == N - 1 (0: no validation)")
-      ->capture_default_str();
+  add_validation_carve_options(*cmd, config.val_carve, "images");
+  cmd->get_option("--val-fraction")
+      ->description(
+          "Without --val-scenes: share of the training images held out for validation in chunks of consecutive images "
+          "of a scene, never trained on (0: no validation)");
   cmd->add_option("--val-frames", config.val_frames, "Held-out samples per validation")->capture_default_str();
   cmd->add_option("--val-every", config.val_every, "Steps between validations (0: only at the end)")
       ->capture_default_str();
@@ -150,6 +157,10 @@ void register_train_rmtrack(CLI::App& train) {
     auto device = Device::open({.selector = device_selector});
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
     print_rmtrack_train_setup(config);
+    if (!config.val_scenes.empty() && !config.val_split.empty() && config.val_split != config.split)
+      fmt::print("validation: scenes of split '{}', not of the training split: what is scored there is no test "
+                 "result\n",
+                 config.val_split);
     if (!config.resume.empty()) fmt::print("resuming from {}\n", config.resume);
     RmtrackTrainCallbacks callbacks;
     callbacks.progress = [](int step, float loss, double rate) {
@@ -172,7 +183,11 @@ void register_train_rmtrack(CLI::App& train) {
       std::fflush(stdout);
     };
     RmtrackTrainResult r = train_rmtrack(device, config, callbacks);
-    fmt::print("samples: {} for training, {} held out for validation\n", r.train_samples, r.val_samples);
+    fmt::print("samples: {} for training, {} held out for validation ({})\n", r.train_samples, r.val_samples,
+               !config.val_scenes.empty() ? fmt::format("scenes {} of split {}", fmt::join(config.val_scenes, ","),
+                                                        config.val_split.empty() ? config.split : config.val_split)
+                                          : fmt::format("{:g}% of the training images in chunks of {}",
+                                                        100 * config.val_carve.fraction, config.val_carve.chunk));
     fmt::print("recorded step: {} dispatches, {} barriers\n", r.nodes, r.barriers);
     std::string first_name = r.first_step ? fmt::format("step {}", r.first_step + 1) : "initial";
     const size_t tail = std::max<size_t>(1, r.losses.size() / 10);

@@ -1,4 +1,5 @@
-// `vkpose train stpose`: STPose (paper 002) on a BOP-layout dataset, held-out ADD(-S) next to the mean pose; and
+// `vkpose train stpose`: STPose (paper 002) on a BOP-layout dataset, the epoch selected on a validation split carved
+// out of the training images, the test split's ADD(-S) next to the mean pose and the box prior; and
 // `vkpose ablate stpose`: the paper's table 2 variants (a) none, (b) +DCN, (c) +TAS, (d) +ECN at the demo size.
 #include <CLI/CLI.hpp>
 #include <memory>
@@ -7,6 +8,7 @@
 #include "runtime/error.h"
 #include "trainers/stpose_train.h"
 #include "trainers/sweep.h"
+#include "trainers/validation_cli.h"
 
 namespace vkp::cli {
 
@@ -44,10 +46,15 @@ struct STPoseFlags {
     cmd->add_option("--jitter", o.jitter, "Box jitter, a fraction of the box size")->capture_default_str();
     cmd->add_option("--detector-boxes", o.detector_boxes, "CSV scene_id,im_id,obj_id,x,y,w,h[,score] for --boxes detector");
     cmd->add_option("--max-train", o.max_train_images, "At most this many training images (0: all)")->capture_default_str();
-    cmd->add_option("--max-test", o.max_test_images, "At most this many held-out images (0: all)")->capture_default_str();
-    cmd->add_option("--train-split", o.train_split, "Training split")->capture_default_str();
-    cmd->add_option("--test-split", o.test_split, "Held-out split (absent: every 5th training image)")
+    cmd->add_option("--max-val", o.max_val_images, "At most this many validation images, evenly spread (0: all)")
         ->capture_default_str();
+    cmd->add_option("--max-test", o.max_test_images, "At most this many test images (0: all)")->capture_default_str();
+    cmd->add_option("--train-split", o.train_split, "Training split (the validation images are carved out of it)")
+        ->capture_default_str();
+    cmd->add_option("--test-split", o.test_split,
+                    "Test split, scored once after training (absent: 20% of the training images, in chunks)")
+        ->capture_default_str();
+    add_bop_validation_options(*cmd, o.validation);
     cmd->add_option("--seed", o.seed, "Seed for initialization and order")->capture_default_str();
     cmd->add_option("--device", device_selector, "Device index or name substring");
   }
@@ -106,19 +113,16 @@ void register_train_stpose(CLI::App& train) {
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
     fmt::print("stpose: {}; boxes {}\n", describe(m), stpose_box_source_name(f.o.boxes));
     STPoseTrainResult r = train_stpose(device, f.o, printing_callbacks());
-    fmt::print("\nheld-out instances, epoch {} (the best):\n{}", r.best_epoch,
-               pose_comparison_table(r.report, r.baseline_report, "STPose"));
-    fmt::print("held-out ADD(-S) accuracy at 0.1 d over {} instances: STPose {:.1f}%, mean-pose baseline {:.1f}%\n",
-               r.test_instances, 100 * r.best_add_accuracy, 100 * r.baseline_add_accuracy);
-    print_box_prior_comparison("STPose", r.epochs[size_t(r.best_epoch - 1)], r.box_prior);
+    print_validation_and_test("STPose", r.best_epoch, r.validation, r.test,
+                              r.test_split ? "split " + f.o.test_split : "training-split images carved out");
     fmt::print("{} training steps, {:.3f} s per step; loss first {:.4f}, last {:.4f}; {:.1f} s in all\n",
                r.losses.size(), r.seconds_per_step, r.losses.front(), r.losses.back(), r.seconds);
-    if (!metrics.empty())
-      write_run_metrics(metrics, {{"add_accuracy", r.best_add_accuracy},
-                                  {"baseline_add_accuracy", r.baseline_add_accuracy},
-                                  {"box_prior_add_accuracy", r.box_prior.add_accuracy},
-                                  {"best_epoch", double(r.best_epoch)},
-                                  {"final_loss", double(r.losses.back())}});
+    if (!metrics.empty()) {
+      std::map<std::string, double> m = bop_pose_metrics(r.validation, r.test);
+      m["best_epoch"] = double(r.best_epoch);
+      m["final_loss"] = double(r.losses.back());
+      write_run_metrics(metrics, m);
+    }
   });
 }
 
@@ -158,15 +162,18 @@ void register_ablate_stpose(CLI::App& ablate) {
       for (const Variant& v : rows) fmt::print(" {} |", value(v.result));
       fmt::print("\n");
     };
-    row("ADD(-S) < 0.1 d", [](const STPoseTrainResult& r) { return fmt::format("{:.1f}%", 100 * r.best_add_accuracy); });
-    row("median ADD(-S) (d)", [](const STPoseTrainResult& r) {
-      return fmt::format("{:.3f}", r.epochs[size_t(std::max(r.best_epoch, 1) - 1)].add_error_median_d);
-    });
-    row("best epoch", [](const STPoseTrainResult& r) { return fmt::format("{}", r.best_epoch); });
+    row("validation ADD(-S) < 0.1 d",
+        [](const STPoseTrainResult& r) { return fmt::format("{:.1f}%", 100 * r.validation.model.add_accuracy); });
+    row("validation median ADD(-S) (d)",
+        [](const STPoseTrainResult& r) { return fmt::format("{:.3f}", r.validation.model.add_error_median_d); });
+    row("selected epoch", [](const STPoseTrainResult& r) { return fmt::format("{}", r.best_epoch); });
+    row("test ADD(-S) < 0.1 d",
+        [](const STPoseTrainResult& r) { return fmt::format("{:.1f}%", 100 * r.test.model.add_accuracy); });
     row("s / step", [](const STPoseTrainResult& r) { return fmt::format("{:.2f}", r.seconds_per_step); });
-    fmt::print("| mean pose (baseline) | {:.1f}% | | | |\n", 100 * rows.front().result.baseline_add_accuracy);
-    fmt::print("| box prior (mean rotation, box translation code) | {:.1f}% | | | |\n",
-               100 * rows.front().result.box_prior.add_accuracy);
+    fmt::print("| test: mean pose (baseline) | {:.1f}% | | | |\n",
+               100 * rows.front().result.test.mean_pose.add_accuracy);
+    fmt::print("| test: box prior (mean rotation, box translation code) | {:.1f}% | | | |\n",
+               100 * rows.front().result.test.box_prior.add_accuracy);
   });
 }
 

@@ -4,9 +4,13 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <map>
 #include <memory>
+#include <set>
 
 #include "data/bop.h"
 #include "data/synth.h"
@@ -208,17 +212,20 @@ TEST_F(BopPoseTrain, PoseLecTrTrainsScoresAndPrintsBothBaselines) {
   o.out_dir = root_ + "/poselectr";
   const PoseLecTrTrainResult r = train_poselectr(test::device(), o);
 
-  // 6 images x 2 objects per split, less any instance under 10% visible.
+  // 6 images x 2 objects per split, less any instance under 10% visible; one training image validates.
   EXPECT_GT(r.train_items, 6u);
-  EXPECT_LE(r.train_items, 12u);
-  EXPECT_GT(r.test_items, 6u);
+  EXPECT_LE(r.train_items, 10u);
+  EXPECT_EQ(r.validation.images, 1u);
+  EXPECT_TRUE(r.test_split);
+  EXPECT_GT(r.test.instances, 6u);
   ASSERT_EQ(r.epochs.size(), 2u);
   EXPECT_EQ(r.losses.size(), 4u);
   ASSERT_GE(r.best_epoch, 1);
-  EXPECT_EQ(r.estimates.size(), r.test_items);
-  EXPECT_EQ(bop::read_results_csv(o.out_dir + "/poselectr_results.csv").size(), r.test_items);
-  EXPECT_EQ(bop::read_results_csv(o.out_dir + "/mean_pose_results.csv").size(), r.test_items);
-  expect_box_prior_beats_mean_translation(r.box_prior, r.baseline_report);
+  EXPECT_EQ(r.validation.model.add_error_median_d, r.epochs[size_t(r.best_epoch - 1)].add_error_median_d);
+  EXPECT_EQ(r.estimates.size(), r.test.instances);
+  EXPECT_EQ(bop::read_results_csv(o.out_dir + "/poselectr_results.csv").size(), r.test.instances);
+  EXPECT_EQ(bop::read_results_csv(o.out_dir + "/mean_pose_results.csv").size(), r.test.instances);
+  expect_box_prior_beats_mean_translation(r.test.box_prior, r.test.mean_pose_report);
 }
 
 TEST_F(BopPoseTrain, PoseLecTrTrainsOnJitteredCropsWithAllocentricTargets) {
@@ -228,7 +235,7 @@ TEST_F(BopPoseTrain, PoseLecTrTrainsOnJitteredCropsWithAllocentricTargets) {
   const PoseLecTrTrainResult r = train_poselectr(test::device(), o);
   ASSERT_EQ(r.losses.size(), 3u);
   for (float loss : r.losses) EXPECT_TRUE(std::isfinite(loss));
-  ASSERT_EQ(r.estimates.size(), r.test_items);
+  ASSERT_EQ(r.estimates.size(), r.test.instances);
   for (const auto& e : r.estimates) {  // decoded through the crop's ray: still rotations
     EXPECT_LT((e.R * e.R.transpose() - Eigen::Matrix3d::Identity()).norm(), 1e-5);
     EXPECT_TRUE(e.t_m.allFinite());
@@ -245,14 +252,15 @@ TEST_F(BopPoseTrain, STPoseTrainsScoresAndPrintsBothBaselines) {
   o.out_dir = root_ + "/stpose";
   const STPoseTrainResult r = train_stpose(test::device(), o);
 
-  EXPECT_EQ(r.train_images, 6u);
-  EXPECT_EQ(r.test_images, 6u);
-  EXPECT_GT(r.test_instances, 6u);
+  EXPECT_EQ(r.train_images, 5u);  // one of the 6 validates
+  EXPECT_EQ(r.validation.images, 1u);
+  EXPECT_EQ(r.test.images, 6u);
+  EXPECT_GT(r.test.instances, 6u);
   ASSERT_EQ(r.epochs.size(), 1u);
   EXPECT_EQ(r.losses.size(), 2u);
   EXPECT_EQ(r.best_epoch, 1);
-  EXPECT_EQ(r.estimates.size(), r.test_instances);
-  expect_box_prior_beats_mean_translation(r.box_prior, r.baseline_report);
+  EXPECT_EQ(r.estimates.size(), r.test.instances);
+  expect_box_prior_beats_mean_translation(r.test.box_prior, r.test.mean_pose_report);
 }
 
 TEST_F(BopPoseTrain, STPoseTrainsOnJitteredBoxesWithPoETsMetreTranslation) {
@@ -268,8 +276,168 @@ TEST_F(BopPoseTrain, STPoseTrainsOnJitteredBoxesWithPoETsMetreTranslation) {
   const STPoseTrainResult r = train_stpose(test::device(), o);
   ASSERT_EQ(r.losses.size(), 2u);
   for (float loss : r.losses) EXPECT_TRUE(std::isfinite(loss));
-  ASSERT_EQ(r.estimates.size(), r.test_instances);
+  ASSERT_EQ(r.estimates.size(), r.test.instances);
   for (const auto& e : r.estimates) EXPECT_TRUE(e.t_m.allFinite());
+}
+
+// The held-out protocol's images: validation carved out of the training split, disjoint from what trains; the
+// test split not even listed (the trainers list and read it only for the final evaluation); without a test split,
+// 20% of the training images carved out first, in chunks.
+TEST_F(BopPoseTrain, SplitsCarveValidationOutOfTrainingAndLeaveTheTestSplitUnread) {
+  const std::string root = root_ + "/bop";
+  const std::vector<BopImageKey> all = usable_images(root, "train", 0.1, "test");
+  ASSERT_EQ(all.size(), 6u);
+  BopSplits s = split_bop_images(root, "train", "test", 0.1, {}, "test");
+  EXPECT_TRUE(s.test_split);
+  EXPECT_TRUE(s.test.empty());
+  EXPECT_EQ(s.val.size(), 1u);
+  EXPECT_EQ(s.train.size() + s.val.size(), all.size());
+  for (const BopImageKey& v : s.val) EXPECT_EQ(std::count(s.train.begin(), s.train.end(), v), 0);
+
+  s = split_bop_images(root, "train", "no_such_split", 0.1, {.scenes = {}, .carve = {.fraction = 0.2, .chunk = 2}},
+                       "test");
+  EXPECT_FALSE(s.test_split);
+  EXPECT_EQ(s.test.size(), 1u);  // 20% of 6 images, a chunk of round(0.2 x 6) = 1
+  EXPECT_EQ(s.val.size(), 1u);
+  EXPECT_EQ(s.train.size(), 4u);
+  std::set<BopImageKey> seen;
+  for (const auto* part : {&s.train, &s.val, &s.test})
+    for (const BopImageKey& k : *part) EXPECT_TRUE(seen.insert(k).second) << "image " << k.im_id << " twice";
+
+  test::expect_error([&] { split_bop_images(root, "train", "test", 0.1, {.scenes = {0}, .carve = {}}, "test"); },
+                     {"every training image"});
+  test::expect_error([&] { split_bop_images(root, "train", "test", 0.1, {.scenes = {5}, .carve = {}}, "test"); },
+                     {"validation scene 5"});
+}
+
+// Neither trainer reads the test split before its final evaluation: with every file of the test split garbage
+// (scene JSON files and images alike), both train every epoch, selecting on validation, and fail only when the
+// final evaluation reads the test split. A trainer that listed, loaded or scored the test split earlier would fail
+// before its first epoch's report.
+TEST_F(BopPoseTrain, NeitherTrainerReadsTheTestSplitBeforeItsFinalEvaluation) {
+  namespace fs = std::filesystem;
+  const std::string poisoned = root_ + "/poisoned";
+  fs::remove_all(poisoned);
+  fs::copy(root_ + "/bop", poisoned, fs::copy_options::recursive);
+  size_t files = 0;
+  for (const auto& entry : fs::recursive_directory_iterator(poisoned + "/test"))
+    if (entry.is_regular_file()) {
+      std::ofstream(entry.path()) << "poisoned: the test split is read only by the final evaluation\n";
+      ++files;
+    }
+  ASSERT_GT(files, 6u);
+
+  std::vector<int> epochs;
+  BopPoseCallbacks cb;
+  cb.epoch = [&](const BopPoseEpochReport& r) { epochs.push_back(r.epoch); };
+  PoseLecTrTrainOptions p = poselectr_options(2, 1);
+  p.data = poisoned;
+  p.model.early_stopping_patience = 5;
+  test::expect_error([&] { train_poselectr(test::device(), p, cb); }, {"poisoned/test/"});
+  EXPECT_EQ(epochs, (std::vector<int>{1, 2}));
+
+  epochs.clear();
+  STPoseTrainOptions o;
+  o.data = poisoned;
+  o.model = STPoseConfig::tiny();
+  o.model.image_height = o.model.image_width = 64;
+  o.model.epochs = 2;
+  o.steps_per_epoch = 1;
+  test::expect_error([&] { train_stpose(test::device(), o, cb); }, {"poisoned/test/"});
+  EXPECT_EQ(epochs, (std::vector<int>{1, 2}));
+}
+
+// A set the tiny models learn something from in a test's time: one asymmetric object (the drill), one instance per
+// image, near (300-450 mm) and turned by up to 90 deg, 350 images per split (52 of the training split validate).
+class BopPoseLearning : public testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = (std::filesystem::temp_directory_path() / fmt::format("vkpose_bop_pose_learning_{}", ::getpid())).string();
+    std::filesystem::remove_all(root_);
+    synth::BopSynthConfig data;
+    data.seed = 3;
+    data.width = 160, data.height = 120;
+    data.obj_ids = {6};
+    data.images_per_scene = 350;
+    data.objects_per_image = 1;
+    data.occlusion_probability = 0.0;
+    data.max_rotation_deg = 90;
+    data.z_min_mm = 300, data.z_max_mm = 450;
+    synth::generate_bop(root_, data, test::device());  // both splits in one call: one set of objects, i.i.d. images
+  }
+  static void TearDownTestSuite() { std::filesystem::remove_all(root_); }
+
+  // Per test instance: the rotation error (deg) of `estimates_csv`'s estimate, against the test split's ground truth.
+  static std::map<int, double> rotation_errors(const std::string& estimates_csv) {
+    const bop::Scene scene = bop::read_scene(bop::scene_dir(root_, "test", 0));
+    std::map<int, double> out;
+    for (const bop::PoseEstimate& e : bop::read_results_csv(estimates_csv))
+      out[e.im_id] = metrics::rotation_error_deg(e.R, scene.gt.at(e.im_id).at(0).R_m2c);
+    return out;
+  }
+
+  static std::string root_;
+};
+std::string BopPoseLearning::root_;
+
+// PoseLecTr learns from the pixels: on the test split, scored once with the epoch selected on validation, it beats
+// the box prior (what it outputs if it ignores the pixels: the constant its standardized targets start from).
+// Margins: its median ADD(-S) error below 0.95 of the box prior's (measured: 0.90, 0.211 against 0.234 d; the
+// mean pose's is 0.556), and its rotation error below the box prior's (the object's mean rotation) by more than
+// three standard errors of the per-instance paired difference (measured: 4.0 deg lower, 5.7 standard errors).
+TEST_F(BopPoseLearning, PoseLecTrBeatsTheBoxPriorOnTheTestSplit) {
+  PoseLecTrTrainOptions o;
+  o.data = root_;
+  o.model = PoseLecTrConfig::tiny();
+  o.model.batch = 16;
+  o.model.epochs = 4;
+  o.model.lr_decay_per_epoch = 1.0;
+  o.model.early_stopping_patience = 4;
+  o.steps_per_epoch = 60;
+  o.max_test_items = 200;
+  o.out_dir = root_ + "/poselectr";
+  const PoseLecTrTrainResult r = train_poselectr(test::device(), o);
+  ASSERT_EQ(r.test.instances, 200u);
+  const double model = r.test.model.add_error_median_d, prior = r.test.box_prior.add_error_median_d;
+  EXPECT_LT(model, 0.95 * prior) << "median ADD(-S) error: PoseLecTr " << model << " d, box prior " << prior << " d";
+  EXPECT_LT(r.test.model.add_error_median_d, 0.5 * r.test.mean_pose.add_error_median_d);
+
+  const std::map<int, double> learned = rotation_errors(o.out_dir + "/poselectr_results.csv");
+  const std::map<int, double> mean = rotation_errors(o.out_dir + "/mean_pose_results.csv");  // the prior's rotation
+  ASSERT_EQ(learned.size(), 200u);
+  ASSERT_EQ(mean.size(), 200u);
+  double sum = 0, sq = 0;
+  for (const auto& [im, e] : learned) {
+    const double d = mean.at(im) - e;
+    sum += d, sq += d * d;
+  }
+  const double gain = sum / 200, se = std::sqrt((sq / 200 - gain * gain) / 199);
+  EXPECT_GT(gain, 3 * se) << "rotation error: PoseLecTr lower by " << gain << " deg on average, standard error " << se;
+}
+
+// STPose at this size (an eighth-width ResNet50, one encoder layer, 64 px) learns the box geometry and the mean
+// rotation within a test's time: on the test split it beats the mean-pose baseline (the mean training pose of the
+// object, which ignores the image and the box; an untrained STPose is far worse, its rotations random) with its
+// median ADD(-S) error below 0.6 of the baseline's (measured: 0.46, 0.252 against 0.545 d). It does not beat the
+// box prior here (0.252 against 0.254 d; at 300 steps 0.215 against 0.225, within the noise), so that is not
+// asserted: README's STPose runs need about 1400 steps of a larger model for it.
+TEST_F(BopPoseLearning, STPoseBeatsTheMeanPoseOnTheTestSplit) {
+  STPoseTrainOptions o;
+  o.data = root_;
+  o.model = STPoseConfig::tiny();
+  o.model.image_height = o.model.image_width = 64;
+  o.model.backbone_width_divisor = 8;
+  o.model.encoder_layers = 1;
+  o.model.batch = 4;
+  o.model.lr = 5e-4;
+  o.model.epochs = 2;
+  o.steps_per_epoch = 40;
+  const STPoseTrainResult r = train_stpose(test::device(), o);
+  ASSERT_EQ(r.test.instances, 100u);
+  const double model = r.test.model.add_error_median_d, mean = r.test.mean_pose.add_error_median_d;
+  EXPECT_LT(model, 0.6 * mean) << "median ADD(-S) error: STPose " << model << " d, mean pose " << mean << " d";
+  EXPECT_LT(r.test.model.rotation_error_deg_median, 1.1 * r.test.box_prior.rotation_error_deg_median)
+      << "it has learned the mean rotation (a random one is off by about 120 deg)";
 }
 
 }  // namespace

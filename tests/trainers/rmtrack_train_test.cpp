@@ -115,7 +115,7 @@ class RmtrackTrain : public TempDirTest {
     c.model.vit.heads = 2;
     c.batch = 4;
     c.lr = 2e-3;
-    c.val_every_nth_image = 5;  // images 4 and 9 held out
+    c.val_carve.fraction = 0.2;  // one chunk of two images, 4 and 5, held out
     c.val_every = 0;
     c.seed = 2;
     return c;
@@ -157,24 +157,61 @@ TEST_F(RmtrackTrain, PipelineCropsTheFrameWhereItRendersTheObject) {
   }
 }
 
+// The network learns more than a constant: on the same last fifty batches its loss is below that of predicting "no
+// change" (the zero label; the perturbations are zero-mean, so the best constant is within noise of it) by more
+// than three standard errors of the per-step paired difference and by at least 40% (measured: 6.8 standard errors,
+// 61% below: 0.19 against 0.49), and on the two held-out images one iteration halves the perturbed start's ADD(-S)
+// (measured: 33 -> 13 mm).
 TEST_F(RmtrackTrain, LossFallsAndValidationRuns) {
   write_tiny_dataset(path("bop"), 10);
   RmtrackTrainConfig c = config();
   c.steps = 300;
   RmtrackTrainResult r = train_rmtrack(device(), c);
   ASSERT_EQ(r.losses.size(), 300u);
+  ASSERT_EQ(r.zero_prediction_losses.size(), 300u);
   EXPECT_EQ(r.train_samples, 8u);
   EXPECT_EQ(r.val_samples, 2u);
   // Batches of 4 with fresh perturbations are noisy: the first ten steps against the last fifty. Predicting zero
   // scores about 0.4 here (mostly the z label, sd 10 x 0.05 m / 0.34 m); the start is above that.
-  double first = 0, last = 0;
+  double first = 0, last = 0, zero = 0, sq = 0;
   for (size_t i = 0; i < 10; ++i) first += r.losses[i] / 10;
-  for (size_t i = 250; i < 300; ++i) last += r.losses[i] / 50;
+  for (size_t i = 250; i < 300; ++i) {
+    last += r.losses[i] / 50;
+    zero += r.zero_prediction_losses[i] / 50;
+    sq += (r.zero_prediction_losses[i] - r.losses[i]) * (r.zero_prediction_losses[i] - r.losses[i]);
+  }
   EXPECT_LT(last, 0.5 * first) << "first ten " << first << ", last fifty " << last;
+  const double gap = zero - last, se = std::sqrt((sq / 50 - gap * gap) / 49);
+  EXPECT_GT(gap, 3 * se) << "last fifty " << last << ", predicting no change " << zero << " on the same batches";
+  EXPECT_LT(last, 0.6 * zero) << "last fifty " << last << ", predicting no change " << zero;
   ASSERT_EQ(r.validations.size(), 1u);
   EXPECT_EQ(r.validations[0].frames, 2u);
   EXPECT_GT(r.validations[0].mean_add_initial_m, 0.0);
-  EXPECT_TRUE(std::isfinite(r.validations[0].mean_add_refined_m));
+  EXPECT_LT(r.validations[0].mean_add_refined_m, 0.6 * r.validations[0].mean_add_initial_m);
+}
+
+// Validation scenes of the training split leave the training scenes; one that is also asked to train is refused.
+TEST_F(RmtrackTrain, ValidationScenesOfTheTrainingSplitAreNotTrainedOn) {
+  synth::SequenceSynthConfig s;
+  s.width = 128;
+  s.height = 96;
+  s.fx = s.fy = 140;
+  s.cx = 64;
+  s.cy = 48;
+  s.frames = 4;
+  s.obj_ids = {1, 2, 3};
+  synth::generate_sequence(path("seq"), s, device());  // scene k shows object k + 1
+  RmtrackTrainConfig c = config();
+  c.dataset = path("seq");
+  c.split = s.split;
+  c.val_scenes = {1};
+  c.val_every = 0;
+  c.steps = 1;
+  const RmtrackTrainResult r = train_rmtrack(device(), c);
+  EXPECT_EQ(r.train_samples, 8u);  // scenes 0 and 2
+  EXPECT_EQ(r.val_samples, 4u);
+  c.scenes = {0, 1};
+  expect_error([&] { train_rmtrack(device(), c); }, {"scene 1 is both a training and a validation scene"});
 }
 
 // The device's loss of a training step under each loss kind equals the float64 host loss of the same step's
@@ -304,7 +341,7 @@ TEST(RmtrackSchedule, WarmsUpLinearlyThenFollowsHalfACosineToOnePercent) {
 TEST_F(RmtrackTrain, ResumeRepeatsTheUninterruptedRunBitForBit) {
   write_tiny_dataset(path("bop"), 10);
   RmtrackTrainConfig c = config();
-  c.val_every_nth_image = 0;
+  c.val_carve.fraction = 0;
   // The cosine schedule spans --steps, so a 6-step run is not the first half of a 12-step one; with the constant
   // schedule (warm-up included) it is, which is what an interruption and resume looks like.
   c.lr_schedule = RmtrackTrainConfig::LrSchedule::Constant;
@@ -363,7 +400,7 @@ TEST_F(RmtrackTrain, ResumeRepeatsTheUninterruptedRunBitForBit) {
 TEST_F(RmtrackTrain, TrackerChainsTheNetworkFrameToFrameAndScoresTheHeldPose) {
   write_tiny_dataset(path("bop"), 4);
   RmtrackTrainConfig c = config();
-  c.val_every_nth_image = 0;
+  c.val_carve.fraction = 0;
   c.steps = 3;
   c.checkpoint = path("ck.safetensors");
   train_rmtrack(device(), c);
@@ -420,7 +457,7 @@ TEST_F(RmtrackTrain, TrackerAlignsEachFrameAfterTheNetwork) {
   RmtrackTrainConfig c = config();
   c.dataset = root;
   c.split = "test";
-  c.val_every_nth_image = 0;
+  c.val_carve.fraction = 0;
   c.steps = 2;
   c.checkpoint = path("ck.safetensors");
   train_rmtrack(device(), c);
@@ -482,7 +519,6 @@ TEST_F(RmtrackTrain, FlowLossLearnsTheFlowAndTheTrackerLoadsTheFlowHead) {
   c.steps = 600;
   c.flow_loss_weight = 1.0;
   c.model.stem_kernels = {5, 3, 3};
-  c.val_every_nth_image = 5;
   c.val_every = 600;
   c.checkpoint = path("flow.safetensors");
   const RmtrackTrainResult r = train_rmtrack(device(), c);
@@ -520,7 +556,7 @@ TEST_F(RmtrackTrain, FlowLossLearnsTheFlowAndTheTrackerLoadsTheFlowHead) {
   }
   RmtrackTrainConfig no_head = config();
   no_head.steps = 1;
-  no_head.val_every_nth_image = 0;
+  no_head.val_carve.fraction = 0;
   no_head.checkpoint = path("plain.safetensors");
   train_rmtrack(device(), no_head);
   expect_error([&] { track_rmtrack(device(), no_head.checkpoint, data, 0, o); }, {"flow solver", "no flow head"});
@@ -558,7 +594,7 @@ TEST_F(RmtrackTrain, LeaveOneOutTrainsWithoutEachObjectAndTracksIt) {
   LeaveOneOutConfig c;
   c.train = config();
   c.train.dataset = root;
-  c.train.val_every_nth_image = 0;
+  c.train.val_carve.fraction = 0;
   c.train.steps = 4;
   c.out_dir = path("loo");
   c.thresholds = {0.1, 0.5};

@@ -77,5 +77,14 @@ TEST(Sweep, TableRanksBestFirstAndPutsDivergedRunsLast) {
   expect_error([&] { format_sweep_table(rows, "loss", false); }, {"lr-1", "no 'loss'", "acc"});
 }
 
+// Ranking by a test-split figure would select the point on the test split: refused, naming the validation figure.
+TEST(Sweep, RefusesToRankByATestSplitFigure) {
+  expect_error([] { check_sweep_metric("test_add_accuracy"); }, {"test_add_accuracy", "val_add_accuracy"});
+  const std::vector<SweepRow> rows = {{{{"lr", "1"}}, {{"test_add_accuracy", 0.5}, {"val_add_accuracy", 0.4}}}};
+  expect_error([&] { format_sweep_table(rows, "test_add_accuracy", true); }, {"test-split figure"});
+  EXPECT_NE(format_sweep_table(rows, "val_add_accuracy", true).find("val_add_accuracy (max)"), std::string::npos);
+  check_sweep_metric("final_loss");  // a training figure
+}
+
 }  // namespace
 }  // namespace vkp::test
