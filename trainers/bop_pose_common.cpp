@@ -251,6 +251,19 @@ std::vector<bool> carve_images(const std::vector<BopImageKey>& keys, const Valid
 
 }  // namespace
 
+void for_each_image(const std::string& root, const std::string& split, const std::vector<BopImageKey>& keys,
+                    const std::function<void(const bop::Scene&, const BopImageKey&)>& visit) {
+  bop::Scene scene;
+  int scene_id = -1;
+  for (const BopImageKey& key : keys) {
+    if (key.scene_id != scene_id) {
+      scene = bop::read_scene(bop::scene_dir(root, split, key.scene_id));
+      scene_id = key.scene_id;
+    }
+    visit(scene, key);
+  }
+}
+
 BopSplits split_bop_images(const std::string& root, const std::string& train_split, const std::string& test_split,
                            double min_visib_fract, const BopValidation& validation, const std::string& who) {
   BopSplits s;

@@ -116,6 +116,11 @@ std::optional<std::array<int, 4>> usable_box(const bop::GtInfo& info, double min
 std::vector<BopImageKey> usable_images(const std::string& root, const std::string& split, double min_visib_fract,
                                        const std::string& who);
 
+// Calls visit(scene, key) for each image of `keys` (in order) of `split`, reading each scene's JSON files once
+// per run of keys of that scene.
+void for_each_image(const std::string& root, const std::string& split, const std::vector<BopImageKey>& keys,
+                    const std::function<void(const bop::Scene&, const BopImageKey&)>& visit);
+
 // Where the validation split comes from: these scenes of the training split when given, else chunks of
 // consecutive images of each training scene (trainers/validation_split.h).
 struct BopValidation {

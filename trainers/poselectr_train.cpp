@@ -111,13 +111,7 @@ std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std:
                                       const std::vector<BopImageKey>& keys, const bop::ModelsInfo& models) {
   std::vector<PoseLecTrItem> items;
   const int size = o.model.image_width;
-  bop::Scene scene;
-  int scene_id = -1;
-  for (const BopImageKey& key : keys) {
-    if (key.scene_id != scene_id) {
-      scene = bop::read_scene(bop::scene_dir(o.data, split, key.scene_id));
-      scene_id = key.scene_id;
-    }
+  for_each_image(o.data, split, keys, [&](const bop::Scene& scene, const BopImageKey& key) {
     const auto& instances = scene.gt.at(key.im_id);
     const auto& infos = scene.gt_info.at(key.im_id);  // usable_images checked the scene has them
     std::shared_ptr<data::ImageU8> rgb;
@@ -144,7 +138,7 @@ std::vector<PoseLecTrItem> load_items(const PoseLecTrTrainOptions& o, const std:
       if (o.crop_jitter > 0) item.rgb = rgb;
       items.push_back(std::move(item));
     }
-  }
+  });
   return items;
 }
 

@@ -192,13 +192,7 @@ double seconds_since(Clock::time_point t) { return std::chrono::duration<double>
 std::vector<STPoseImage> load_images(const STPoseTrainOptions& o, const std::string& split,
                                      const std::vector<BopImageKey>& keys, int max_instances) {
   std::vector<STPoseImage> images;
-  bop::Scene scene;
-  int scene_id = -1;
-  for (const BopImageKey& key : keys) {
-    if (key.scene_id != scene_id) {
-      scene = bop::read_scene(bop::scene_dir(o.data, split, key.scene_id));
-      scene_id = key.scene_id;
-    }
+  for_each_image(o.data, split, keys, [&](const bop::Scene& scene, const BopImageKey& key) {
     const auto& instances = scene.gt.at(key.im_id);
     const auto& infos = scene.gt_info.at(key.im_id);  // usable_images checked the scene has them
     STPoseImage im;
@@ -219,7 +213,7 @@ std::vector<STPoseImage> load_images(const STPoseTrainOptions& o, const std::str
     im.image = resample_planar(rgb, 0, 0, double(rgb.width) / o.model.image_width,
                                double(rgb.height) / o.model.image_height, o.model.image_width, o.model.image_height);
     images.push_back(std::move(im));
-  }
+  });
   return images;
 }
 

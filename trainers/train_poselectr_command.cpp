@@ -40,16 +40,8 @@ void register_train_poselectr(CLI::App& train) {
       ->capture_default_str();
   cmd->add_flag("--allocentric", allocentric_rotation,
                 "Rotation target relative to the crop's viewing ray (default: in the camera frame)");
-  cmd->add_option("--max-train", o.max_train_items, "At most this many training crops (0: all)")->capture_default_str();
-  cmd->add_option("--max-val", o.max_val_items, "At most this many validation crops, evenly spread (0: all)")
-      ->capture_default_str();
-  cmd->add_option("--max-test", o.max_test_items, "At most this many test crops (0: all)")->capture_default_str();
-  cmd->add_option("--train-split", o.train_split, "Training split (the validation images are carved out of it)")
-      ->capture_default_str();
-  cmd->add_option("--test-split", o.test_split,
-                  "Test split, scored once after training (absent: 20% of the training images, in chunks)")
-      ->capture_default_str();
-  add_bop_validation_options(*cmd, o.validation);
+  add_bop_split_options(*cmd, "crops", o.max_train_items, o.max_val_items, o.max_test_items, o.train_split,
+                        o.test_split, o.validation);
   cmd->add_option("--seed", o.seed, "Seed for initialization and order")->capture_default_str();
   cmd->add_option("--checkpoint", o.checkpoint, "Write the best validation epoch's parameters here (safetensors)");
   cmd->add_option("--out", o.out_dir,

@@ -45,16 +45,8 @@ struct STPoseFlags {
         ->capture_default_str();
     cmd->add_option("--jitter", o.jitter, "Box jitter, a fraction of the box size")->capture_default_str();
     cmd->add_option("--detector-boxes", o.detector_boxes, "CSV scene_id,im_id,obj_id,x,y,w,h[,score] for --boxes detector");
-    cmd->add_option("--max-train", o.max_train_images, "At most this many training images (0: all)")->capture_default_str();
-    cmd->add_option("--max-val", o.max_val_images, "At most this many validation images, evenly spread (0: all)")
-        ->capture_default_str();
-    cmd->add_option("--max-test", o.max_test_images, "At most this many test images (0: all)")->capture_default_str();
-    cmd->add_option("--train-split", o.train_split, "Training split (the validation images are carved out of it)")
-        ->capture_default_str();
-    cmd->add_option("--test-split", o.test_split,
-                    "Test split, scored once after training (absent: 20% of the training images, in chunks)")
-        ->capture_default_str();
-    add_bop_validation_options(*cmd, o.validation);
+    add_bop_split_options(*cmd, "images", o.max_train_images, o.max_val_images, o.max_test_images, o.train_split,
+                          o.test_split, o.validation);
     cmd->add_option("--seed", o.seed, "Seed for initialization and order")->capture_default_str();
     cmd->add_option("--device", device_selector, "Device index or name substring");
   }
