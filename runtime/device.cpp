@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cstdlib>
+#include <cctype>
 #include <cstring>
+#include <fstream>
 #include <iostream>
 
 #include "runtime/error.h"
@@ -72,6 +74,7 @@ std::string DeviceProfile::describe() const {
       "  shared memory:        {} KiB, {} invocations per workgroup\n"
       "  max storage buffer:   {} MiB (offset alignment {} B), max allocation {} MiB\n"
       "  heaps:                {} (host-visible device memory: {})\n"
+      "  memory limit:         {:.1f} GiB ({})\n"
       "  int64 / atomics:      {} / int64 {} , float32 add {}\n"
       "  fp16:                 {}\n"
       "  push descriptors:     {}\n"
@@ -80,7 +83,8 @@ std::string DeviceProfile::describe() const {
       name, vendor_name(), type_name(), driver, VK_API_VERSION_MAJOR(api_version), VK_API_VERSION_MINOR(api_version),
       VK_API_VERSION_PATCH(api_version), subgroup_size, yes(subgroup_arithmetic), max_shared_memory / 1024,
       max_workgroup_invocations, max_storage_buffer_range >> 20, min_storage_buffer_offset_alignment,
-      max_allocation_size >> 20, heaps, yes(host_visible_device_memory), yes(int64), yes(int64_atomics),
+      max_allocation_size >> 20, heaps, yes(host_visible_device_memory), memory_limit / 1073741824.0,
+      memory_limit_source, yes(int64), yes(int64_atomics),
       yes(float32_atomic_add), yes(float16), yes(push_descriptors), yes(timestamps), timestamp_period_ns,
       to_string(kernel_profile));
 }
@@ -212,6 +216,62 @@ std::vector<VkPhysicalDevice> physical_devices(VkInstance instance) {
   return devices;
 }
 
+// Bytes from "123", "512K", "64M" or "4G" (binary units); fails naming VKPOSE_DEVICE_MEMORY_LIMIT otherwise.
+uint64_t parse_bytes(const char* text) {
+  char* end = nullptr;
+  double value = std::strtod(text, &end);
+  uint64_t unit = 1;
+  if (end && *end) {
+    switch (std::toupper(static_cast<unsigned char>(*end))) {
+      case 'K': unit = 1ull << 10; break;
+      case 'M': unit = 1ull << 20; break;
+      case 'G': unit = 1ull << 30; break;
+      default: unit = 0;
+    }
+    if (unit && end[1] && !(std::toupper(static_cast<unsigned char>(end[1])) == 'B' && !end[2])) unit = 0;
+  }
+  if (end == text || unit == 0 || !(value > 0) || value * double(unit) > 1.8e19)
+    fail("VKPOSE_DEVICE_MEMORY_LIMIT must be a positive size such as 4G, 512M or 1073741824, got '{}'", text);
+  return uint64_t(value * double(unit));
+}
+
+// The host's MemAvailable from /proc/meminfo, 0 where unreadable.
+uint64_t host_available_memory() {
+  std::ifstream meminfo("/proc/meminfo");
+  std::string key;
+  uint64_t kib = 0;
+  std::string unit;
+  while (meminfo >> key >> kib >> unit)
+    if (key == "MemAvailable:") return kib * 1024;
+  return 0;
+}
+
+void set_memory_limit(DeviceProfile& p, VkPhysicalDevice physical, bool has_budget) {
+  uint32_t heap_index = 0;
+  uint64_t heap = 0;
+  VkPhysicalDeviceMemoryBudgetPropertiesEXT budget{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_MEMORY_BUDGET_PROPERTIES_EXT};
+  VkPhysicalDeviceMemoryProperties2 memory{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_MEMORY_PROPERTIES_2};
+  if (has_budget) memory.pNext = &budget;
+  vkGetPhysicalDeviceMemoryProperties2(physical, &memory);
+  const auto& props = memory.memoryProperties;
+  for (uint32_t i = 0; i < props.memoryHeapCount; ++i)
+    if ((props.memoryHeaps[i].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT) && props.memoryHeaps[i].size > heap)
+      heap = props.memoryHeaps[i].size, heap_index = i;
+  p.memory_limit = heap;
+  p.memory_limit_source = "the largest device-local heap";
+  auto cap = [&](uint64_t bytes, std::string source) {
+    if (bytes > 0 && (p.memory_limit == 0 || bytes < p.memory_limit)) p.memory_limit = bytes, p.memory_limit_source = std::move(source);
+  };
+  if (has_budget) cap(budget.heapBudget[heap_index], "VK_EXT_memory_budget");
+  // A CPU driver's or integrated GPU's "device" memory is the host's: never promise more than the host has free.
+  if (p.type == VK_PHYSICAL_DEVICE_TYPE_CPU || p.type == VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU)
+    cap(host_available_memory(), "the host's available memory");
+  if (const char* limit = std::getenv("VKPOSE_DEVICE_MEMORY_LIMIT"); limit && *limit) {
+    p.memory_limit = parse_bytes(limit);
+    p.memory_limit_source = "VKPOSE_DEVICE_MEMORY_LIMIT";
+  }
+}
+
 DeviceProfile read_profile(VkPhysicalDevice physical, uint32_t index) {
   DeviceProfile p;
   p.index = index;
@@ -276,6 +336,7 @@ DeviceProfile read_profile(VkPhysicalDevice physical, uint32_t index) {
   p.float32_atomic_add = has_float_atomics && atomic_float.shaderBufferFloat32AtomicAdd;
   p.float16 = f16.shaderFloat16;
   p.push_descriptors = has_extension(extensions, VK_KHR_PUSH_DESCRIPTOR_EXTENSION_NAME);
+  set_memory_limit(p, physical, has_extension(extensions, VK_EXT_MEMORY_BUDGET_EXTENSION_NAME));
 
   p.kernel_profile = p.type == VK_PHYSICAL_DEVICE_TYPE_CPU ? KernelProfile::Cpu : KernelProfile::Gpu;
   if (const char* forced = std::getenv("VKPOSE_KERNEL_PROFILE"); forced && *forced) {
@@ -301,9 +362,13 @@ uint32_t select_device(const std::vector<DeviceProfile>& profiles, std::string s
   if (selector.empty())
     if (const char* env = std::getenv("VKPOSE_DEVICE")) selector = env;
   if (selector.empty()) {
+    // Discrete > integrated > virtual > CPU; between two drivers of one kind (Mesa 22.3's and 25's lavapipe
+    // side by side), the one implementing the newer Vulkan version.
     uint32_t best = 0;
-    for (uint32_t i = 1; i < profiles.size(); ++i)
-      if (type_rank(profiles[i].type) < type_rank(profiles[best].type)) best = i;
+    for (uint32_t i = 1; i < profiles.size(); ++i) {
+      int rank = type_rank(profiles[i].type), best_rank = type_rank(profiles[best].type);
+      if (rank < best_rank || (rank == best_rank && profiles[i].api_version > profiles[best].api_version)) best = i;
+    }
     return best;
   }
   bool numeric = std::all_of(selector.begin(), selector.end(), [](char c) { return c >= '0' && c <= '9'; });
@@ -316,12 +381,14 @@ uint32_t select_device(const std::vector<DeviceProfile>& profiles, std::string s
       return s;
     };
     for (uint32_t i = 0; i < profiles.size(); ++i)
-      if (lower(profiles[i].name).find(lower(selector)) != std::string::npos) return i;
+      if (lower(profiles[i].name + " " + profiles[i].driver).find(lower(selector)) != std::string::npos) return i;
   }
   std::string available;
-  for (const auto& p : profiles) available += fmt::format("\n  [{}] {} ({})", p.index, p.name, p.type_name());
-  fail("no Vulkan device matches '{}' (VKPOSE_DEVICE takes an index or a name substring); available:{}", selector,
-       available);
+  for (const auto& p : profiles)
+    available += fmt::format("\n  [{}] {} ({}, {})", p.index, p.name, p.type_name(), p.driver);
+  fail("no Vulkan device matches '{}' (VKPOSE_DEVICE takes an index or a substring of the name or driver, such as "
+       "'Mesa 25'); available:{}",
+       selector, available);
 }
 
 }  // namespace
@@ -409,6 +476,7 @@ std::shared_ptr<Device> Device::open(DeviceOptions options) {
   check_vk(vkCreateCommandPool(dev->device_, &pool, nullptr, &dev->pool_), "vkCreateCommandPool");
   VkFenceCreateInfo fence{VK_STRUCTURE_TYPE_FENCE_CREATE_INFO};
   check_vk(vkCreateFence(dev->device_, &fence, nullptr, &dev->fence_), "vkCreateFence");
+  dev->set_memory_limit(dev->profile_.memory_limit, dev->profile_.memory_limit_source);
   dev->kernels_ = std::make_unique<Kernels>(*dev, options.use_cache_file);
   return dev;
 }
@@ -421,6 +489,22 @@ Device::~Device() {
   if (device_) vkDestroyDevice(device_, nullptr);
   InstanceHandle instance{instance_, messenger_, validation_};
   destroy_instance(instance);
+}
+
+void Device::reserve_memory(uint64_t bytes, const std::string& name) {
+  uint64_t limit = memory_limit_;
+  uint64_t before = memory_in_use_.fetch_add(bytes);
+  if (limit && before + bytes > limit) {
+    memory_in_use_ -= bytes;
+    std::string heap = profile_.heap_sizes.empty()
+                           ? std::string()
+                           : fmt::format("; its largest heap is {:.1f} GiB",
+                                         *std::max_element(profile_.heap_sizes.begin(), profile_.heap_sizes.end()) /
+                                             1073741824.0);
+    fail("out of device memory: '{}' needs {:.1f} MiB but {:.1f} MiB of the {:.1f} MiB limit on '{}' are in use "
+         "(the limit is {}{}; VKPOSE_DEVICE_MEMORY_LIMIT sets it)",
+         name, bytes / 1048576.0, before / 1048576.0, limit / 1048576.0, profile_.name, memory_limit_source_, heap);
+  }
 }
 
 uint32_t Device::memory_type(bool want_host_visible) const {

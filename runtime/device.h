@@ -33,6 +33,11 @@ struct DeviceProfile {
   uint64_t min_storage_buffer_offset_alignment = 0;
   uint64_t max_allocation_size = 0;
   std::vector<uint64_t> heap_sizes;
+  // What vkpose lets itself allocate: the largest device-local heap, capped by VK_EXT_memory_budget's budget for
+  // it, by the host's available memory on a CPU or integrated device (Mesa 25's lavapipe reports the whole host
+  // memory as its heap), and by VKPOSE_DEVICE_MEMORY_LIMIT (bytes, or with a K, M or G suffix).
+  uint64_t memory_limit = 0;
+  std::string memory_limit_source;  // which of those set it
   bool host_visible_device_memory = false;
   bool int64 = false;
   bool int64_atomics = false;
@@ -79,6 +84,18 @@ class Device {
 
   uint32_t memory_type(bool want_host_visible) const;
 
+  // Device memory in use by vkpose's buffers and the limit on it (DeviceProfile::memory_limit until changed);
+  // a buffer past the limit is refused with an error naming it, before the driver is asked.
+  uint64_t memory_in_use() const { return memory_in_use_; }
+  uint64_t memory_limit() const { return memory_limit_; }
+  void set_memory_limit(uint64_t bytes, std::string source) {
+    memory_limit_ = bytes;
+    memory_limit_source_ = std::move(source);
+  }
+  // Reserves `bytes` for the buffer `name`, or throws an Error naming it and the limit.
+  void reserve_memory(uint64_t bytes, const std::string& name);
+  void release_memory(uint64_t bytes) { memory_in_use_ -= bytes; }
+
   // One-shot command buffer: record with `fn`, submit, block on a fence (never spin: lavapipe's workers
   // need the cores).
   template <typename Fn>
@@ -114,6 +131,9 @@ class Device {
   bool force_staging_ = false;
   PFN_vkCmdPushDescriptorSetKHR push_descriptor_fn_ = nullptr;
   std::unique_ptr<Kernels> kernels_;
+  std::atomic<uint64_t> memory_in_use_{0};
+  std::atomic<uint64_t> memory_limit_{0};
+  std::string memory_limit_source_;
 };
 
 // Throws an Error naming `what` and the VkResult when `result` is not VK_SUCCESS.

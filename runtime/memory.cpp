@@ -1,17 +1,12 @@
 #include "runtime/memory.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cstring>
 
 #include "runtime/device.h"
 #include "runtime/error.h"
 
 namespace vkp {
-
-namespace {
-std::atomic<uint64_t> g_device_bytes{0};
-}
 
 uint64_t storage_alignment(const Device& device) {
   return std::max<uint64_t>(16, device.profile().min_storage_buffer_offset_alignment);
@@ -28,19 +23,20 @@ void check_binding_range(const Device& device, uint64_t bytes, const std::string
 DeviceBuffer::DeviceBuffer(Device& device, uint64_t bytes, std::string name, bool staging)
     : device_(device), size_(std::max<uint64_t>(bytes, 16)), name_(std::move(name)) {
   const auto& profile = device.profile();
-  uint64_t heap = profile.heap_sizes.empty() ? 0 : *std::max_element(profile.heap_sizes.begin(), profile.heap_sizes.end());
-  if (heap && g_device_bytes + size_ > heap)
-    fail("out of device memory: '{}' needs {:.1f} MiB but {:.1f} MiB of the {:.1f} MiB heap on '{}' are in use",
-         name_, size_ / 1048576.0, g_device_bytes / 1048576.0, heap / 1048576.0, profile.name);
   if (profile.max_allocation_size && size_ > profile.max_allocation_size)
     fail("'{}' needs {:.1f} MiB, more than the device's maxMemoryAllocationSize ({} MiB)", name_,
          size_ / 1048576.0, profile.max_allocation_size >> 20);
+  device.reserve_memory(size_, name_);
 
   VkBufferCreateInfo info{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
   info.size = size_;
   info.usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_SRC_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
   info.sharingMode = VK_SHARING_MODE_EXCLUSIVE;
-  check_vk(vkCreateBuffer(device.handle(), &info, nullptr, &buffer_), "vkCreateBuffer");
+  if (VkResult r = vkCreateBuffer(device.handle(), &info, nullptr, &buffer_); r != VK_SUCCESS) {
+    device.release_memory(size_);
+    fail("creating the {:.1f} MiB buffer '{}' on '{}' failed: {}", size_ / 1048576.0, name_, profile.name,
+         vk_result_name(r));
+  }
   VkMemoryRequirements req;
   vkGetBufferMemoryRequirements(device.handle(), buffer_, &req);
   VkMemoryAllocateInfo alloc{VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO};
@@ -49,6 +45,7 @@ DeviceBuffer::DeviceBuffer(Device& device, uint64_t bytes, std::string name, boo
   VkResult result = vkAllocateMemory(device.handle(), &alloc, nullptr, &memory_);
   if (result != VK_SUCCESS) {
     vkDestroyBuffer(device.handle(), buffer_, nullptr);
+    device.release_memory(size_);
     fail("allocating {:.1f} MiB for '{}' on '{}' failed: {}", size_ / 1048576.0, name_, profile.name,
          vk_result_name(result));
   }
@@ -59,14 +56,13 @@ DeviceBuffer::DeviceBuffer(Device& device, uint64_t bytes, std::string name, boo
     check_vk(vkMapMemory(device.handle(), memory_, 0, VK_WHOLE_SIZE, 0, &mapped_), "vkMapMemory");
     direct_ = staging || !device.force_staging();
   }
-  g_device_bytes += size_;
 }
 
 DeviceBuffer::~DeviceBuffer() {
   if (mapped_) vkUnmapMemory(device_.handle(), memory_);
   vkDestroyBuffer(device_.handle(), buffer_, nullptr);
   vkFreeMemory(device_.handle(), memory_, nullptr);
-  g_device_bytes -= size_;
+  device_.release_memory(size_);
 }
 
 void DeviceBuffer::write(uint64_t offset, const void* src, uint64_t bytes) {

@@ -14,19 +14,25 @@ packages=(
   python3-numpy python3-torch python3-torchvision                        # PyTorch agreement test, bench resnet50
 )
 
+SUDO=""
+[ "$(id -u)" -ne 0 ] && SUDO="sudo"
+export DEBIAN_FRONTEND=noninteractive
+
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 if [ ${#missing[@]} -eq 0 ]; then
   echo "setup: all ${#packages[@]} packages present"
-  exit 0
+else
+  echo "setup: installing ${missing[*]}"
+  if ! $SUDO apt-get install -y --no-install-recommends "${missing[@]}"; then
+    $SUDO apt-get update
+    $SUDO apt-get install -y --no-install-recommends "${missing[@]}"
+  fi
 fi
-echo "setup: installing ${missing[*]}"
-SUDO=""
-[ "$(id -u)" -ne 0 ] && SUDO="sudo"
-export DEBIAN_FRONTEND=noninteractive
-if ! $SUDO apt-get install -y --no-install-recommends "${missing[@]}"; then
-  $SUDO apt-get update
-  $SUDO apt-get install -y --no-install-recommends "${missing[@]}"
-fi
+
+# Mesa 25's lavapipe from Debian's own backports, beside the system's Mesa 22.3 (which stays the default of
+# every other Vulkan program). It runs vkpose up to 2x faster; scripts/lavapipe.sh picks one of the two.
+# VKPOSE_BACKPORTS_LAVAPIPE=0 skips this step; without network access it warns and goes on.
+bash "$(dirname "$0")/install_backports_lavapipe.sh" || echo "setup: Mesa 25 lavapipe not installed; vkpose runs on the system's lavapipe"

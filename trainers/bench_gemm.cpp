@@ -34,17 +34,26 @@ struct GemmShape {
   double flops() const { return 2.0 * double(batch) * double(m) * double(n) * double(k); }
 };
 
+// How the operands are stored: A B, A^T B (a weight gradient: A stored [K, M]) or A B^T (an input gradient, and
+// every linear layer's forward: B stored [N, K]).
+struct Layout {
+  const char* name;
+  bool ta, tb;
+};
+const Layout kLayouts[] = {{"A B", false, false}, {"A^T B", true, false}, {"A B^T", false, true}};
+
 struct GemmResult {
   double ms = 0;
   double max_error = 0;  // sampled outputs against a float64 dot product, relative to 1 + |reference|
 };
 
-GemmResult time_gemm(const std::shared_ptr<Device>& dev, const GemmShape& s, int repeats) {
+GemmResult time_gemm(const std::shared_ptr<Device>& dev, const GemmShape& s, const Layout& l, int repeats) {
   Graph g(dev, Graph::Mode::Capture);
-  Shape sa = s.batch > 1 ? Shape{s.batch, s.m, s.k} : Shape{s.m, s.k};
-  Shape sb = s.batch > 1 ? Shape{s.batch, s.k, s.n} : Shape{s.k, s.n};
+  auto shape = [&](int64_t rows, int64_t cols) { return s.batch > 1 ? Shape{s.batch, rows, cols} : Shape{rows, cols}; };
+  Shape sa = l.ta ? shape(s.k, s.m) : shape(s.m, s.k);
+  Shape sb = l.tb ? shape(s.n, s.k) : shape(s.k, s.n);
   Tensor a = g.input("a", sa), b = g.input("b", sb);
-  Tensor c = matmul(a, b);
+  Tensor c = matmul(a, b, l.ta, l.tb);
   g.retain(c);
   CompiledStep step = g.compile();
   std::vector<float> ha = random_data(numel(sa), 1), hb = random_data(numel(sb), 2);
@@ -58,8 +67,11 @@ GemmResult time_gemm(const std::shared_ptr<Device>& dev, const GemmShape& s, int
     int64_t bi = int64_t(pick.below(uint64_t(s.batch))), m = int64_t(pick.below(uint64_t(s.m)));
     int64_t n = int64_t(pick.below(uint64_t(s.n)));
     double want = 0;
-    for (int64_t k = 0; k < s.k; ++k)
-      want += double(ha[size_t((bi * s.m + m) * s.k + k)]) * double(hb[size_t((bi * s.k + k) * s.n + n)]);
+    for (int64_t k = 0; k < s.k; ++k) {
+      size_t ai = size_t(bi * s.m * s.k + (l.ta ? k * s.m + m : m * s.k + k));
+      size_t bj = size_t(bi * s.k * s.n + (l.tb ? n * s.k + k : k * s.n + n));
+      want += double(ha[ai]) * double(hb[bj]);
+    }
     double got = hc[size_t((bi * s.m + m) * s.n + n)];
     r.max_error = std::max(r.max_error, std::abs(got - want) / (1.0 + std::abs(want)));
   }
@@ -93,6 +105,7 @@ struct Options {
   int repeats = 5;
   std::string kernel = "auto";
   bool vit = true;
+  bool transposed = true;
 };
 
 void run_bench_gemm(const Options& o) {
@@ -111,12 +124,21 @@ void run_bench_gemm(const Options& o) {
     shapes.push_back({"vit attn 6x[197x64 * 64x197]", 6, 197, 197, 64});
     shapes.push_back({"vit attn 6x[197x197 * 197x64]", 6, 197, 64, 197});
   }
-  fmt::print("{:<32} {:>10} {:>10} {:>10}\n", "shape (M x K * K x N)", "median ms", "GFLOP/s", "max err");
+  std::vector<Layout> layouts;
+  for (const Layout& l : kLayouts)
+    if (o.transposed || (!l.ta && !l.tb)) layouts.push_back(l);
+  fmt::print("{:<32} {:<6} {:>10} {:>10} {:>8} {:>10}\n", "shape (M x K * K x N)", "layout", "median ms", "GFLOP/s",
+             "vs A B", "max err");
   double gemm_1024_ms = 0;
   for (const GemmShape& s : shapes) {
-    GemmResult r = time_gemm(dev, s, o.repeats);
-    fmt::print("{:<32} {:>10.3f} {:>10.2f} {:>10.1e}\n", s.label, r.ms, s.flops() / (r.ms * 1e6), r.max_error);
-    if (s.batch == 1 && s.m == 1024 && s.n == 1024 && s.k == 1024) gemm_1024_ms = r.ms;
+    double plain_ms = 0;
+    for (const Layout& l : layouts) {
+      GemmResult r = time_gemm(dev, s, l, o.repeats);
+      if (!l.ta && !l.tb) plain_ms = r.ms;
+      fmt::print("{:<32} {:<6} {:>10.3f} {:>10.2f} {:>7.2f}x {:>10.1e}\n", s.label, l.name, r.ms,
+                 s.flops() / (r.ms * 1e6), r.ms / plain_ms, r.max_error);
+      if (s.batch == 1 && s.m == 1024 && s.n == 1024 && s.k == 1024 && !l.ta && !l.tb) gemm_1024_ms = r.ms;
+    }
   }
   fmt::print("dispatch overhead: {:.1f} us per dispatch (median step of 100 tiny GEMMs / 100)\n",
              dispatch_overhead_us(dev, o.repeats));
@@ -139,6 +161,8 @@ void register_bench_gemm(CLI::App& bench) {
   gemm->add_option("--kernel", options.kernel, "Kernel variant: auto (from the device), cpu or gpu")
       ->check(CLI::IsMember({"auto", "cpu", "gpu"}));
   gemm->add_flag("!--no-vit", options.vit, "Skip the ViT-384 block shapes");
+  gemm->add_flag("!--no-transposed", options.transposed,
+                 "Only A B, not A^T B and A B^T (the weight and input gradients of a linear layer)");
   gemm->callback([] { run_bench_gemm(options); });
 }
 

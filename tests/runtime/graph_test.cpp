@@ -263,15 +263,23 @@ TEST(Kernels, PipelineCacheIsWrittenToDisk) {
 namespace vkp {
 namespace {
 
-TEST(Graph, ExceedingTheHeapIsANamedError) {
-  const auto& profile = test::device()->profile();
-  uint64_t heap = *std::max_element(profile.heap_sizes.begin(), profile.heap_sizes.end());
-  int64_t per_input = int64_t(profile.max_storage_buffer_range / 4);
-  int count = int(heap / profile.max_storage_buffer_range) + 2;
-  Graph g(test::device());
+// Past the device's memory limit (the heap, its budget, the host's free memory or VKPOSE_DEVICE_MEMORY_LIMIT),
+// compile() names the tensor that did not fit and the limit. The limit is set just above what is in use, so the
+// test allocates little whatever the heap's size (Mesa 25's lavapipe reports the host's whole memory).
+TEST(Graph, ExceedingTheMemoryLimitIsANamedError) {
+  auto dev = test::device();
+  const uint64_t limit = dev->memory_limit();
+  const std::string source = "the test's limit";
+  dev->set_memory_limit(dev->memory_in_use() + (48ull << 20), source);
+  struct Restore {
+    std::shared_ptr<Device> dev;
+    uint64_t limit;
+    ~Restore() { dev->set_memory_limit(limit, dev->profile().memory_limit_source); }
+  } restore{dev, limit};
+  Graph g(dev);
   Tensor total;
-  for (int i = 0; i < count; ++i) {
-    Tensor x = g.input("big" + std::to_string(i), {per_input});
+  for (int i = 0; i < 6; ++i) {
+    Tensor x = g.input("big" + std::to_string(i), {int64_t(4) << 20});  // 16 MiB each
     total = total.valid() ? add(total, x) : x;
   }
   g.retain(total);
@@ -281,8 +289,19 @@ TEST(Graph, ExceedingTheHeapIsANamedError) {
   } catch (const Error& e) {
     std::string m = e.what();
     EXPECT_NE(m.find("'big"), std::string::npos) << m;
-    EXPECT_NE(m.find("heap"), std::string::npos) << m;
+    EXPECT_NE(m.find("limit"), std::string::npos) << m;
+    EXPECT_NE(m.find(source), std::string::npos) << m;
   }
+  EXPECT_LT(dev->memory_in_use(), dev->memory_limit());
+}
+
+// The limit follows the heap, capped by the host's free memory on a CPU device, and never exceeds the heap.
+TEST(Device, MemoryLimitIsWithinTheHeapAndTheHostsMemory) {
+  const auto& p = test::device()->profile();
+  ASSERT_FALSE(p.heap_sizes.empty());
+  EXPECT_GT(p.memory_limit, 0u);
+  EXPECT_LE(p.memory_limit, *std::max_element(p.heap_sizes.begin(), p.heap_sizes.end()));
+  EXPECT_FALSE(p.memory_limit_source.empty());
 }
 
 }  // namespace
