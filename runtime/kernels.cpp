@@ -1,10 +1,15 @@
 #include "runtime/kernels.h"
 
+#include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <set>
+#include <thread>
 #include <unistd.h>
 
 #include "runtime/device.h"
@@ -44,6 +49,8 @@ std::vector<std::string> Kernels::names() {
 }
 
 Kernels::Kernels(Device& device, bool use_cache_file) : device_(device) {
+  const char* log = std::getenv("VKPOSE_COMPILE_LOG");
+  log_ = log && *log && std::string(log) != "0";
   std::vector<char> initial;
   if (use_cache_file) {
     std::string dir = default_cache_dir();
@@ -127,12 +134,7 @@ VkDescriptorSetLayout Kernels::set_layout(uint32_t binding_count) {
   return layout(binding_count).set_layout;
 }
 
-const Pipeline& Kernels::pipeline(const std::string& name, const std::vector<uint32_t>& spec, uint32_t binding_count) {
-  std::lock_guard lock(mutex_);
-  auto key = std::make_tuple(name, spec, binding_count);
-  auto it = pipelines_.find(key);
-  if (it != pipelines_.end()) return it->second;
-
+VkShaderModule Kernels::module(const std::string& name) {
   VkShaderModule& module = modules_[name];
   if (!module) {
     const EmbeddedKernel* k = find_kernel(name);
@@ -142,23 +144,88 @@ const Pipeline& Kernels::pipeline(const std::string& name, const std::vector<uin
     info.pCode = k->words;
     check_vk(vkCreateShaderModule(device_.handle(), &info, nullptr, &module), "vkCreateShaderModule");
   }
-  const Layout& l = layout(binding_count);
+  return module;
+}
+
+const Pipeline& Kernels::pipeline(const std::string& name, const std::vector<uint32_t>& spec, uint32_t binding_count) {
+  PipelineKey key{name, spec, binding_count};
+  VkShaderModule shader;
+  Pipeline p;
+  {
+    std::lock_guard lock(mutex_);
+    auto it = pipelines_.find(key);
+    if (it != pipelines_.end()) return it->second;
+    shader = module(name);
+    const Layout& l = layout(binding_count);
+    p.layout = l.pipeline_layout;
+    p.set_layout = l.set_layout;
+  }
+  // Compiled without the lock, so prepare()'s threads run the driver's compiler side by side (the pipeline
+  // cache is internally synchronized).
   std::vector<VkSpecializationMapEntry> entries(spec.size());
   for (uint32_t i = 0; i < spec.size(); ++i) entries[i] = {i, i * 4u, 4};
   VkSpecializationInfo spec_info{uint32_t(entries.size()), entries.data(), spec.size() * 4, spec.data()};
   VkComputePipelineCreateInfo info{VK_STRUCTURE_TYPE_COMPUTE_PIPELINE_CREATE_INFO};
   info.stage = {VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO};
   info.stage.stage = VK_SHADER_STAGE_COMPUTE_BIT;
-  info.stage.module = module;
+  info.stage.module = shader;
   info.stage.pName = "main";
   info.stage.pSpecializationInfo = spec.empty() ? nullptr : &spec_info;
-  info.layout = l.pipeline_layout;
-  Pipeline p;
-  p.layout = l.pipeline_layout;
-  p.set_layout = l.set_layout;
+  info.layout = p.layout;
+  const auto t0 = std::chrono::steady_clock::now();
   VkResult result = vkCreateComputePipelines(device_.handle(), cache_, 1, &info, nullptr, &p.pipeline);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (result != VK_SUCCESS) fail("creating the pipeline for kernel '{}' failed: {}", name, vk_result_name(result));
-  return pipelines_.emplace(key, p).first->second;
+  std::lock_guard lock(mutex_);
+  auto [it, inserted] = pipelines_.emplace(std::move(key), p);
+  if (!inserted) {
+    vkDestroyPipeline(device_.handle(), p.pipeline, nullptr);  // another thread made the same one
+    return it->second;
+  }
+  ++stats_.pipelines;
+  stats_.seconds += seconds;
+  if (log_) {
+    std::string constants;
+    for (uint32_t v : spec) constants += fmt::format("{}{}", constants.empty() ? "" : ",", v);
+    std::fprintf(stderr, "vkpose: compiled %s [%s] in %.3f s\n", name.c_str(), constants.c_str(), seconds);
+  }
+  return it->second;
+}
+
+void Kernels::prepare(const std::vector<PipelineKey>& keys, unsigned threads) {
+  std::vector<const PipelineKey*> missing;
+  {
+    std::lock_guard lock(mutex_);
+    std::set<PipelineKey> seen;
+    for (const PipelineKey& k : keys)
+      if (!pipelines_.count(k) && seen.insert(k).second) missing.push_back(&k);
+  }
+  if (missing.empty()) return;
+  if (threads == 0) threads = std::clamp(std::thread::hardware_concurrency(), 1u, 8u);
+  threads = std::min<unsigned>(threads, unsigned(missing.size()));
+  std::atomic<size_t> next{0};
+  std::exception_ptr first_error;
+  std::mutex error_mutex;
+  auto work = [&] {
+    for (size_t i = next++; i < missing.size(); i = next++) {
+      try {
+        pipeline(missing[i]->name, missing[i]->spec, missing[i]->binding_count);
+      } catch (...) {
+        std::lock_guard lock(error_mutex);
+        if (!first_error) first_error = std::current_exception();
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (unsigned t = 1; t < threads; ++t) pool.emplace_back(work);
+  work();
+  for (std::thread& t : pool) t.join();
+  if (first_error) std::rethrow_exception(first_error);
+}
+
+CompileStats Kernels::compile_stats() {
+  std::lock_guard lock(mutex_);
+  return stats_;
 }
 
 }  // namespace vkp

@@ -25,6 +25,23 @@ struct Pipeline {
   VkDescriptorSetLayout set_layout = VK_NULL_HANDLE;
 };
 
+// What a dispatch needs compiled: the kernel, its specialization constants and its binding count.
+struct PipelineKey {
+  std::string name;
+  std::vector<uint32_t> spec;
+  uint32_t binding_count = 0;
+  bool operator<(const PipelineKey& o) const {
+    return std::tie(name, spec, binding_count) < std::tie(o.name, o.spec, o.binding_count);
+  }
+};
+
+// Pipeline creation so far: how many this process compiled (cache misses of this registry; the driver's
+// pipeline cache may still have served them) and the wall time spent in vkCreateComputePipelines.
+struct CompileStats {
+  size_t pipelines = 0;
+  double seconds = 0;
+};
+
 class Kernels {
  public:
   Kernels(Device& device, bool use_cache_file);
@@ -35,6 +52,11 @@ class Kernels {
   // The pipeline for kernel `name` with specialization constants 0..spec.size()-1 set to `spec`.
   const Pipeline& pipeline(const std::string& name, const std::vector<uint32_t>& spec, uint32_t binding_count);
   VkDescriptorSetLayout set_layout(uint32_t binding_count);
+  // Creates every pipeline of `keys` not yet created, on up to `threads` threads (0: one per core, at most 8).
+  // CompiledStep calls it before recording, so a graph's kernels compile in parallel (LLVM on lavapipe takes
+  // from milliseconds to seconds per variant). Rethrows the first failure.
+  void prepare(const std::vector<PipelineKey>& keys, unsigned threads = 0);
+  CompileStats compile_stats();
 
   static bool exists(const std::string& name);
   static std::vector<std::string> names();
@@ -48,6 +70,7 @@ class Kernels {
     VkPipelineLayout pipeline_layout = VK_NULL_HANDLE;
   };
   const Layout& layout(uint32_t binding_count);
+  VkShaderModule module(const std::string& name);  // with mutex_ held
 
   Device& device_;
   VkPipelineCache cache_ = VK_NULL_HANDLE;
@@ -55,7 +78,9 @@ class Kernels {
   std::mutex mutex_;
   std::map<std::string, VkShaderModule> modules_;
   std::map<uint32_t, Layout> layouts_;
-  std::map<std::tuple<std::string, std::vector<uint32_t>, uint32_t>, Pipeline> pipelines_;
+  std::map<PipelineKey, Pipeline> pipelines_;
+  CompileStats stats_;
+  bool log_ = false;  // VKPOSE_COMPILE_LOG=1: one line per pipeline created, with its time
 };
 
 }  // namespace vkp

@@ -8,6 +8,7 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
+#include "runtime/kernels.h"
 #include "runtime/planner.h"
 #include "runtime/recorder.h"
 
@@ -115,6 +116,9 @@ void CompiledStep::record() {
     info.queryCount = uint32_t(nodes.size() + 1);
     check_vk(vkCreateQueryPool(dev.handle(), &info, nullptr, &query_pool_), "vkCreateQueryPool");
   }
+  std::vector<PipelineKey> keys;
+  for (const Node& n : nodes) keys.push_back({n.kernel, n.spec, uint32_t(n.bindings.size())});
+  dev.kernels().prepare(keys);
   cmd_ = dev.allocate_command_buffer();
   VkCommandBufferBeginInfo begin{VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO};
   check_vk(vkBeginCommandBuffer(cmd_, &begin), "vkBeginCommandBuffer");

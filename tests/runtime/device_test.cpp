@@ -54,5 +54,27 @@ TEST(Kernels, RegistryHoldsEmbeddedShaders) {
   EXPECT_FALSE(Kernels::exists("no/such_kernel"));
 }
 
+// prepare() compiles a graph's pipelines on several threads: each distinct key once, the same handles as a later
+// lookup returns, and a kernel missing from the registry is an error naming it.
+TEST(Kernels, PrepareCompilesEachDistinctPipelineOnceInParallel) {
+  Kernels& k = test::device()->kernels();
+  // Specializations no other test uses (a fill value seen nowhere else), so all are new to this registry.
+  std::vector<PipelineKey> keys;
+  for (uint32_t v : {7001u, 7002u, 7003u, 7004u}) keys.push_back({"runtime/fill", {v}, 1});
+  keys.push_back(keys[0]);
+  size_t before = k.pipelines_created();
+  k.prepare(keys, 3);
+  EXPECT_EQ(k.pipelines_created(), before + 4);
+  EXPECT_EQ(k.pipeline("runtime/fill", {7002u}, 1).pipeline, k.pipeline("runtime/fill", {7002u}, 1).pipeline);
+  EXPECT_EQ(k.pipelines_created(), before + 4);
+  try {
+    k.prepare({{"no/such_kernel", {}, 1}, {"runtime/fill", {7005u}, 1}}, 2);
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("no/such_kernel"), std::string::npos) << e.what();
+  }
+  EXPECT_GE(k.compile_stats().pipelines, 5u);
+}
+
 }  // namespace
 }  // namespace vkp
