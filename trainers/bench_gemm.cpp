@@ -44,6 +44,7 @@ const Layout kLayouts[] = {{"A B", false, false}, {"A^T B", true, false}, {"A B^
 
 struct GemmResult {
   double ms = 0;
+  double first_ms = 0;  // the first run, with the kernel's compilation
   double max_error = 0;  // sampled outputs against a float64 dot product, relative to 1 + |reference|
 };
 
@@ -61,6 +62,7 @@ GemmResult time_gemm(const std::shared_ptr<Device>& dev, const GemmShape& s, con
   step.upload(b, hb);
   GemmResult r;
   r.ms = median_ms(repeats, [&] { step.run(); });
+  r.first_ms = bench::first_run_ms();
   std::vector<float> hc = step.read(c);
   Rng pick(3, "sample");
   for (int i = 0; i < 64; ++i) {
@@ -127,16 +129,16 @@ void run_bench_gemm(const Options& o) {
   std::vector<Layout> layouts;
   for (const Layout& l : kLayouts)
     if (o.transposed || (!l.ta && !l.tb)) layouts.push_back(l);
-  fmt::print("{:<32} {:<6} {:>10} {:>10} {:>8} {:>10}\n", "shape (M x K * K x N)", "layout", "median ms", "GFLOP/s",
-             "vs A B", "max err");
+  fmt::print("{:<32} {:<6} {:>10} {:>10} {:>8} {:>10} {:>9}\n", "shape (M x K * K x N)", "layout", "median ms",
+             "GFLOP/s", "vs A B", "max err", "first ms");
   double gemm_1024_ms = 0;
   for (const GemmShape& s : shapes) {
     double plain_ms = 0;
     for (const Layout& l : layouts) {
       GemmResult r = time_gemm(dev, s, l, o.repeats);
       if (!l.ta && !l.tb) plain_ms = r.ms;
-      fmt::print("{:<32} {:<6} {:>10.3f} {:>10.2f} {:>7.2f}x {:>10.1e}\n", s.label, l.name, r.ms,
-                 s.flops() / (r.ms * 1e6), r.ms / plain_ms, r.max_error);
+      fmt::print("{:<32} {:<6} {:>10.3f} {:>10.2f} {:>7.2f}x {:>10.1e} {:>9.0f}\n", s.label, l.name, r.ms,
+                 s.flops() / (r.ms * 1e6), r.ms / plain_ms, r.max_error, r.first_ms);
       if (s.batch == 1 && s.m == 1024 && s.n == 1024 && s.k == 1024 && !l.ta && !l.tb) gemm_1024_ms = r.ms;
     }
   }

@@ -34,7 +34,9 @@ struct Medians {
 
 template <typename Fn>
 Medians median_ms(int repeats, Fn&& fn) {
+  const auto first = std::chrono::steady_clock::now();
   fn();  // warm-up: pipeline creation, first touch of memory
+  bench::first_run_ms() = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - first).count();
   std::vector<double> wall, cpu;
   for (int i = 0; i < repeats; ++i) {
     double c0 = process_cpu_ms();
@@ -98,6 +100,7 @@ std::vector<RenderItem> views(const Mesh& mesh, int count, bool crop, uint64_t s
 
 struct Timing {
   Medians ms;
+  double first_ms = 0;  // the first run, with the kernels' compilation
   double coverage = 0;  // fraction of output pixels covered, averaged over the batch
 };
 
@@ -132,6 +135,7 @@ Timing time_compute(const std::shared_ptr<Device>& dev, const Mesh& mesh, const 
     step.upload(poses, pose_data);
     step.run();
   });
+  t.first_ms = bench::first_run_ms();
   if (profile) fmt::print("{}", CompiledStep::format_profile(step.profile()));
   std::vector<float> mask = step.read(out.mask);
   for (float m : mask) t.coverage += m;
@@ -167,8 +171,8 @@ void run_bench_render(const Options& o) {
   RenderSettings settings;
   for (const Scene& scene : scenes)
     fmt::print("{}: {} triangles, {} vertices\n", scene.label, scene.mesh.triangle_count(), scene.mesh.vertex_count());
-  fmt::print("{:<14} {:>9} {:>5} {:>9} {:>9} {:>9} {:>12} {:>16} {:>8}\n", "mesh", "size", "batch", "wall ms",
-             "cpu ms/r", "renders/s", "graphics r/s", "speed-up wall/cpu", "covered");
+  fmt::print("{:<14} {:>9} {:>5} {:>9} {:>9} {:>9} {:>12} {:>16} {:>8} {:>9}\n", "mesh", "size", "batch", "wall ms",
+             "cpu ms/r", "renders/s", "graphics r/s", "speed-up wall/cpu", "covered", "first ms");
   for (const Scene& scene : scenes)
     for (int size : o.sizes)
       for (int batch : o.batches) {
@@ -183,14 +187,15 @@ void run_bench_render(const Options& o) {
           graphics = fmt::format("{:.0f}", batch / (g.wall_ms * 1e-3));
           speedup = fmt::format("{:.2f}x / {:.2f}x", g.wall_ms / c.ms.wall_ms, g.cpu_ms / c.ms.cpu_ms);
         }
-        fmt::print("{:<14} {:>9} {:>5} {:>9.2f} {:>9.2f} {:>9.0f} {:>12} {:>16} {:>7.1f}%\n", scene.label,
+        fmt::print("{:<14} {:>9} {:>5} {:>9.2f} {:>9.2f} {:>9.0f} {:>12} {:>16} {:>7.1f}% {:>9.0f}\n", scene.label,
                    fmt::format("{}x{}", w, h), batch, c.ms.wall_ms, c.ms.cpu_ms / batch, rps, graphics, speedup,
-                   100 * c.coverage);
+                   100 * c.coverage, c.first_ms);
       }
   fmt::print(
       "wall ms: median wall time of a replayed step (pose upload, submit, wait); cpu ms/r: median CPU time of\n"
       "all threads per render; renders/s = batch / wall time; graphics: Vulkan's graphics pipeline drawing the same\n"
-      "views (colour, depth, xyz attachments copied to a buffer) on the same device; speed-up = its time / ours.\n"
+      "views (colour, depth, xyz attachments copied to a buffer) on the same device; speed-up = its time / ours;\n"
+      "first ms: the first run, which compiles the kernels the driver's cache does not hold.\n"
       "load average after: {}\n",
       load_average());
 }

@@ -223,7 +223,8 @@ void run_bench_resnet50(const Options& o) {
     CompiledStep step = b.graph->compile();
     upload(step, b);
     forward_ms = median_ms(o.repeats, [&] { step.run(); });
-    fmt::print("vkpose forward:       {:9.1f} ms  ({} dispatches)\n", forward_ms, step.stats().nodes);
+    fmt::print("vkpose forward:       {:9.1f} ms  ({} dispatches; first run {:.0f} ms)\n", forward_ms, step.stats().nodes,
+               bench::first_run_ms());
   }
   if (o.batch1) {
     auto store1 = std::make_shared<ParameterStore>(7);
@@ -231,7 +232,8 @@ void run_bench_resnet50(const Options& o) {
     CompiledStep step = b.graph->compile();
     upload(step, b);
     forward_b1_ms = median_ms(o.repeats, [&] { step.run(); });
-    fmt::print("vkpose forward b1:    {:9.1f} ms  ({} dispatches)\n", forward_b1_ms, step.stats().nodes);
+    fmt::print("vkpose forward b1:    {:9.1f} ms  ({} dispatches; first run {:.0f} ms)\n", forward_b1_ms,
+               step.stats().nodes, bench::first_run_ms());
   }
   {
     fmt::print("vkpose: training step, batch {} (forward, MSE, backward, Adam) ...\n", o.batch);
@@ -242,9 +244,10 @@ void run_bench_resnet50(const Options& o) {
     CompiledStep step = b.graph->compile();
     upload(step, b);
     step_ms = median_ms(o.repeats, [&] { step.run(); });
-    fmt::print("vkpose training step: {:9.1f} ms  ({} dispatches, {} barriers, arena {:.0f} MiB), loss {:.4f}\n",
+    fmt::print("vkpose training step: {:9.1f} ms  ({} dispatches, {} barriers, arena {:.0f} MiB; first run {:.0f} ms), "
+               "loss {:.4f}\n",
                step_ms, step.stats().nodes, step.stats().barriers, double(step.stats().arena_bytes) / (1 << 20),
-               step.read_scalar(b.loss));
+               bench::first_run_ms(), step.read_scalar(b.loss));
   }
   fmt::print("load average after vkpose timings: {:.2f}\n", load_average());
 

@@ -154,7 +154,8 @@ void run_bench_rmtrack(const Options& o) {
     for (float& v : xs) v = float(data_rng.uniform());
     step.upload(x, xs);
     forward_ms = median_ms(o.repeats, [&] { step.run(); });
-    fmt::print("network forward (eval graph):      {:9.1f} ms  ({} dispatches)\n", forward_ms, step.stats().nodes);
+    fmt::print("network forward (eval graph):      {:9.1f} ms  ({} dispatches; first run {:.0f} ms)\n", forward_ms,
+               step.stats().nodes, bench::first_run_ms());
   }
   RmtrackPipelineOptions po;
   po.batch = o.batch;
@@ -167,9 +168,9 @@ void run_bench_rmtrack(const Options& o) {
     RmtrackPipeline train(dev, store, meshes, model, po);
     step_ms = median_ms(o.repeats, [&] { loss = train.run(items); });
     fmt::print(
-        "training step (render + crop + forward + backward + Adam): {:9.1f} ms  ({} dispatches, {} barriers), "
-        "loss {:.4f}\n",
-        step_ms, train.step().stats().nodes, train.step().stats().barriers, loss);
+        "training step (render + crop + forward + backward + Adam): {:9.1f} ms  ({} dispatches, {} barriers; first "
+        "run {:.0f} ms), loss {:.4f}\n",
+        step_ms, train.step().stats().nodes, train.step().stats().barriers, bench::first_run_ms(), loss);
   }
   std::vector<OpTime> times;
   {

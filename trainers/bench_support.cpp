@@ -14,6 +14,11 @@
 
 namespace vkp::bench {
 
+double& first_run_ms() {
+  static thread_local double ms = 0;
+  return ms;
+}
+
 double median(std::vector<double> v) {
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());

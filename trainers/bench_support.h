@@ -12,10 +12,17 @@ namespace vkp::bench {
 
 double median(std::vector<double> v);
 
+// The wall time of the last median_ms's warm-up run: the first run of a compiled step, where lavapipe compiles
+// every kernel its disk cache does not hold (LLVM, milliseconds to seconds each), so every bench reports the
+// first step beside the steady state.
+double& first_run_ms();
+
 // Runs fn once (pipeline creation, first touch of memory), then `repeats` times; the median wall time in ms.
 template <typename Fn>
 double median_ms(int repeats, Fn&& fn) {
+  const auto first = std::chrono::steady_clock::now();
   fn();
+  first_run_ms() = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - first).count();
   std::vector<double> ms;
   for (int i = 0; i < repeats; ++i) {
     const auto t0 = std::chrono::steady_clock::now();

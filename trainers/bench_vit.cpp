@@ -124,7 +124,8 @@ void run_bench_vit(const Options& o) {
     CompiledStep step = b.graph->compile();
     upload_batch(step, b, o);
     forward_ms = median_ms(o.repeats, [&] { step.run(); });
-    fmt::print("vkpose forward:       {:9.1f} ms  ({} dispatches)\n", forward_ms, step.stats().nodes);
+    fmt::print("vkpose forward:       {:9.1f} ms  ({} dispatches; first run {:.0f} ms)\n", forward_ms, step.stats().nodes,
+               bench::first_run_ms());
   }
   Breakdown parts;
   std::vector<OpTime> times;
@@ -134,9 +135,10 @@ void run_bench_vit(const Options& o) {
     CompiledStep step = b.graph->compile();
     upload_batch(step, b, o);
     step_ms = median_ms(o.repeats, [&] { step.run(); });
-    fmt::print("vkpose training step: {:9.1f} ms  ({} dispatches, {} barriers, arena {:.0f} MiB), loss {:.4f}\n",
+    fmt::print("vkpose training step: {:9.1f} ms  ({} dispatches, {} barriers, arena {:.0f} MiB; first run {:.0f} ms), "
+               "loss {:.4f}\n",
                step_ms, step.stats().nodes, step.stats().barriers, double(step.stats().arena_bytes) / (1 << 20),
-               step.read_scalar(b.loss));
+               bench::first_run_ms(), step.read_scalar(b.loss));
   }
   {
     // The breakdown from one more step with timestamps after every dispatch (kept apart from the timings).

@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <array>
+#include <cstdlib>
 #include <string>
 
+#include "layers/ops/matmul.h"
 #include "layers/ops/op_support.h"
 #include "layers/ops/reduce.h"
 #include "layers/ops/shape.h"
@@ -296,10 +298,54 @@ Tensor conv_backward_bias(const std::string& op, Tensor dz, const ConvGeometry& 
   return db;
 }
 
+// A 1x1 convolution without padding or groups, which runs as GEMMs (VKPOSE_CONV1X1=direct keeps the direct
+// convolution kernels instead, to compare the two in one build).
+bool is_pointwise(const ConvGeometry& geo) {
+  static const bool direct = [] {
+    const char* v = std::getenv("VKPOSE_CONV1X1");
+    return v && std::string(v) == "direct";
+  }();
+  return !direct && geo.kh == 1 && geo.kw == 1 && geo.opt.pad_h == 0 && geo.opt.pad_w == 0 && geo.opt.groups == 1;
+}
+
+// A 1x1 convolution is a GEMM per image, y[n] = W [O, C] x[n] [C, OH OW] + bias per row, once a strided one has
+// subsampled x (two slices); its backward is GEMMs as well: dx[n] = W^T dz[n] and dw = sum_n dz[n] x[n]^T (one
+// batched GEMM and a sum over the images). The GEMM kernels' register tiling runs these at GEMM speed, where the
+// direct convolution kernel reaches a third of it.
+Tensor pointwise_conv(const std::string& op, Tensor x, Tensor weight, Tensor bias, const ConvGeometry& geo,
+                      Activation fused) {
+  Graph& g = x.graph();
+  if (geo.opt.stride_h > 1) x = slice(x, 2, 0, geo.h, geo.opt.stride_h);
+  if (geo.opt.stride_w > 1) x = slice(x, 3, 0, geo.w, geo.opt.stride_w);
+  const int64_t positions = geo.oh * geo.ow;
+  Tensor xf = reshape(x, {geo.n, geo.c, positions});
+  Tensor w = reshape(weight, {geo.o, geo.c});
+  Tensor y = gemm(op.c_str(), w, xf, bias, false, false, fused, BiasAlong::Rows);  // [N, O, OH OW]
+  g.record(op, {xf, w, bias}, {y}, [op, xf, w, bias, y, geo, fused](const GradList& gy) -> GradList {
+    Tensor dz = fused == Activation::None ? gy[0] : activation_backward(gy[0], y, y, fused);
+    Tensor dx, dw, db;
+    if (xf.requires_grad()) dx = gemm((op + "_backward_data").c_str(), w, dz, Tensor(), true, false, Activation::None);
+    if (w.requires_grad()) {
+      std::string name = op + "_backward_weight";
+      dw = geo.n == 1 ? gemm(name.c_str(), reshape(dz, {geo.o, dz.dim(-1)}), reshape(xf, {geo.c, xf.dim(-1)}), Tensor(),
+                             false, true, Activation::None)
+                      : sum(gemm(name.c_str(), dz, xf, Tensor(), false, true, Activation::None), {0});
+    }
+    if (bias.valid() && bias.requires_grad())
+      db = conv_backward_bias(op, reshape(dz, {geo.n, geo.o, geo.oh, geo.ow}), geo);
+    return {dx, dw, db};
+  });
+  return reshape(y, {geo.n, geo.o, geo.oh, geo.ow});
+}
+
 // The forward node and its backward rule, over the 4-D views of conv2d and conv1d.
 Tensor conv(const std::string& op, Tensor x, Tensor weight, Tensor bias, const ConvGeometry& geo, Activation act) {
   // GELU's derivative needs its input, which the fused epilogue does not keep: it runs as its own op.
   Activation fused = act == Activation::GELU ? Activation::None : act;
+  if (is_pointwise(geo)) {
+    Tensor y = pointwise_conv(op, x, weight, bias, geo, fused);
+    return act == Activation::GELU ? gelu(y) : y;
+  }
   Tensor y = conv_forward(op, x, weight, bias, geo, fused);
   x.graph().record(op, {x, weight, bias}, {y}, [op, x, weight, bias, y, geo, fused](const GradList& gy) -> GradList {
     // Every fused activation's derivative follows from its output (relu and elu are positive exactly where

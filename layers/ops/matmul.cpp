@@ -79,9 +79,14 @@ PaddedOperand pad_rows(const char* op, Tensor x) {
   return {x, uint32_t(ld), batched ? uint32_t(rows * ld) : 0u};
 }
 
+// The gradient of a shared (rank 2) operand: the per-batch gradients summed over the batch.
+Tensor sum_batch(Tensor g, int rank) { return rank > 2 || g.rank() == 2 ? g : sum_to(g, {g.dim(-2), g.dim(-1)}); }
+
+}  // namespace
+
 // One dispatch (plus padding copies on the CPU path): act(op(a) op(b) + bias) for every batch entry; a or b
 // (not both) may be rank 2 and shared by the batch.
-Tensor gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool tb, Activation act) {
+Tensor ops::gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool tb, Activation act, BiasAlong along) {
   Graph& g = graph_of(op, {a, b, bias});
   GemmDims d = gemm_dims(op, a, b, ta, tb);
   Shape out_shape = d.batch;
@@ -89,6 +94,10 @@ Tensor gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool tb, A
   out_shape.push_back(d.n);
   int64_t batch = numel(d.batch);
   Tensor c = g.temporary(op, out_shape);
+  const bool bias_rows = along == BiasAlong::Rows;
+  if (bias.valid() && bias.shape() != Shape{bias_rows ? d.m : d.n})
+    fail("{}: bias {} must be [{}], one value per {}", op, shape_str(bias.shape()), bias_rows ? d.m : d.n,
+         bias_rows ? "row" : "column");
 
   // Spec constants 0..3 are shared by both kernels: TRANS_A, TRANS_B, HAS_BIAS, ACT; tiling follows.
   std::vector<uint32_t> spec = {uint32_t(ta), uint32_t(tb), uint32_t(bias.valid()), uint32_t(act)};
@@ -100,7 +109,7 @@ Tensor gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool tb, A
   if (gpu_profile(g) || !g.device().profile().int64) {
     // 16 x 16 invocations, 4 x 4 outputs each, K staged 16 deep: a 64 x 64 tile per workgroup.
     kernel = "gemm/tiled";
-    spec.insert(spec.end(), {16, 16, 4, 4, 16});
+    spec.insert(spec.end(), {16, 16, 4, 4, 16, uint32_t(bias_rows)});
     rows_per_group = cols_per_group = 64;
   } else {
     // 24 rows x 128 columns (64 when N is narrow): larger tiles run faster still (32 x 256 by about 20%) but
@@ -108,7 +117,7 @@ Tensor gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool tb, A
     kernel = "gemm/regtile";
     rows_per_group = 24;
     cols_per_group = d.n > 64 ? 128 : 64;
-    spec.insert(spec.end(), {uint32_t(rows_per_group), uint32_t(cols_per_group / 64)});
+    spec.insert(spec.end(), {uint32_t(rows_per_group), uint32_t(cols_per_group / 64), uint32_t(bias_rows)});
     pa = pad_rows(op, a);
     pb = pad_rows(op, b);
   }
@@ -129,11 +138,6 @@ Tensor gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool tb, A
   g.dispatch(std::move(n));
   return c;
 }
-
-// The gradient of a shared (rank 2) operand: the per-batch gradients summed over the batch.
-Tensor sum_batch(Tensor g, int rank) { return rank > 2 || g.rank() == 2 ? g : sum_to(g, {g.dim(-2), g.dim(-1)}); }
-
-}  // namespace
 
 Tensor matmul(Tensor a, Tensor b, bool transpose_a, bool transpose_b) {
   const bool ta = transpose_a, tb = transpose_b;

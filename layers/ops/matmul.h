@@ -13,4 +13,14 @@ Tensor matmul(Tensor a, Tensor b, bool transpose_a = false, bool transpose_b = f
 // GELU runs as a separate elementwise op; the other activations are fused into the GEMM epilogue.
 Tensor linear(Tensor x, Tensor weight, Tensor bias, Activation act = Activation::None);
 
+namespace ops {
+// Where a GEMM's bias applies: one value per column (a linear layer's) or per row (a 1x1 convolution's, whose
+// rows are output channels).
+enum class BiasAlong { Columns, Rows };
+// act(op(a) op(b) + bias) as one GEMM dispatch, without an autograd record: for ops whose own backward rule
+// is built of GEMMs (conv2d's 1x1 path). Shapes as matmul's; bias [N] or [M] by `along`, or Tensor().
+Tensor gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool transpose_a, bool transpose_b, Activation act,
+            BiasAlong along = BiasAlong::Columns);
+}  // namespace ops
+
 }  // namespace vkp

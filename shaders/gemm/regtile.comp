@@ -23,6 +23,7 @@ layout(constant_id = 2) const bool HAS_BIAS = false;
 layout(constant_id = 3) const int ACT = 0;
 layout(constant_id = 4) const uint R = 24;  // rows per workgroup, a multiple of 8
 layout(constant_id = 5) const uint G = 2;   // groups of 64 columns per workgroup
+layout(constant_id = 6) const bool BIAS_PER_ROW = false;  // bias[m] (a 1x1 convolution's) instead of bias[n]
 const uint CN = 8 * G;                      // columns per invocation
 layout(local_size_x = 8) in;
 
@@ -99,14 +100,16 @@ void main() {
   }
 
   float bj[CN];
-  [[unroll]] for (uint j = 0; j < CN; ++j) bj[j] = HAS_BIAS ? bias[min(n0 + 64 * (j / 8) + j % 8, pc.N - 1)] : 0.0;
+  [[unroll]] for (uint j = 0; j < CN; ++j)
+    bj[j] = HAS_BIAS && !BIAS_PER_ROW ? bias[min(n0 + 64 * (j / 8) + j % 8, pc.N - 1)] : 0.0;
   uint c0 = bi * pc.c_stride;
   [[unroll]] for (uint r = 0; r < R; ++r) {
     uint m = m0 + r;
+    float bm = HAS_BIAS && BIAS_PER_ROW ? bias[min(m, pc.M - 1)] : 0.0;
     [[unroll]] for (uint g = 0; g < G; ++g) {
       uint n = n0 + 64 * g;
       float v[8];
-      [[unroll]] for (uint j = 0; j < 8; ++j) v[j] = activate(ACT, acc[r][8 * g + j] + bj[8 * g + j], pc.alpha);
+      [[unroll]] for (uint j = 0; j < 8; ++j) v[j] = activate(ACT, acc[r][8 * g + j] + bj[8 * g + j] + bm, pc.alpha);
       if (live && m < pc.M) {
         uint o = c0 + m * pc.N + n;
         if (pc.N % 8 == 0 && n < pc.N) {

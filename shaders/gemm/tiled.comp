@@ -12,6 +12,7 @@ layout(local_size_x_id = 4, local_size_y_id = 5) in;  // invocations along N and
 layout(constant_id = 6) const uint TM = 4;
 layout(constant_id = 7) const uint TN = 4;
 layout(constant_id = 8) const uint BK = 16;
+layout(constant_id = 9) const bool BIAS_PER_ROW = false;  // bias[m] (a 1x1 convolution's) instead of bias[n]
 const uint WX = gl_WorkGroupSize.x, WY = gl_WorkGroupSize.y;
 const uint BM = WY * TM, BN = WX * TN, THREADS = WX * WY;
 layout(std430, binding = 0) readonly buffer A { float a[]; };
@@ -74,10 +75,11 @@ void main() {
   uint coff = bi * pc.c_stride;
   for (uint j = 0; j < TN; ++j) {
     uint n = n0 + tx + j * WX;
-    float bj = HAS_BIAS && n < pc.N ? bias[n] : 0.0;
+    float bj = HAS_BIAS && !BIAS_PER_ROW && n < pc.N ? bias[n] : 0.0;
     for (uint i = 0; i < TM; ++i) {
       uint m = m0 + ty + i * WY;
-      if (live && m < pc.M && n < pc.N) c[coff + m * pc.N + n] = activate(ACT, acc[i][j] + bj, pc.alpha);
+      float bm = HAS_BIAS && BIAS_PER_ROW ? bias[min(m, pc.M - 1)] : bj;
+      if (live && m < pc.M && n < pc.N) c[coff + m * pc.N + n] = activate(ACT, acc[i][j] + bm, pc.alpha);
     }
   }
 }

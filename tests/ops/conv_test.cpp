@@ -90,6 +90,14 @@ VKPOSE_OP_CASES(conv) {
       {"wide_20x20", {2, 2, 20, 20}, {3, 2, 3, 3}, O::square(1, 1)},
       {"sigmoid", {1, 2, 5, 5}, {3, 2, 3, 3}, O::square(1, 1), true, Activation::Sigmoid},
       {"gelu", {1, 2, 5, 5}, {3, 2, 3, 3}, O::square(1, 1), true, Activation::GELU},
+      // The 1x1 path through the GEMM kernels (bias per row, strided subsample, batched weight gradient):
+      // positions and channels that are no multiple of 8, past one 24 x 128 CPU tile and one 64 x 64 GPU tile.
+      {"1x1_relu_batch3_C13_O9_7x5", {3, 13, 7, 5}, {9, 13, 1, 1}, {}, true, Activation::ReLU},
+      {"1x1_gelu_batch1", {1, 5, 3, 3}, {7, 5, 1, 1}, {}, true, Activation::GELU},
+      {"1x1_stride2x3_9x7", {2, 6, 9, 7}, {10, 6, 1, 1}, {2, 3, 0, 0, 1, 1, 1}},
+      {"1x1_C70_O3", {2, 70, 3, 3}, {3, 70, 1, 1}, {}},
+      {"1x1_no_bias_O30_10x20", {1, 4, 10, 20}, {30, 4, 1, 1}, {}, false},
+      {"1x1_dilation2", {1, 3, 5, 5}, {4, 3, 1, 1}, {1, 1, 0, 0, 2, 2, 1}},
   };
   std::vector<OpCase> cases;
   for (const ConvSpec& s : specs) cases.push_back(conv2d_case(s));
