@@ -336,6 +336,14 @@ DeviceProfile read_profile(VkPhysicalDevice physical, uint32_t index) {
   p.float32_atomic_add = has_float_atomics && atomic_float.shaderBufferFloat32AtomicAdd;
   p.float16 = f16.shaderFloat16;
   p.push_descriptors = has_extension(extensions, VK_KHR_PUSH_DESCRIPTOR_EXTENSION_NAME);
+  if (has_extension(extensions, VK_EXT_PIPELINE_ROBUSTNESS_EXTENSION_NAME)) {
+    VkPhysicalDevicePipelineRobustnessFeaturesEXT robustness{
+        VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PIPELINE_ROBUSTNESS_FEATURES_EXT};
+    VkPhysicalDeviceFeatures2 f2{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2};
+    f2.pNext = &robustness;
+    vkGetPhysicalDeviceFeatures2(physical, &f2);
+    p.pipeline_robustness = robustness.pipelineRobustness;
+  }
   set_memory_limit(p, physical, has_extension(extensions, VK_EXT_MEMORY_BUDGET_EXTENSION_NAME));
 
   p.kernel_profile = p.type == VK_PHYSICAL_DEVICE_TYPE_CPU ? KernelProfile::Cpu : KernelProfile::Gpu;
@@ -362,13 +370,11 @@ uint32_t select_device(const std::vector<DeviceProfile>& profiles, std::string s
   if (selector.empty())
     if (const char* env = std::getenv("VKPOSE_DEVICE")) selector = env;
   if (selector.empty()) {
-    // Discrete > integrated > virtual > CPU; between two drivers of one kind (Mesa 22.3's and 25's lavapipe
-    // side by side), the one implementing the newer Vulkan version.
+    // Discrete > integrated > virtual > CPU; between two of one kind, the first the loader lists (a newer driver
+    // is not always the faster one: Mesa 25's lavapipe runs GEMMs no faster than 22.3's; docs/throughput.md).
     uint32_t best = 0;
-    for (uint32_t i = 1; i < profiles.size(); ++i) {
-      int rank = type_rank(profiles[i].type), best_rank = type_rank(profiles[best].type);
-      if (rank < best_rank || (rank == best_rank && profiles[i].api_version > profiles[best].api_version)) best = i;
-    }
+    for (uint32_t i = 1; i < profiles.size(); ++i)
+      if (type_rank(profiles[i].type) < type_rank(profiles[best].type)) best = i;
     return best;
   }
   bool numeric = std::all_of(selector.begin(), selector.end(), [](char c) { return c >= '0' && c <= '9'; });
@@ -439,6 +445,12 @@ std::shared_ptr<Device> Device::open(DeviceOptions options) {
   dev->use_push_descriptors_ = p.push_descriptors && !env_flag("VKPOSE_NO_PUSH_DESCRIPTORS");
   if (dev->use_push_descriptors_) extensions.push_back(VK_KHR_PUSH_DESCRIPTOR_EXTENSION_NAME);
   if (p.float32_atomic_add) extensions.push_back(VK_EXT_SHADER_ATOMIC_FLOAT_EXTENSION_NAME);
+  const char* robustness_env = std::getenv("VKPOSE_ROBUSTNESS");
+  std::string robustness_mode = robustness_env && *robustness_env ? robustness_env : "unchecked";
+  if (robustness_mode != "unchecked" && robustness_mode != "driver")
+    fail("VKPOSE_ROBUSTNESS must be 'unchecked' or 'driver', got '{}'", robustness_mode);
+  dev->unchecked_pipelines_ = p.pipeline_robustness && robustness_mode == "unchecked";
+  if (dev->unchecked_pipelines_) extensions.push_back(VK_EXT_PIPELINE_ROBUSTNESS_EXTENSION_NAME);
   dev->force_staging_ = env_flag("VKPOSE_FORCE_STAGING") || !p.host_visible_device_memory;
 
   VkPhysicalDeviceShaderAtomicFloatFeaturesEXT atomic_float{
@@ -449,6 +461,13 @@ std::shared_ptr<Device> Device::open(DeviceOptions options) {
   v12.shaderFloat16 = p.float16;
   v12.storageBuffer8BitAccess = VK_FALSE;
   if (p.float32_atomic_add) v12.pNext = &atomic_float;
+  VkPhysicalDevicePipelineRobustnessFeaturesEXT robustness{
+      VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PIPELINE_ROBUSTNESS_FEATURES_EXT};
+  robustness.pipelineRobustness = VK_TRUE;
+  if (dev->unchecked_pipelines_) {
+    robustness.pNext = v12.pNext;
+    v12.pNext = &robustness;
+  }
   VkPhysicalDeviceFeatures2 features{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2};
   features.features.shaderInt64 = p.int64;
   features.pNext = &v12;

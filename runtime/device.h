@@ -44,6 +44,7 @@ struct DeviceProfile {
   bool float32_atomic_add = false;
   bool float16 = false;
   bool push_descriptors = false;
+  bool pipeline_robustness = false;  // VK_EXT_pipeline_robustness: per-pipeline bounds-check behaviour
   bool timestamps = false;
   float timestamp_period_ns = 1.0f;
   std::array<uint8_t, VK_UUID_SIZE> pipeline_cache_uuid{};
@@ -77,6 +78,9 @@ class Device {
   Kernels& kernels() { return *kernels_; }
   bool validation_enabled() const { return validation_; }
   bool use_push_descriptors() const { return use_push_descriptors_; }
+  // Whether pipelines of kernels that keep their own indices in bounds are created with the driver's buffer
+  // bounds checks off (VK_EXT_pipeline_robustness; VKPOSE_ROBUSTNESS=driver keeps the driver's default).
+  bool unchecked_pipelines() const { return unchecked_pipelines_; }
   // When true, host transfers go through staging copies even if device memory is host-visible
   // (VKPOSE_FORCE_STAGING=1), so the staging path is exercised on lavapipe too.
   bool force_staging() const { return force_staging_; }
@@ -128,6 +132,7 @@ class Device {
   DeviceProfile profile_;
   bool validation_ = false;
   bool use_push_descriptors_ = false;
+  bool unchecked_pipelines_ = false;
   bool force_staging_ = false;
   PFN_vkCmdPushDescriptorSetKHR push_descriptor_fn_ = nullptr;
   std::unique_ptr<Kernels> kernels_;

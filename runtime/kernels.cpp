@@ -38,6 +38,15 @@ std::string uuid_hex(const std::array<uint8_t, VK_UUID_SIZE>& uuid) {
   return s;
 }
 
+// Kernels whose every buffer index is clamped or guarded by the kernel itself (and checked by the op harness's odd
+// shapes), so the driver's bounds checks only cost time: on lavapipe each checked load is a per-lane branch.
+bool bounds_proven(const std::string& name) {
+  static const char* const proven[] = {"gemm/regtile", "gemm/tiled", "gemm/pad"};
+  for (const char* p : proven)
+    if (name == p) return true;
+  return std::getenv("VKPOSE_ROBUSTNESS_ALL") != nullptr;  // experiments: every kernel unchecked
+}
+
 }  // namespace
 
 bool Kernels::exists(const std::string& name) { return find_kernel(name) != nullptr; }
@@ -172,6 +181,14 @@ const Pipeline& Kernels::pipeline(const std::string& name, const std::vector<uin
   info.stage.pName = "main";
   info.stage.pSpecializationInfo = spec.empty() ? nullptr : &spec_info;
   info.layout = p.layout;
+  VkPipelineRobustnessCreateInfoEXT robustness{VK_STRUCTURE_TYPE_PIPELINE_ROBUSTNESS_CREATE_INFO_EXT};
+  if (device_.unchecked_pipelines() && bounds_proven(name)) {
+    robustness.storageBuffers = VK_PIPELINE_ROBUSTNESS_BUFFER_BEHAVIOR_DISABLED_EXT;
+    robustness.uniformBuffers = VK_PIPELINE_ROBUSTNESS_BUFFER_BEHAVIOR_DISABLED_EXT;
+    robustness.vertexInputs = VK_PIPELINE_ROBUSTNESS_BUFFER_BEHAVIOR_DEVICE_DEFAULT_EXT;
+    robustness.images = VK_PIPELINE_ROBUSTNESS_IMAGE_BEHAVIOR_DEVICE_DEFAULT_EXT;
+    info.pNext = &robustness;
+  }
   const auto t0 = std::chrono::steady_clock::now();
   VkResult result = vkCreateComputePipelines(device_.handle(), cache_, 1, &info, nullptr, &p.pipeline);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -12,9 +12,12 @@
 #      the README), writes BOP CSV + overlay PNGs, and prints ADD(-S) / Proj2D for the network + alignment, the
 #      network alone, the alignment alone and the initial pose held fixed, from the same starts.
 # Extra arguments go to `vkpose train rmtrack` (e.g. --steps 300 for a quick look). VKPOSE_DEMO_DIR: output root.
+# It runs on the machine's default Vulkan device; where that is lavapipe, on the system's Mesa, which runs this
+# demo faster than Mesa 25's (docs/throughput.md; VKPOSE_LAVAPIPE=backports picks that one).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/build.sh vkpose_cli  # the command line only: the tests are not needed here
+[ -n "${VKPOSE_LAVAPIPE:-}" ] && . scripts/lavapipe_env.sh
 out="${VKPOSE_DEMO_DIR:-demo_output}"
 data="$out/dataset"
 mkdir -p "$out"

@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
-# Installs lavapipe from Debian's <codename>-backports (Mesa 25 on bookworm) into /opt/vkpose/lavapipe-backports
-# and registers it with the Vulkan loader, beside the system's Mesa. The archive's address is taken from the
+# Installs lavapipe from Debian's <codename>-backports (Mesa 25 on bookworm) into /opt/vkpose/lavapipe-backports,
+# beside the system's Mesa, with its own ICD file there: the loader does not find it by itself, so every Vulkan
+# program (vkpose too) keeps the system's driver unless told otherwise (VK_ICD_FILENAMES=<prefix>/lvp_icd.json,
+# or VKPOSE_LAVAPIPE=backports for scripts/test.sh and scripts/demo.sh). The archive's address is taken from the
 # machine's own apt sources. The libdrm it needs is upgraded from backports (backwards compatible with the
 # system's Mesa). Idempotent: once installed, a second run only checks. VKPOSE_BACKPORTS_LAVAPIPE=0 skips it.
 set -euo pipefail
 [ "${VKPOSE_BACKPORTS_LAVAPIPE:-1}" = "0" ] && { echo "lavapipe-backports: skipped (VKPOSE_BACKPORTS_LAVAPIPE=0)"; exit 0; }
 
 prefix=/opt/vkpose/lavapipe-backports
-icd=/etc/vulkan/icd.d/vkpose_lvp_backports.x86_64.json
+icd=$prefix/lvp_icd.json
 if [ -f "$prefix/version" ] && [ -f "$icd" ]; then
   echo "lavapipe-backports: Mesa $(cat "$prefix/version") present ($icd)"
   exit 0
@@ -56,9 +58,9 @@ dpkg-deb -x "$work"/mesa-vulkan-drivers_*.deb "$work/root"
 lib=$(cd "$work/root" && find . -name libvulkan_lvp.so | head -n1)
 [ -n "$lib" ] || { echo "lavapipe-backports: the package holds no libvulkan_lvp.so" >&2; exit 1; }
 api=$(awk -F'"' '/api_version/ {print $4}' "$work/root/usr/share/vulkan/icd.d/lvp_icd.json")
-$SUDO mkdir -p "$prefix" /etc/vulkan/icd.d
+$SUDO mkdir -p "$prefix"
 $SUDO install -m 0644 "$work/root/$lib" "$prefix/libvulkan_lvp.so"
 echo "$version" | $SUDO tee "$prefix/version" > /dev/null
 printf '{"file_format_version": "1.0.0", "ICD": {"library_path": "%s", "api_version": "%s"}}\n' \
   "$prefix/libvulkan_lvp.so" "$api" | $SUDO tee "$icd" > /dev/null
-echo "lavapipe-backports: Mesa $version installed in $prefix, registered as $icd"
+echo "lavapipe-backports: Mesa $version installed in $prefix; VK_ICD_FILENAMES=$icd selects it"

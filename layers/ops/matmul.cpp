@@ -79,6 +79,11 @@ PaddedOperand pad_rows(const char* op, Tensor x) {
   return {x, uint32_t(ld), batched ? uint32_t(rows * ld) : 0u};
 }
 
+// Where a transposed A is copied to its plain layout first on the CPU path: a long reduction (K) over wide rows
+// (N), so the GEMM's time grows past the copy's (bench gemm, 2026-12-24; docs/throughput.md).
+constexpr int64_t kTransposeCopyMinK = 1536;
+constexpr int64_t kTransposeCopyMinN = 1024;
+
 // The gradient of a shared (rank 2) operand: the per-batch gradients summed over the batch.
 Tensor sum_batch(Tensor g, int rank) { return rank > 2 || g.rank() == 2 ? g : sum_to(g, {g.dim(-2), g.dim(-1)}); }
 
@@ -118,6 +123,15 @@ Tensor ops::gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool 
     rows_per_group = 24;
     cols_per_group = d.n > 64 ? 128 : 64;
     spec.insert(spec.end(), {uint32_t(rows_per_group), uint32_t(cols_per_group / 64), uint32_t(bias_rows)});
+    if (ta && d.k >= kTransposeCopyMinK && d.n >= kTransposeCopyMinN) {
+      // A stored [K, M] is read as 8 rows at one k per load, a walk down K with A's whole row stride between
+      // loads: at 2048^3 it ran 1.6x slower than A's own rows (bench gemm), and a transposing copy of A first
+      // made it 1.04x. The copy (the permute kernel) costs about as much as the strided walk on ViT-sized
+      // products (K 197-1152, N 384-1152: 1.2-1.4x either way), so only long, wide products take it.
+      a = transpose(a, -2, -1);
+      spec[0] = 0;
+      pa = {a, uint32_t(a.dim(-1)), a.rank() > 2 ? uint32_t(d.m * d.k) : 0u};
+    }
     pa = pad_rows(op, a);
     pb = pad_rows(op, b);
   }

@@ -65,6 +65,14 @@ VKPOSE_OP_CASES(matmul) {
   cases.push_back(matmul_case({4}, {}, 5, 7, 3, false, true));
   cases.push_back(matmul_case({4}, {}, 5, 7, 3, true, false));
   cases.push_back(matmul_case({}, {4}, 5, 7, 3, false, false));
+  // Transposed A with K >= 1536 and N >= 1024, which the CPU path copies to its plain layout first (forward
+  // only: the finite differences of so long a reduction would take minutes): plain, with a transposed B too, and
+  // sizes that need padding after the copy.
+  for (bool tb : {false, true}) {
+    OpCase c = matmul_case({}, {}, 3, 1537, 1025, true, tb);
+    c.check_grad = false;
+    cases.push_back(c);
+  }
 
   // linear with every fused activation (and GELU, which runs separately), with and without bias, batch 1 and
   // more than one, and sizes that are not multiples of any tile.
