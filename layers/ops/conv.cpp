@@ -310,8 +310,8 @@ bool is_pointwise(const ConvGeometry& geo) {
 
 // A 1x1 convolution is a GEMM per image, y[n] = W [O, C] x[n] [C, OH OW] + bias per row, once a strided one has
 // subsampled x (two slices); its backward is GEMMs as well: dx[n] = W^T dz[n] and dw = sum_n dz[n] x[n]^T (one
-// batched GEMM and a sum over the images). The GEMM kernels' register tiling runs these at GEMM speed, where the
-// direct convolution kernel reaches a third of it.
+// batched GEMM and a sum over the images). On Mesa 22's lavapipe this made ResNet50's training step 1.12x and its
+// batch-1 forward 1.49x faster; Mesa 25's direct kernels beat its GEMM on these shapes (docs/throughput.md).
 Tensor pointwise_conv(const std::string& op, Tensor x, Tensor weight, Tensor bias, const ConvGeometry& geo,
                       Activation fused) {
   Graph& g = x.graph();
