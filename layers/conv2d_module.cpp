@@ -17,7 +17,9 @@ Conv2d::Conv2d(Graph& g, const std::string& name, int64_t in_channels, int64_t o
   if (with_bias) bias = g.parameter(name + ".bias", {out_channels}, Init::zeros());
 }
 
-Tensor Conv2d::operator()(Tensor x, Activation act) const { return conv2d(x, weight, bias, options, act); }
+Tensor Conv2d::operator()(Tensor x, Activation act, Tensor residual) const {
+  return conv2d(x, weight, bias, options, act, residual);
+}
 
 Init Conv2d::kaiming_normal_fan_out(int64_t out_channels, int64_t kernel_h, int64_t kernel_w) {
   return Init::normal(0.0, std::sqrt(2.0 / double(out_channels * kernel_h * kernel_w)));

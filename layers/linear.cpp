@@ -15,16 +15,17 @@ Linear::Linear(Graph& g, const std::string& name, int64_t in_features, int64_t o
   if (with_bias) bias = g.parameter(name + ".bias", {out_features}, Init::fan_in_uniform(in_features));
 }
 
-Tensor Linear::operator()(Tensor x, Activation act) const {
-  return linear_in_row_blocks(x, weight, bias, act, max_block_bytes);
+Tensor Linear::operator()(Tensor x, Activation act, Tensor residual) const {
+  return linear_in_row_blocks(x, weight, bias, act, max_block_bytes, residual);
 }
 
-Tensor linear_in_row_blocks(Tensor x, Tensor weight, Tensor bias, Activation act, uint64_t max_block_bytes) {
+Tensor linear_in_row_blocks(Tensor x, Tensor weight, Tensor bias, Activation act, uint64_t max_block_bytes,
+                            Tensor residual) {
   if (!weight.valid() || weight.rank() != 2) fail("linear: weight must be a valid [out, in] tensor");
   Graph& g = weight.graph();
   uint64_t limit = max_block_bytes ? max_block_bytes : g.device().profile().max_storage_buffer_range;
   const uint64_t row_bytes = uint64_t(weight.dim(1)) * 4;
-  if (uint64_t(weight.numel()) * 4 <= limit) return linear(x, weight, bias, act);
+  if (uint64_t(weight.numel()) * 4 <= limit) return linear(x, weight, bias, act, residual);
   if (g.info(weight).role != TensorRole::Parameter)
     fail("linear: weight '{}' needs {:.1f} MiB in one binding (limit {} MiB) and is not a parameter, which alone "
          "can be split into row blocks",
@@ -48,9 +49,10 @@ Tensor linear_in_row_blocks(Tensor x, Tensor weight, Tensor bias, Activation act
     Tensor b;
     if (bias.valid())
       b = g.info(bias).role == TensorRole::Parameter ? g.parameter_rows(bias, r, n) : slice(bias, 0, r, r + n);
-    parts.push_back(linear(x, g.parameter_rows(weight, r, n), b, act));
+    parts.push_back(linear(x, g.parameter_rows(weight, r, n), b, residual.valid() ? Activation::None : act));
   }
-  return concat(parts, parts[0].rank() - 1);
+  Tensor y = concat(parts, parts[0].rank() - 1);
+  return residual.valid() ? activate(add(y, residual), act) : y;
 }
 
 }  // namespace vkp

@@ -16,15 +16,16 @@ namespace {
 constexpr std::array<const char*, 7> kStageNames = {"stem", "layer1", "layer2", "layer3", "layer4", "pooled", "logits"};
 constexpr int64_t kExpansion = 4;  // Bottleneck: the block's output has 4x its width
 
-// conv -> BN (-> ReLU), the unit every ResNet layer is made of; torchvision's convs carry no bias (BN follows).
-// Folded: one conv with bias, the ReLU in its epilogue.
+// conv -> BN (+ the skip connection) (-> ReLU), the unit every ResNet layer is made of; torchvision's convs carry
+// no bias (BN follows). BN, the skip sum and the ReLU run as one op; folded, one conv with bias, the sum and the
+// ReLU in its epilogue.
 Tensor conv_bn(Graph& g, const ResNet50Config& c, const std::string& conv_name, const std::string& bn_name, Tensor x,
-               int64_t out_channels, int kernel, int stride, Activation act = Activation::None) {
+               int64_t out_channels, int kernel, int stride, Activation act = Activation::None,
+               Tensor residual = Tensor()) {
   Conv2dOptions options = Conv2dOptions::square(stride, kernel / 2);
-  if (c.fold_batch_norm) return Conv2d(g, conv_name, x.dim(1), out_channels, kernel, options, true)(x, act);
+  if (c.fold_batch_norm) return Conv2d(g, conv_name, x.dim(1), out_channels, kernel, options, true)(x, act, residual);
   Conv2d conv(g, conv_name, x.dim(1), out_channels, kernel, options, false);
-  Tensor y = BatchNorm2d(g, bn_name, out_channels)(conv(x));
-  return act == Activation::None ? y : activate(y, act);
+  return BatchNorm2d(g, bn_name, out_channels)(conv(x), act, residual);
 }
 
 Tensor bottleneck(Graph& g, const ResNet50Config& c, const std::string& name, Tensor x, int64_t width, int stride) {
@@ -34,8 +35,7 @@ Tensor bottleneck(Graph& g, const ResNet50Config& c, const std::string& name, Te
     identity = conv_bn(g, c, name + ".downsample.0", name + ".downsample.1", x, out_channels, 1, stride);
   Tensor h = conv_bn(g, c, name + ".conv1", name + ".bn1", x, width, 1, 1, Activation::ReLU);
   h = conv_bn(g, c, name + ".conv2", name + ".bn2", h, width, 3, stride, Activation::ReLU);  // v1.5: stride here
-  h = conv_bn(g, c, name + ".conv3", name + ".bn3", h, out_channels, 1, 1);
-  return relu(add(h, identity));
+  return conv_bn(g, c, name + ".conv3", name + ".bn3", h, out_channels, 1, 1, Activation::ReLU, identity);
 }
 
 Tensor resnet_layer(Graph& g, const ResNet50Config& c, const std::string& name, Tensor x, int64_t width, int blocks,

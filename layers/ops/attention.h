@@ -55,7 +55,10 @@ class MultiheadAttention {
   MultiheadAttention(int64_t num_heads, Tensor in_proj_weight, Tensor in_proj_bias, Tensor out_proj_weight,
                      Tensor out_proj_bias, AttentionKind kind = AttentionKind::Softmax);
 
-  Tensor operator()(Tensor query, Tensor key, Tensor value, Tensor key_padding_mask = {}, Tensor attn_mask = {}) const;
+  // With a residual ([B, Lq, E], a residual block's skip connection) the result is residual + attention, the sum
+  // in out_proj's GEMM epilogue.
+  Tensor operator()(Tensor query, Tensor key, Tensor value, Tensor key_padding_mask = {}, Tensor attn_mask = {},
+                    Tensor residual = {}) const;
 
   int64_t embed_dim = 0, num_heads = 0;
   AttentionKind kind = AttentionKind::Softmax;

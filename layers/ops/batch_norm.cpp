@@ -29,12 +29,14 @@ struct ElementPush {
 };
 
 // What the backward reads: the input and the statistics it was normalized with, either the batch's (mean and
-// 1/sqrt(var + eps)) or the running ones (mean and var; the kernels add eps themselves).
+// 1/sqrt(var + eps)) or the running ones (mean and var; the kernels add eps themselves). With a fused ReLU and
+// no residual, `relu_out` is the output the kernels mask the incoming gradient by.
 struct Saved {
   Tensor x, gamma, mean, stat;
   bool batch_stats = false;
   int64_t n = 0, c = 0, hw = 0;
   float eps = 0;
+  Tensor relu_out;
 };
 
 void check_per_channel(const char* what, const Tensor& t, const Tensor& x) {
@@ -51,12 +53,14 @@ std::pair<Tensor, Tensor> channel_grad_sums(const Saved& s, Tensor dy) {
   Graph& g = s.x.graph();
   Tensor dgamma = g.temporary("batch_norm2d_backward.gamma", {s.c});
   Tensor dbeta = g.temporary("batch_norm2d_backward.beta", {s.c});
-  std::vector<Binding> b = {in(dy), in(s.x), in(s.mean), in(s.stat), out(dgamma), out(dbeta)};
+  const bool mask = s.relu_out.valid();
+  std::vector<Binding> b = {in(dy),         in(s.x),         in(s.mean), in(s.stat), out(dgamma),
+                            out(dbeta),     in(mask ? s.relu_out : dy)};
   uint32_t running = uint32_t(!s.batch_stats);
   Node n = gpu_profile(g) ? make_node("batch_norm2d_backward", "batch_norm/backward_reduce_subgroup", std::move(b),
-                                      grid_1d(s.c, 1), {running, row_workgroup_size(s.n * s.hw)})
+                                      grid_1d(s.c, 1), {running, row_workgroup_size(s.n * s.hw), uint32_t(mask)})
                           : make_node("batch_norm2d_backward", "batch_norm/backward_reduce", std::move(b),
-                                      grid_1d(s.c, 8), {running});
+                                      grid_1d(s.c, 8), {running, uint32_t(mask)});
   n.set_push(ChannelPush{uint32_t(s.n), uint32_t(s.c), uint32_t(s.hw), s.eps});
   g.dispatch(std::move(n));
   return {dgamma, dbeta};
@@ -76,9 +80,10 @@ Tensor input_grad(const Saved& s, Tensor dy, Tensor sum_dy_xhat, Tensor sum_dy) 
                             in(s.stat),
                             in(s.batch_stats ? sum_dy_xhat : dy),
                             in(s.batch_stats ? sum_dy : dy),
-                            out(dx)};
+                            out(dx),
+                            in(s.relu_out.valid() ? s.relu_out : dy)};
   Node n = make_node("batch_norm2d_backward", "batch_norm/backward_input", std::move(b), grid_1d(s.x.numel(), 256),
-                     {uint32_t(has_gamma), uint32_t(s.batch_stats)});
+                     {uint32_t(has_gamma), uint32_t(s.batch_stats), uint32_t(s.relu_out.valid())});
   n.set_push(ElementPush{uint32_t(s.x.numel()), uint32_t(s.c), uint32_t(s.hw), s.eps});
   g.dispatch(std::move(n));
   return dx;
@@ -97,7 +102,12 @@ const char* batch_norm_mode_name(BatchNormMode mode) {
 
 Tensor batch_norm2d(Tensor x, Tensor gamma, Tensor beta, Tensor running_mean, Tensor running_var, BatchNormMode mode,
                     float momentum, float eps) {
-  Graph& g = graph_of(kOp, {x, gamma, beta, running_mean, running_var});
+  return batch_norm2d(x, gamma, beta, running_mean, running_var, mode, momentum, eps, Activation::None);
+}
+
+Tensor batch_norm2d(Tensor x, Tensor gamma, Tensor beta, Tensor running_mean, Tensor running_var, BatchNormMode mode,
+                    float momentum, float eps, Activation act, Tensor residual) {
+  Graph& g = graph_of(kOp, {x, gamma, beta, running_mean, running_var, residual});
   if (!x.valid()) fail("{}: the input is not a valid tensor", kOp);
   require_f32(kOp, x);
   if (x.rank() != 4) fail("{}: input '{}' must be [N, C, H, W], has shape {}", kOp, x.name(), shape_str(x.shape()));
@@ -111,6 +121,14 @@ Tensor batch_norm2d(Tensor x, Tensor gamma, Tensor beta, Tensor running_mean, Te
     fail("{}: running_mean and running_var are the same tensor '{}'", kOp, running_mean.name());
   if (!(eps >= 0.0f) || !std::isfinite(eps)) fail("{}: eps must be finite and non-negative, is {}", kOp, eps);
   if (!(momentum >= 0.0f && momentum <= 1.0f)) fail("{}: momentum must be in [0, 1], is {}", kOp, momentum);
+  if (act != Activation::None && act != Activation::ReLU)
+    fail("{}: the fused activation must be none or relu, is {} (input '{}')", kOp, activation_name(act), x.name());
+  if (residual.valid()) {
+    require_f32(kOp, residual);
+    if (residual.shape() != x.shape())
+      fail("{}: residual '{}' has shape {}, input '{}' has {}", kOp, residual.name(), shape_str(residual.shape()),
+           x.name(), shape_str(x.shape()));
+  }
   if (uint64_t(x.numel()) > std::numeric_limits<uint32_t>::max())
     fail("{}: input '{}' of shape {} has more elements than 32-bit indexing allows", kOp, x.name(),
          shape_str(x.shape()));
@@ -135,31 +153,46 @@ Tensor batch_norm2d(Tensor x, Tensor gamma, Tensor beta, Tensor running_mean, Te
 
   Tensor y = g.temporary(kOp, s);
   bool has_gamma = gamma.valid(), has_beta = beta.valid();
-  // A missing gamma or beta is never read by the kernel; x stands in so every binding is a real buffer.
-  std::vector<Binding> b = {in(x), in(has_gamma ? gamma : x), in(has_beta ? beta : x), in(saved.mean), in(saved.stat),
-                            out(y)};
+  const bool relu = act == Activation::ReLU, has_residual = residual.valid();
+  // A missing gamma, beta or residual is never read by the kernel; x stands in so every binding is a real buffer.
+  std::vector<Binding> b = {in(x),           in(has_gamma ? gamma : x), in(has_beta ? beta : x),
+                            in(saved.mean),  in(saved.stat),            out(y),
+                            in(has_residual ? residual : x)};
   Node norm = make_node(kOp, "batch_norm/normalize", std::move(b), grid_1d(x.numel(), 256),
-                        {uint32_t(has_gamma), uint32_t(has_beta), uint32_t(!train)});
+                        {uint32_t(has_gamma), uint32_t(has_beta), uint32_t(!train), uint32_t(has_residual),
+                         uint32_t(relu)});
   norm.set_push(ElementPush{uint32_t(x.numel()), uint32_t(c), uint32_t(hw), eps});
   g.dispatch(std::move(norm));
 
+  // The gradient reaching BN's own kernels: masked by the ReLU inside them, unless the residual needs the masked
+  // gradient as well (then it is computed once, as its own op).
+  if (relu && !has_residual) saved.relu_out = y;
+  auto bn_grad = [relu, has_residual, y](Tensor dy) {
+    return relu && has_residual ? activation_backward(dy, y, y, Activation::ReLU) : dy;
+  };
   if (mode == BatchNormMode::Frozen) {
-    // Only x is an input of the recorded op: gamma and beta stay constants even when they are parameters.
-    g.record(kOp, {x}, {y},
-             [saved](const GradList& gy) -> GradList { return {input_grad(saved, gy[0], Tensor(), Tensor())}; });
+    // Only x (and the residual) are inputs of the recorded op: gamma and beta stay constants even when they are
+    // parameters.
+    g.record(kOp, {x, residual}, {y}, [saved, residual, bn_grad](const GradList& gy) -> GradList {
+      Tensor dz = bn_grad(gy[0]);
+      return {saved.x.requires_grad() ? input_grad(saved, dz, Tensor(), Tensor()) : Tensor(),
+              residual.valid() && residual.requires_grad() ? dz : Tensor()};
+    });
     return y;
   }
-  g.record(kOp, {x, gamma, beta}, {y}, [saved, beta](const GradList& gy) -> GradList {
-    GradList grads(3);
+  g.record(kOp, {x, gamma, beta, residual}, {y}, [saved, beta, residual, bn_grad](const GradList& gy) -> GradList {
+    GradList grads(4);
+    Tensor dz = bn_grad(gy[0]);
     bool want_x = saved.x.requires_grad();
     bool want_gamma = saved.gamma.valid() && saved.gamma.requires_grad();
     bool want_beta = beta.valid() && beta.requires_grad();
     Tensor sum_dy_xhat, sum_dy;
     if (want_gamma || want_beta || (want_x && saved.batch_stats))
-      std::tie(sum_dy_xhat, sum_dy) = channel_grad_sums(saved, gy[0]);
-    if (want_x) grads[0] = input_grad(saved, gy[0], sum_dy_xhat, sum_dy);
+      std::tie(sum_dy_xhat, sum_dy) = channel_grad_sums(saved, dz);
+    if (want_x) grads[0] = input_grad(saved, dz, sum_dy_xhat, sum_dy);
     if (want_gamma) grads[1] = sum_dy_xhat;
     if (want_beta) grads[2] = sum_dy;
+    if (residual.valid() && residual.requires_grad()) grads[3] = dz;
     return grads;
   });
   return y;
@@ -176,14 +209,16 @@ BatchNorm2d::BatchNorm2d(Graph& g, const std::string& name, int64_t channels, fl
   g.info(running_var).requires_grad = false;
 }
 
-Tensor BatchNorm2d::operator()(Tensor x) const {
-  BatchNormMode mode =
-      frozen ? BatchNormMode::Frozen : (x.valid() && x.graph().training ? BatchNormMode::Train : BatchNormMode::Eval);
-  return (*this)(x, mode);
-}
+Tensor BatchNorm2d::operator()(Tensor x) const { return (*this)(x, Activation::None); }
 
 Tensor BatchNorm2d::operator()(Tensor x, BatchNormMode mode) const {
   return batch_norm2d(x, weight, bias, running_mean, running_var, mode, momentum, eps);
+}
+
+Tensor BatchNorm2d::operator()(Tensor x, Activation act, Tensor residual) const {
+  BatchNormMode mode =
+      frozen ? BatchNormMode::Frozen : (x.valid() && x.graph().training ? BatchNormMode::Train : BatchNormMode::Eval);
+  return batch_norm2d(x, weight, bias, running_mean, running_var, mode, momentum, eps, act, residual);
 }
 
 FoldedConv fold_conv_bn(const std::vector<float>& conv_weight, const std::vector<float>& conv_bias,

@@ -3,6 +3,7 @@
 #include <string>
 #include <vector>
 
+#include "layers/ops/eltwise.h"
 #include "runtime/graph.h"
 
 namespace vkp {
@@ -22,6 +23,13 @@ const char* batch_norm_mode_name(BatchNormMode mode);
 Tensor batch_norm2d(Tensor x, Tensor gamma, Tensor beta, Tensor running_mean, Tensor running_var, BatchNormMode mode,
                     float momentum = 0.1f, float eps = 1e-5f);
 
+// act(batch_norm2d(x) + residual) in the same one pass over x: the end of a residual block (BN, the skip sum and
+// the ReLU). `act` is None or ReLU; `residual` has x's shape, or is an invalid Tensor(). The backward masks the
+// gradient by the output inside BN's own kernels when there is no residual (which would need the masked
+// gradient too).
+Tensor batch_norm2d(Tensor x, Tensor gamma, Tensor beta, Tensor running_mean, Tensor running_var, BatchNormMode mode,
+                    float momentum, float eps, Activation act, Tensor residual = Tensor());
+
 // nn.BatchNorm2d(channels): weight (ones), bias (zeros), running_mean (zeros), running_var (ones), named
 // "<name>.weight" ... as torchvision's state dicts (num_batches_tracked is not kept: it only matters for
 // momentum = None). The running statistics are parameters, so checkpoints and every graph over the same
@@ -32,6 +40,8 @@ class BatchNorm2d {
   // Train when the graph is training (Graph::training), Eval otherwise; Frozen whenever `frozen` is set.
   Tensor operator()(Tensor x) const;
   Tensor operator()(Tensor x, BatchNormMode mode) const;
+  // act(BN(x) + residual) as one op (see the fused batch_norm2d), in the mode operator()(x) would choose.
+  Tensor operator()(Tensor x, Activation act, Tensor residual = Tensor()) const;
 
   Tensor weight, bias, running_mean, running_var;
   float momentum, eps;

@@ -313,15 +313,16 @@ bool is_pointwise(const ConvGeometry& geo) {
 // batched GEMM and a sum over the images). On Mesa 22's lavapipe this made ResNet50's training step 1.12x and its
 // batch-1 forward 1.49x faster; Mesa 25's direct kernels beat its GEMM on these shapes (docs/throughput.md).
 Tensor pointwise_conv(const std::string& op, Tensor x, Tensor weight, Tensor bias, const ConvGeometry& geo,
-                      Activation fused) {
+                      Activation fused, Tensor residual) {
   Graph& g = x.graph();
   if (geo.opt.stride_h > 1) x = slice(x, 2, 0, geo.h, geo.opt.stride_h);
   if (geo.opt.stride_w > 1) x = slice(x, 3, 0, geo.w, geo.opt.stride_w);
   const int64_t positions = geo.oh * geo.ow;
   Tensor xf = reshape(x, {geo.n, geo.c, positions});
   Tensor w = reshape(weight, {geo.o, geo.c});
-  Tensor y = gemm(op.c_str(), w, xf, bias, false, false, fused, BiasAlong::Rows);  // [N, O, OH OW]
-  g.record(op, {xf, w, bias}, {y}, [op, xf, w, bias, y, geo, fused](const GradList& gy) -> GradList {
+  Tensor rf = residual.valid() ? reshape(residual, {geo.n, geo.o, positions}) : Tensor();
+  Tensor y = gemm(op.c_str(), w, xf, bias, false, false, fused, BiasAlong::Rows, rf);  // [N, O, OH OW]
+  g.record(op, {xf, w, bias, rf}, {y}, [op, xf, w, bias, rf, y, geo, fused](const GradList& gy) -> GradList {
     Tensor dz = fused == Activation::None ? gy[0] : activation_backward(gy[0], y, y, fused);
     Tensor dx, dw, db;
     if (xf.requires_grad()) dx = gemm((op + "_backward_data").c_str(), w, dz, Tensor(), true, false, Activation::None);
@@ -333,19 +334,22 @@ Tensor pointwise_conv(const std::string& op, Tensor x, Tensor weight, Tensor bia
     }
     if (bias.valid() && bias.requires_grad())
       db = conv_backward_bias(op, reshape(dz, {geo.n, geo.o, geo.oh, geo.ow}), geo);
-    return {dx, dw, db};
+    return {dx, dw, db, rf.valid() && rf.requires_grad() ? dz : Tensor()};
   });
   return reshape(y, {geo.n, geo.o, geo.oh, geo.ow});
 }
 
 // The forward node and its backward rule, over the 4-D views of conv2d and conv1d.
-Tensor conv(const std::string& op, Tensor x, Tensor weight, Tensor bias, const ConvGeometry& geo, Activation act) {
+Tensor conv(const std::string& op, Tensor x, Tensor weight, Tensor bias, const ConvGeometry& geo, Activation act,
+            Tensor residual) {
   // GELU's derivative needs its input, which the fused epilogue does not keep: it runs as its own op.
   Activation fused = act == Activation::GELU ? Activation::None : act;
   if (is_pointwise(geo)) {
-    Tensor y = pointwise_conv(op, x, weight, bias, geo, fused);
+    Tensor y = pointwise_conv(op, x, weight, bias, geo, fused, residual);
     return act == Activation::GELU ? gelu(y) : y;
   }
+  // The direct kernels have no residual input: the sum and the activation run as elementwise ops after them.
+  if (residual.valid()) return activate(add(conv(op, x, weight, bias, geo, Activation::None, Tensor()), residual), act);
   Tensor y = conv_forward(op, x, weight, bias, geo, fused);
   x.graph().record(op, {x, weight, bias}, {y}, [op, x, weight, bias, y, geo, fused](const GradList& gy) -> GradList {
     // Every fused activation's derivative follows from its output (relu and elu are positive exactly where
@@ -361,16 +365,23 @@ Tensor conv(const std::string& op, Tensor x, Tensor weight, Tensor bias, const C
 
 }  // namespace
 
-Tensor conv2d(Tensor x, Tensor weight, Tensor bias, Conv2dOptions o, Activation act) {
+Tensor conv2d(Tensor x, Tensor weight, Tensor bias, Conv2dOptions o, Activation act, Tensor residual) {
   ConvGeometry geo = conv_geometry("conv2d", 2, x, weight, bias, o);
-  return conv("conv2d", x, weight, bias, geo, act);
+  if (residual.valid()) {
+    require_f32("conv2d", residual);
+    const Shape want{geo.n, geo.o, geo.oh, geo.ow};
+    if (residual.shape() != want)
+      fail("conv2d: residual '{}' has shape {}, the output {}", residual.name(), shape_str(residual.shape()),
+           shape_str(want));
+  }
+  return conv("conv2d", x, weight, bias, geo, act, residual);
 }
 
 Tensor conv1d(Tensor x, Tensor weight, Tensor bias, int stride, int padding, int dilation, int groups) {
   Conv2dOptions o{1, stride, 0, padding, 1, dilation, groups};
   ConvGeometry geo = conv_geometry("conv1d", 1, x, weight, bias, o);
   Tensor y = conv("conv1d", reshape(x, {geo.n, geo.c, 1, geo.w}), reshape(weight, {geo.o, geo.cg(), 1, geo.kw}), bias,
-                  geo, Activation::None);
+                  geo, Activation::None, Tensor());
   return reshape(y, {geo.n, geo.o, geo.ow});
 }
 

@@ -89,10 +89,11 @@ Tensor sum_batch(Tensor g, int rank) { return rank > 2 || g.rank() == 2 ? g : su
 
 }  // namespace
 
-// One dispatch (plus padding copies on the CPU path): act(op(a) op(b) + bias) for every batch entry; a or b
-// (not both) may be rank 2 and shared by the batch.
-Tensor ops::gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool tb, Activation act, BiasAlong along) {
-  Graph& g = graph_of(op, {a, b, bias});
+// One dispatch (plus padding copies on the CPU path): act(op(a) op(b) + bias + residual) for every batch entry;
+// a or b (not both) may be rank 2 and shared by the batch.
+Tensor ops::gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool tb, Activation act, BiasAlong along,
+                 Tensor residual) {
+  Graph& g = graph_of(op, {a, b, bias, residual});
   GemmDims d = gemm_dims(op, a, b, ta, tb);
   Shape out_shape = d.batch;
   out_shape.push_back(d.m);
@@ -103,6 +104,12 @@ Tensor ops::gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool 
   if (bias.valid() && bias.shape() != Shape{bias_rows ? d.m : d.n})
     fail("{}: bias {} must be [{}], one value per {}", op, shape_str(bias.shape()), bias_rows ? d.m : d.n,
          bias_rows ? "row" : "column");
+  if (residual.valid()) {
+    require_f32(op, residual);
+    if (residual.shape() != out_shape)
+      fail("{}: residual '{}' has shape {}, the product {}", op, residual.name(), shape_str(residual.shape()),
+           shape_str(out_shape));
+  }
 
   // Spec constants 0..3 are shared by both kernels: TRANS_A, TRANS_B, HAS_BIAS, ACT; tiling follows.
   std::vector<uint32_t> spec = {uint32_t(ta), uint32_t(tb), uint32_t(bias.valid()), uint32_t(act)};
@@ -114,7 +121,7 @@ Tensor ops::gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool 
   if (gpu_profile(g) || !g.device().profile().int64) {
     // 16 x 16 invocations, 4 x 4 outputs each, K staged 16 deep: a 64 x 64 tile per workgroup.
     kernel = "gemm/tiled";
-    spec.insert(spec.end(), {16, 16, 4, 4, 16, uint32_t(bias_rows)});
+    spec.insert(spec.end(), {16, 16, 4, 4, 16, uint32_t(bias_rows), uint32_t(residual.valid())});
     rows_per_group = cols_per_group = 64;
   } else {
     // 24 rows x 128 columns (64 when N is narrow): larger tiles run faster still (32 x 256 by about 20%) but
@@ -122,7 +129,8 @@ Tensor ops::gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool 
     kernel = "gemm/regtile";
     rows_per_group = 24;
     cols_per_group = d.n > 64 ? 128 : 64;
-    spec.insert(spec.end(), {uint32_t(rows_per_group), uint32_t(cols_per_group / 64), uint32_t(bias_rows)});
+    spec.insert(spec.end(), {uint32_t(rows_per_group), uint32_t(cols_per_group / 64), uint32_t(bias_rows),
+                             uint32_t(residual.valid())});
     if (ta && d.k >= kTransposeCopyMinK && d.n >= kTransposeCopyMinN) {
       // A stored [K, M] is read as 8 rows at one k per load, a walk down K with A's whole row stride between
       // loads: at 2048^3 it ran 1.6x slower than A's own rows (bench gemm), and a transposing copy of A first
@@ -144,8 +152,10 @@ Tensor ops::gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool 
   int64_t gx = (count + gz - 1) / gz;
   if (gz > 65535) fail("{}: {} row tiles exceed the workgroup grid", op, count);
 
-  // Without a bias the bias slot binds `a` again; HAS_BIAS = false keeps the kernel from reading it.
-  Node n = make_node(op, kernel, {in(pa.t), in(pb.t), in(bias.valid() ? bias : pa.t), out(c)},
+  // Without a bias or a residual their slots bind `a` again; HAS_BIAS = false and HAS_RESIDUAL = false keep the
+  // kernel from reading them.
+  Node n = make_node(op, kernel,
+                     {in(pa.t), in(pb.t), in(bias.valid() ? bias : pa.t), out(c), in(residual.valid() ? residual : pa.t)},
                      {uint32_t(gx), uint32_t(tiles_n), uint32_t(gz)}, std::move(spec));
   n.set_push(GemmPush{uint32_t(d.m), uint32_t(d.n), uint32_t(d.k), uint32_t(batch), uint32_t(tiles_m), pa.ld, pb.ld,
                       pa.stride, pb.stride, uint32_t(d.m * d.n), 1.0f});
@@ -185,8 +195,8 @@ Tensor matmul(Tensor a, Tensor b, bool transpose_a, bool transpose_b) {
   return c;
 }
 
-Tensor linear(Tensor x, Tensor weight, Tensor bias, Activation act) {
-  Graph& g = graph_of("linear", {x, weight, bias});
+Tensor linear(Tensor x, Tensor weight, Tensor bias, Activation act, Tensor residual) {
+  Graph& g = graph_of("linear", {x, weight, bias, residual});
   require_f32("linear", x);
   require_f32("linear", weight);
   if (weight.rank() != 2 || x.rank() < 1 || x.dim(-1) != weight.dim(1))
@@ -199,20 +209,25 @@ Tensor linear(Tensor x, Tensor weight, Tensor bias, Activation act) {
       fail("linear: bias {} must be [{}] for weight {}", shape_str(bias.shape()), out_features,
            shape_str(weight.shape()));
   }
-  // GELU's derivative needs its input, which a fused epilogue does not keep: it runs as its own op.
-  Activation fused = act == Activation::GELU ? Activation::None : act;
   Shape out_shape = x.shape();
   out_shape.back() = out_features;
+  if (residual.valid() && residual.shape() != out_shape)
+    fail("linear: residual '{}' has shape {}, the output {} (x {}, weight {})", residual.name(),
+         shape_str(residual.shape()), shape_str(out_shape), shape_str(x.shape()), shape_str(weight.shape()));
+  // GELU's derivative needs its input, which a fused epilogue does not keep: it runs as its own op.
+  Activation fused = act == Activation::GELU ? Activation::None : act;
   Tensor xf = reshape(x, {-1, x.dim(-1)});
-  Tensor y = gemm("linear", xf, weight, bias, false, true, fused);
-  g.record("linear", {xf, weight, bias}, {y}, [xf, weight, bias, y, fused](const GradList& gy) -> GradList {
+  Tensor rf = residual.valid() ? reshape(residual, {-1, out_features}) : Tensor();
+  Tensor y = gemm("linear", xf, weight, bias, false, true, fused, BiasAlong::Columns, rf);
+  g.record("linear", {xf, weight, bias, rf}, {y}, [xf, weight, bias, rf, y, fused](const GradList& gy) -> GradList {
     // Every fused activation's derivative follows from its output (relu and elu are positive exactly
     // where their input is), so y stands in for the pre-activation.
     Tensor dz = fused == Activation::None ? gy[0] : activation_backward(gy[0], y, y, fused);
     Tensor dx = xf.requires_grad() ? matmul(dz, weight) : Tensor();
     Tensor dw = weight.requires_grad() ? matmul(dz, xf, true, false) : Tensor();
     Tensor db = bias.valid() && bias.requires_grad() ? sum(dz, {0}) : Tensor();
-    return {dx, dw, db};
+    Tensor dr = rf.valid() && rf.requires_grad() ? dz : Tensor();
+    return {dx, dw, db, dr};
   });
   y = reshape(y, out_shape);
   return act == Activation::GELU ? gelu(y) : y;

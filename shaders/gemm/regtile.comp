@@ -2,7 +2,7 @@
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
-// C = act(op(A) op(B) + bias), the CPU variant (lavapipe). No shared memory, no barrier().
+// C = act(op(A) op(B) + bias + residual), the CPU variant (lavapipe). No shared memory, no barrier().
 //
 // On lavapipe (Mesa 22) every buffer load inside a loop becomes a loop over the 8 SIMD lanes with a bounds
 // check per lane and per component, whether or not its address is uniform (the scalar fast path exists only
@@ -24,6 +24,7 @@ layout(constant_id = 3) const int ACT = 0;
 layout(constant_id = 4) const uint R = 24;  // rows per workgroup, a multiple of 8
 layout(constant_id = 5) const uint G = 2;   // groups of 64 columns per workgroup
 layout(constant_id = 6) const bool BIAS_PER_ROW = false;  // bias[m] (a 1x1 convolution's) instead of bias[n]
+layout(constant_id = 7) const bool HAS_RESIDUAL = false;  // a tensor of C's layout added before the activation
 const uint CN = 8 * G;                      // columns per invocation
 layout(local_size_x = 8) in;
 
@@ -32,6 +33,8 @@ layout(std430, binding = 1) readonly buffer B { u64vec4 b[]; };
 layout(std430, binding = 2) readonly buffer Bias { float bias[]; };
 layout(std430, binding = 3) writeonly buffer C { u64vec4 c[]; };
 layout(std430, binding = 3) writeonly buffer C1 { float c1[]; };  // the same output when N % 8 != 0
+layout(std430, binding = 4) readonly buffer Res { u64vec4 res[]; };
+layout(std430, binding = 4) readonly buffer Res1 { float res1[]; };
 layout(push_constant) uniform Push {
   uint M, N, K;
   uint batch;
@@ -109,14 +112,19 @@ void main() {
     [[unroll]] for (uint g = 0; g < G; ++g) {
       uint n = n0 + 64 * g;
       float v[8];
-      [[unroll]] for (uint j = 0; j < 8; ++j) v[j] = activate(ACT, acc[r][8 * g + j] + bj[8 * g + j] + bm, pc.alpha);
+      [[unroll]] for (uint j = 0; j < 8; ++j) v[j] = acc[r][8 * g + j] + bj[8 * g + j] + bm;
       if (live && m < pc.M) {
         uint o = c0 + m * pc.N + n;
         if (pc.N % 8 == 0 && n < pc.N) {
+          if (HAS_RESIDUAL) {
+            u64vec4 rv = res[o / 8];
+            [[unroll]] for (uint j = 0; j < 8; ++j) v[j] += part(rv, j);
+          }
+          [[unroll]] for (uint j = 0; j < 8; ++j) v[j] = activate(ACT, v[j], pc.alpha);
           c[o / 8] = u64vec4(pack2(v[0], v[1]), pack2(v[2], v[3]), pack2(v[4], v[5]), pack2(v[6], v[7]));
         } else {
           [[unroll]] for (uint j = 0; j < 8; ++j)
-            if (n + j < pc.N) c1[o + j] = v[j];
+            if (n + j < pc.N) c1[o + j] = activate(ACT, v[j] + (HAS_RESIDUAL ? res1[o + j] : 0.0), pc.alpha);
         }
       }
     }

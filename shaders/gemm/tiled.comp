@@ -1,7 +1,7 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
-// C = act(op(A) op(B) + bias), the GPU variant: each workgroup stages BK-deep slices of a BM x BN output tile
-// through shared memory, and each invocation accumulates TM x TN outputs strided by the workgroup size (so
+// C = act(op(A) op(B) + bias + residual), the GPU variant: each workgroup stages BK-deep slices of a BM x BN
+// output tile through shared memory, and each invocation accumulates TM x TN outputs strided by the workgroup size (so
 // shared-memory reads are conflict-free and global stores coalesce). Tails are zero-filled, so any M, N, K work.
 #include "activation.glsl"
 layout(constant_id = 0) const bool TRANS_A = false;  // A stored [K, M]
@@ -13,12 +13,14 @@ layout(constant_id = 6) const uint TM = 4;
 layout(constant_id = 7) const uint TN = 4;
 layout(constant_id = 8) const uint BK = 16;
 layout(constant_id = 9) const bool BIAS_PER_ROW = false;  // bias[m] (a 1x1 convolution's) instead of bias[n]
+layout(constant_id = 10) const bool HAS_RESIDUAL = false;  // a tensor of C's layout added before the activation
 const uint WX = gl_WorkGroupSize.x, WY = gl_WorkGroupSize.y;
 const uint BM = WY * TM, BN = WX * TN, THREADS = WX * WY;
 layout(std430, binding = 0) readonly buffer A { float a[]; };
 layout(std430, binding = 1) readonly buffer B { float b[]; };
 layout(std430, binding = 2) readonly buffer Bias { float bias[]; };
 layout(std430, binding = 3) writeonly buffer C { float c[]; };
+layout(std430, binding = 4) readonly buffer Res { float res[]; };
 layout(push_constant) uniform Push {
   uint M, N, K;
   uint batch;
@@ -79,7 +81,9 @@ void main() {
     for (uint i = 0; i < TM; ++i) {
       uint m = m0 + ty + i * WY;
       float bm = HAS_BIAS && BIAS_PER_ROW ? bias[min(m, pc.M - 1)] : bj;
-      if (live && m < pc.M && n < pc.N) c[coff + m * pc.N + n] = activate(ACT, acc[i][j] + bm, pc.alpha);
+      uint o = coff + m * pc.N + n;
+      if (live && m < pc.M && n < pc.N)
+        c[o] = activate(ACT, acc[i][j] + bm + (HAS_RESIDUAL ? res[o] : 0.0), pc.alpha);
     }
   }
 }

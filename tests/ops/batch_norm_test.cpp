@@ -93,6 +93,41 @@ OpCase running_stats_case(Shape s, BatchNormMode mode) {
   return c;
 }
 
+// relu(BN(x) + residual) and relu(BN(x)) as one op, in each mode. Inputs: x, gamma, beta, [residual]; Eval and
+// Frozen read the running statistics from constants (a variance in [0.3, 1.7]).
+OpCase fused_case(Shape s, BatchNormMode mode, bool residual, Activation act) {
+  OpCase c;
+  c.name = std::string("batch_norm2d/fused_") + batch_norm_mode_name(mode) + "_" + shape_str(s) +
+           (residual ? "_residual_" : "_") + activation_name(act);
+  c.input_shapes = {s, {s[1]}, {s[1]}};
+  if (residual) c.input_shapes.push_back(s);
+  if (mode == BatchNormMode::Frozen) c.no_grad = {1, 2};
+  std::vector<float> rm(static_cast<size_t>(s[1])), rv(static_cast<size_t>(s[1]));
+  for (size_t i = 0; i < rm.size(); ++i) {
+    rm[i] = 0.1f * float(i) - 0.2f;
+    rv[i] = 0.3f + 1.4f * float(i) / float(rm.size());
+  }
+  c.build = [=](Graph& g, const std::vector<Tensor>& x) {
+    Tensor mean = g.constant("running_mean", {s[1]}, rm);
+    Tensor var = g.constant("running_var", {s[1]}, rv);
+    return batch_norm2d(x[0], x[1], x[2], mean, var, mode, 0.1f, float(kEps), act, residual ? x[3] : Tensor());
+  };
+  c.reference = [=](const std::vector<Values>& x) {
+    Values mean = to_double(rm), var = to_double(rv);
+    if (mode == BatchNormMode::Train) {
+      ChannelStats st = channel_stats(x[0], s);
+      mean = st.mean, var = st.biased_var;
+    }
+    Values y = batch_norm_ref(x[0], s, mean, var, &x[1], &x[2]);
+    for (size_t i = 0; i < y.size(); ++i) {
+      if (residual) y[i] += x[3][i];
+      if (act == Activation::ReLU) y[i] = std::max(y[i], 0.0);
+    }
+    return y;
+  };
+  return c;
+}
+
 VKPOSE_OP_CASES(batch_norm) {
   std::vector<OpCase> cases;
   for (Shape s : std::vector<Shape>{{2, 3, 5, 7}, {1, 4, 3, 3}, {3, 1, 1, 1}}) cases.push_back(train_case(s, true));
@@ -102,6 +137,15 @@ VKPOSE_OP_CASES(batch_norm) {
   for (Shape s : std::vector<Shape>{{2, 3, 5, 7}, {1, 4, 3, 3}})
     cases.push_back(running_stats_case(s, BatchNormMode::Eval));
   cases.push_back(running_stats_case({2, 3, 5, 7}, BatchNormMode::Frozen));
+  // The fused ends of residual blocks: the ReLU alone (its mask inside BN's backward kernels), with the skip
+  // sum, and the sum alone; in Train over more values per channel than one GPU workgroup holds.
+  for (bool residual : {false, true}) cases.push_back(fused_case({2, 3, 5, 7}, BatchNormMode::Train, residual,
+                                                                 Activation::ReLU));
+  cases.push_back(fused_case({3, 2, 11, 10}, BatchNormMode::Train, false, Activation::ReLU));
+  cases.push_back(fused_case({2, 3, 5, 7}, BatchNormMode::Train, true, Activation::None));
+  cases.push_back(fused_case({1, 4, 3, 3}, BatchNormMode::Eval, false, Activation::ReLU));
+  cases.push_back(fused_case({1, 4, 3, 3}, BatchNormMode::Eval, true, Activation::ReLU));
+  cases.push_back(fused_case({2, 3, 5, 7}, BatchNormMode::Frozen, true, Activation::ReLU));
   return cases;
 }
 

@@ -25,6 +25,7 @@ struct ConvSpec {
   Conv2dOptions opt;
   bool bias = true;
   Activation act = Activation::None;
+  bool residual = false;  // act(conv + bias + residual), the residual an input of the output's shape
 };
 
 OpCase conv2d_case(const ConvSpec& s) {
@@ -32,10 +33,18 @@ OpCase conv2d_case(const ConvSpec& s) {
   c.name = "conv2d/" + s.label;
   c.input_shapes = {s.x, s.w};
   if (s.bias) c.input_shapes.push_back({s.w[0]});
-  c.build = [s](Graph&, const std::vector<Tensor>& in) {
-    return conv2d(in[0], in[1], s.bias ? in[2] : Tensor(), s.opt, s.act);
+  const size_t r = c.input_shapes.size();
+  if (s.residual) {
+    c.input_shapes.push_back({s.x[0], s.w[0],
+                              ref::conv_out_size(s.x[2], s.w[2], s.opt.stride_h, s.opt.pad_h, s.opt.dilation_h),
+                              ref::conv_out_size(s.x[3], s.w[3], s.opt.stride_w, s.opt.pad_w, s.opt.dilation_w)});
+  }
+  c.build = [s, r](Graph&, const std::vector<Tensor>& in) {
+    return conv2d(in[0], in[1], s.bias ? in[2] : Tensor(), s.opt, s.act, s.residual ? in[r] : Tensor());
   };
-  c.reference = [s](const std::vector<Values>& in) {
+  c.reference = [s, r](const std::vector<Values>& in) {
+    if (s.residual)
+      return ref::add_activate(ref::conv2d(in[0], s.x, in[1], s.w, s.bias ? in[2] : Values{}, s.opt), in[r], s.act);
     return ref::conv2d(in[0], s.x, in[1], s.w, s.bias ? in[2] : Values{}, s.opt, s.act);
   };
   return c;
@@ -98,6 +107,11 @@ VKPOSE_OP_CASES(conv) {
       {"1x1_C70_O3", {2, 70, 3, 3}, {3, 70, 1, 1}, {}},
       {"1x1_no_bias_O30_10x20", {1, 4, 10, 20}, {30, 4, 1, 1}, {}, false},
       {"1x1_dilation2", {1, 3, 5, 5}, {4, 3, 1, 1}, {1, 1, 0, 0, 2, 2, 1}},
+      // A residual block's last conv with the skip sum: in the GEMM epilogue (1x1, plain and strided), and
+      // after the direct kernel (3x3).
+      {"1x1_residual_relu_batch2_C6_O9_5x7", {2, 6, 5, 7}, {9, 6, 1, 1}, {}, true, Activation::ReLU, true},
+      {"1x1_residual_stride2_no_bias", {2, 4, 7, 7}, {8, 4, 1, 1}, O::square(2), false, Activation::None, true},
+      {"3x3_residual_relu", {2, 3, 6, 5}, {4, 3, 3, 3}, O::square(1, 1), true, Activation::ReLU, true},
   };
   std::vector<OpCase> cases;
   for (const ConvSpec& s : specs) cases.push_back(conv2d_case(s));

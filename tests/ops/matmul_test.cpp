@@ -46,6 +46,21 @@ OpCase linear_case(Shape x_shape, int64_t out, bool with_bias, Activation act) {
   return c;
 }
 
+// act(x w^T + b + residual): the skip connection in the GEMM epilogue. Inputs x, w, b, residual.
+OpCase linear_residual_case(Shape x_shape, int64_t out, Activation act) {
+  Shape sw = {out, x_shape.back()}, sy = x_shape;
+  sy.back() = out;
+  OpCase c;
+  c.name = std::string("linear/residual_") + shape_str(x_shape) + "_out" + std::to_string(out) + "_" +
+           activation_name(act);
+  c.input_shapes = {x_shape, sw, {out}, sy};
+  c.build = [act](Graph&, const std::vector<Tensor>& x) { return linear(x[0], x[1], x[2], act, x[3]); };
+  c.reference = [x_shape, sw, act](const std::vector<Values>& x) {
+    return ref::add_activate(ref::linear(x[0], x_shape, x[1], sw, x[2], Activation::None), x[3], act);
+  };
+  return c;
+}
+
 VKPOSE_OP_CASES(matmul) {
   std::vector<OpCase> cases;
   // Plain products: degenerate, odd and prime sizes, and sizes past one 16 x 64 CPU or 64 x 64 GPU tile.
@@ -85,6 +100,12 @@ VKPOSE_OP_CASES(matmul) {
   cases.push_back(linear_case({33, 65}, 17, true, Activation::ReLU));
   cases.push_back(linear_case({33, 65}, 17, false, Activation::None));
   cases.push_back(linear_case({4, 16}, 24, true, Activation::Tanh));
+  // The residual in the epilogue: output widths that are and are not multiples of 8 (the CPU kernel's block
+  // store and its per-float tail), a batch of sequences, ReLU on the sum, and GELU after it.
+  cases.push_back(linear_residual_case({2, 5, 7}, 3, Activation::ReLU));
+  cases.push_back(linear_residual_case({33, 65}, 17, Activation::None));
+  cases.push_back(linear_residual_case({3, 9, 16}, 24, Activation::None));
+  cases.push_back(linear_residual_case({4, 16}, 24, Activation::GELU));
   return cases;
 }
 

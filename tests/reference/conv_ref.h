@@ -4,23 +4,10 @@
 #include <vector>
 
 #include "layers/ops/conv.h"
+#include "reference/matmul_ref.h"
 #include "runtime/tensor.h"
 
 namespace vkp::ref {
-
-using Values = std::vector<double>;
-
-inline double activate(Activation act, double v) {
-  switch (act) {
-    case Activation::None: return v;
-    case Activation::ReLU: return v > 0 ? v : 0;
-    case Activation::ELU: return v > 0 ? v : std::exp(v) - 1;
-    case Activation::GELU: return 0.5 * v * (1 + std::erf(v / std::sqrt(2.0)));
-    case Activation::Sigmoid: return 1 / (1 + std::exp(-v));
-    case Activation::Tanh: return std::tanh(v);
-  }
-  return v;
-}
 
 inline int64_t conv_out_size(int64_t in, int64_t k, int stride, int pad, int dilation) {
   return (in + 2 * pad - dilation * (k - 1) - 1) / stride + 1;
@@ -52,7 +39,7 @@ inline Values conv2d(const Values& x, const Shape& xs, const Values& w, const Sh
                      w[size_t(((k * cg + ci) * kh + u) * kw + v)];
               }
             }
-          y[size_t(((b * oc + k) * oh + i) * ow + j)] = activate(act, s);
+          y[size_t(((b * oc + k) * oh + i) * ow + j)] = activation(act, s);
         }
     }
   return y;

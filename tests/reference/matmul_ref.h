@@ -42,6 +42,12 @@ inline double activation(Activation act, double x) {
   return x;
 }
 
+// act(y + residual) elementwise: a residual block's skip sum and activation after its last product.
+inline Values add_activate(Values y, const Values& residual, Activation act) {
+  for (size_t i = 0; i < y.size(); ++i) y[i] = activation(act, y[i] + residual[i]);
+  return y;
+}
+
 // act(x w^T + bias): x [..., in], w [out, in], bias [out] or empty.
 inline Values linear(const Values& x, const Shape& sx, const Values& w, const Shape& sw, const Values& bias,
                      Activation act) {
