@@ -32,19 +32,9 @@ void check_sequence(const std::string& layer, const char* what, const Tensor& x,
 
 Tensor with_pos(Tensor x, Tensor pos) { return pos.valid() ? add(x, pos) : x; }
 
-// linear2(dropout(act(linear1(x)))) + residual: the activation rides in linear1's epilogue (GELU as its own op,
-// see linear()), the residual (or an invalid Tensor()) in linear2's.
-Tensor feed_forward(const Linear& linear1, const Linear& linear2, const TransformerLayerConfig& c, Tensor x,
-                    Tensor residual) {
-  return linear2(dropout(linear1(x, c.activation), c.dropout), Activation::None, residual);
-}
-
-// skip + dropout(branch(skip_in_epilogue)): where dropout is the identity (p = 0, or not training) the skip
-// connection is added in the epilogue of the branch's last GEMM (out_proj, linear2) instead of by an add of its own.
-template <typename Branch>
-Tensor residual_branch(Tensor skip, float p, Branch branch) {
-  if (p == 0.0f || !skip.graph().training) return branch(skip);
-  return add(skip, dropout(branch(Tensor()), p));
+// linear2(dropout(act(linear1(x)))): the activation rides in linear1's epilogue (GELU as its own op, see linear()).
+Tensor feed_forward(const Linear& linear1, const Linear& linear2, const TransformerLayerConfig& c, Tensor x) {
+  return linear2(dropout(linear1(x, c.activation), c.dropout));
 }
 
 }  // namespace
@@ -69,23 +59,19 @@ TransformerEncoderLayer::TransformerEncoderLayer(Graph& g, const std::string& na
 Tensor TransformerEncoderLayer::operator()(Tensor src, const EncoderLayerInputs& in) const {
   check_sequence(name, "src", src, config.d_model);
   const float p = config.dropout;
-  // skip + self_attn(x): q = k = x + pos, v = x; without pos all three are x and the projection is one GEMM.
-  auto self_attention = [&](Tensor x, Tensor skip) {
-    return residual_branch(skip, p, [&](Tensor residual) {
-      Tensor qk = with_pos(x, in.pos);
-      return self_attn(qk, qk, x, in.key_padding_mask, in.attn_mask, residual);
-    });
+  // q = k = x + pos, v = x; without pos all three are x and the projection is one GEMM.
+  auto self_attention = [&](Tensor x) {
+    Tensor qk = with_pos(x, in.pos);
+    return dropout(self_attn(qk, qk, x, in.key_padding_mask, in.attn_mask), p);
   };
-  auto ffn = [&](Tensor x, Tensor skip) {
-    return residual_branch(skip, p, [&](Tensor residual) { return feed_forward(linear1, linear2, config, x, residual); });
-  };
+  auto ffn = [&](Tensor x) { return dropout(feed_forward(linear1, linear2, config, x), p); };
   Tensor x = src;
   if (config.norm_first) {
-    x = self_attention(norm1(x), x);
-    x = ffn(norm2(x), x);
+    x = add(x, self_attention(norm1(x)));
+    x = add(x, ffn(norm2(x)));
   } else {
-    x = norm1(self_attention(x, x));
-    x = norm2(ffn(x, x));
+    x = norm1(add(x, self_attention(x)));
+    x = norm2(add(x, ffn(x)));
   }
   return x;
 }
@@ -108,31 +94,26 @@ Tensor TransformerDecoderLayer::operator()(Tensor tgt, Tensor memory, const Deco
     fail("transformer layer '{}': memory {} and tgt {} differ in batch size", name, shape_str(memory.shape()),
          shape_str(tgt.shape()));
   const float p = config.dropout;
-  auto self_attention = [&](Tensor x, Tensor skip) {
-    return residual_branch(skip, p, [&](Tensor residual) {
-      Tensor qk = with_pos(x, in.query_pos);
-      return self_attn(qk, qk, x, in.tgt_key_padding_mask, in.tgt_mask, residual);
-    });
+  auto self_attention = [&](Tensor x) {
+    Tensor qk = with_pos(x, in.query_pos);
+    return dropout(self_attn(qk, qk, x, in.tgt_key_padding_mask, in.tgt_mask), p);
   };
   // DETR: queries carry query_pos, the memory's keys carry pos, its values neither.
-  auto cross_attention = [&](Tensor x, Tensor skip) {
-    return residual_branch(skip, p, [&](Tensor residual) {
-      return multihead_attn(with_pos(x, in.query_pos), with_pos(memory, in.pos), memory, in.memory_key_padding_mask,
-                            in.memory_mask, residual);
-    });
+  auto cross_attention = [&](Tensor x) {
+    return dropout(multihead_attn(with_pos(x, in.query_pos), with_pos(memory, in.pos), memory,
+                                  in.memory_key_padding_mask, in.memory_mask),
+                   p);
   };
-  auto ffn = [&](Tensor x, Tensor skip) {
-    return residual_branch(skip, p, [&](Tensor residual) { return feed_forward(linear1, linear2, config, x, residual); });
-  };
+  auto ffn = [&](Tensor x) { return dropout(feed_forward(linear1, linear2, config, x), p); };
   Tensor x = tgt;
   if (config.norm_first) {
-    x = self_attention(norm1(x), x);
-    x = cross_attention(norm2(x), x);
-    x = ffn(norm3(x), x);
+    x = add(x, self_attention(norm1(x)));
+    x = add(x, cross_attention(norm2(x)));
+    x = add(x, ffn(norm3(x)));
   } else {
-    x = norm1(self_attention(x, x));
-    x = norm2(cross_attention(x, x));
-    x = norm3(ffn(x, x));
+    x = norm1(add(x, self_attention(x)));
+    x = norm2(add(x, cross_attention(x)));
+    x = norm3(add(x, ffn(x)));
   }
   return x;
 }

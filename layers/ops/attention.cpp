@@ -250,7 +250,7 @@ MultiheadAttention::MultiheadAttention(int64_t heads, Tensor in_w, Tensor in_b, 
 }
 
 Tensor MultiheadAttention::operator()(Tensor query, Tensor key, Tensor value, Tensor key_padding_mask,
-                                      Tensor attn_mask, Tensor residual) const {
+                                      Tensor attn_mask) const {
   const char* op = "multihead_attention";
   if (!query.valid() || !key.valid() || !value.valid()) fail("{}: query, key and value must all be valid", op);
   int64_t e = embed_dim, h = num_heads, dh = e / h;
@@ -283,7 +283,7 @@ Tensor MultiheadAttention::operator()(Tensor query, Tensor key, Tensor value, Te
   opts.kind = kind;
   Tensor o = scaled_dot_product_attention(q, k, v, opts);
   Tensor merged = reshape(permute(o, {0, 2, 1, 3}), {batch, lq, e});
-  return linear(merged, out_proj_weight, out_proj_bias, Activation::None, residual);
+  return linear(merged, out_proj_weight, out_proj_bias);
 }
 
 }  // namespace vkp

@@ -55,10 +55,7 @@ class MultiheadAttention {
   MultiheadAttention(int64_t num_heads, Tensor in_proj_weight, Tensor in_proj_bias, Tensor out_proj_weight,
                      Tensor out_proj_bias, AttentionKind kind = AttentionKind::Softmax);
 
-  // With a residual ([B, Lq, E], a residual block's skip connection) the result is residual + attention, the sum
-  // in out_proj's GEMM epilogue.
-  Tensor operator()(Tensor query, Tensor key, Tensor value, Tensor key_padding_mask = {}, Tensor attn_mask = {},
-                    Tensor residual = {}) const;
+  Tensor operator()(Tensor query, Tensor key, Tensor value, Tensor key_padding_mask = {}, Tensor attn_mask = {}) const;
 
   int64_t embed_dim = 0, num_heads = 0;
   AttentionKind kind = AttentionKind::Softmax;
