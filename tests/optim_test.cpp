@@ -438,3 +438,35 @@ TEST(Optim, ErrorsNameTheProblem) {
 
 }  // namespace
 }  // namespace vkp
+
+namespace vkp {
+namespace {
+
+// A parameter of more than 65535 * 256 floats: Adam's one dispatch folds its workgroups into two grid rows,
+// and every float must be updated exactly once. (Until 2026-12-24 the kernels' index of the second row
+// repeated the first row's, so about half of such a parameter was updated twice per step, racing, and a
+// depth-14 ViT's training was not reproducible.) One step from zero state moves each value by
+// lr * g / (|g| + eps) with g = the constant weights of the loss sum(w * p).
+TEST(Optim, AdamUpdatesEveryValueOfAParameterPastOneGridRowOnce) {
+  const int64_t n = 65535 * 256 + 1001;
+  auto store = std::make_shared<ParameterStore>(5);
+  Graph g(test::device(), Graph::Mode::Capture, store);
+  Tensor p = g.parameter("p", {n}, Init::constant(0.5));
+  std::vector<float> w(static_cast<size_t>(n));
+  for (size_t i = 0; i < w.size(); ++i) w[i] = float(int(i % 7) - 3) * 0.25f + 0.125f;
+  g.backward(sum(mul(p, g.constant("w", {n}, w))));
+  const double lr = 0.01, eps = 1e-8;
+  Adam adam(g, {.lr = lr, .eps = eps});
+  CompiledStep step = g.compile();
+  step.run();
+  std::vector<float> after = store->read_values(store->find("p"));
+  size_t wrong = 0, first = 0;
+  for (size_t i = 0; i < after.size(); ++i) {
+    double want = 0.5 - lr * w[i] / (std::abs(double(w[i])) + eps);
+    if (std::abs(after[i] - want) > 1e-6 && wrong++ == 0) first = i;
+  }
+  EXPECT_EQ(wrong, 0u) << "first wrong value at " << first << " of " << n;
+}
+
+}  // namespace
+}  // namespace vkp

@@ -1,10 +1,14 @@
 // Elementwise and reduction ops through the op harness (forward vs float64, backward vs finite differences).
+#include <gtest/gtest.h>
+
 #include <cmath>
 
 #include "layers/ops/eltwise.h"
 #include "layers/ops/reduce.h"
 #include "op_harness.h"
 #include "reference/tensor_ref.h"
+#include "runtime/step.h"
+#include "test_support.h"
 
 namespace vkp::test {
 namespace {
@@ -102,6 +106,32 @@ VKPOSE_OP_CASES(eltwise) {
   cases.push_back(reduce_case("mean", {4, 9}, {}, false, true));
   cases.push_back(reduce_case("mean", {2, 3, 97}, {0, 1, 2}, true, true));
   return cases;
+}
+
+}  // namespace
+}  // namespace vkp::test
+
+namespace vkp::test {
+namespace {
+
+// More than 65535 workgroups of 256: grid_1d folds them into two rows, and the kernels' linear index must
+// reach every element of the second row too (it once repeated the first row's, leaving the rest unwritten).
+TEST(Eltwise, OneDimensionalKernelsReachEveryElementPastOneGridRow) {
+  Graph g(device(), Graph::Mode::Capture);
+  const int64_t n = 65535 * 256 + 777;
+  Tensor x = g.input("x", {n});
+  Tensor y = scale(x, 2.0f, 1.0f);
+  g.retain(y);
+  CompiledStep step = g.compile();
+  std::vector<float> v(static_cast<size_t>(n));
+  for (size_t i = 0; i < v.size(); ++i) v[i] = float(i % 1021);
+  step.upload(x, v);
+  step.run();
+  std::vector<float> out = step.read(y);
+  size_t wrong = 0, first = 0;
+  for (size_t i = 0; i < v.size(); ++i)
+    if (out[i] != 2.0f * v[i] + 1.0f && wrong++ == 0) first = i;
+  EXPECT_EQ(wrong, 0u) << "first wrong element " << first << " of " << n;
 }
 
 }  // namespace
