@@ -7,6 +7,7 @@
 
 #include "data/bop.h"
 #include "data/text_io.h"
+#include "runtime/atomic_file.h"
 #include "runtime/error.h"
 
 namespace vkp::bop {
@@ -24,7 +25,7 @@ void write_image(const std::string& path, const cv::Mat& m) {
   const auto parent = std::filesystem::path(path).parent_path();
   if (!parent.empty()) std::filesystem::create_directories(parent);
   // Through a temp file and a rename: an interrupted writer never leaves a truncated PNG behind.
-  const std::string temp = data::temp_path_beside(path);
+  const std::string temp = temp_path_beside(path);
   bool ok = false;
   try {
     ok = cv::imwrite(temp, m);
@@ -36,7 +37,7 @@ void write_image(const std::string& path, const cv::Mat& m) {
     std::remove(temp.c_str());
     vkp::fail("{}: cannot write the image", path);
   }
-  data::replace_with(temp, path);
+  replace_with(temp, path);
 }
 
 data::ImageU8 from_mat_u8(const cv::Mat& m) {

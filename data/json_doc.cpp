@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "data/text_io.h"
+#include "runtime/atomic_file.h"
 #include "runtime/error.h"
 
 namespace vkp::data {

@@ -8,7 +8,6 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
-#include <filesystem>
 
 #include "runtime/error.h"
 
@@ -219,34 +218,6 @@ void TextWriter::close() {
   std::FILE* f = file_;
   file_ = nullptr;
   if (std::fclose(f) != 0) vkp::fail("{}: close failed: {}", path_, std::strerror(errno));
-}
-
-std::string temp_path_beside(const std::string& path) {
-  const std::filesystem::path p(path);
-  // The process id keeps two writers of the same file (two runs into one folder) off each other's temp file.
-  const std::string name = ".tmp" + std::to_string(::getpid()) + "." + p.filename().string();
-  return (p.parent_path() / name).string();
-}
-
-void replace_with(const std::string& temp_path, const std::string& path) {
-  if (std::rename(temp_path.c_str(), path.c_str()) != 0) {
-    const int error = errno;
-    std::remove(temp_path.c_str());
-    vkp::fail("{}: cannot replace it with {}: {}", path, temp_path, std::strerror(error));
-  }
-}
-
-void write_file_atomically(const std::string& path, std::string_view bytes) {
-  const std::string temp = temp_path_beside(path);
-  std::FILE* f = std::fopen(temp.c_str(), "wb");
-  if (!f) vkp::fail("{}: cannot create: {}", temp, std::strerror(errno));
-  const bool written = std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size();
-  const bool closed = std::fclose(f) == 0;
-  if (!written || !closed) {
-    std::remove(temp.c_str());
-    vkp::fail("{}: write failed", path);
-  }
-  replace_with(temp, path);
 }
 
 }  // namespace vkp::data

@@ -86,11 +86,4 @@ class TextWriter {
   size_t used_ = 0;
 };
 
-// Atomic replacement, so a crash or a failed write never leaves a half-written file where a complete one was:
-// write to temp_path_beside(path) (same folder, same extension, so image writers still pick the format), then
-// replace_with(temp, path) renames it over the target. Errors name the file.
-std::string temp_path_beside(const std::string& path);
-void replace_with(const std::string& temp_path, const std::string& path);
-void write_file_atomically(const std::string& path, std::string_view bytes);
-
 }  // namespace vkp::data

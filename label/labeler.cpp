@@ -10,6 +10,7 @@
 
 #include "label/label_eval.h"
 #include "label/label_output.h"
+#include "runtime/clock.h"
 #include "runtime/error.h"
 
 namespace vkp::label {
@@ -17,7 +18,6 @@ namespace vkp::label {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
 // ICP results above these are not trusted as odometry or loop closures: the depth noise of a correct alignment
 // stays well below them, a wrong one (too little overlap, a local minimum) does not.

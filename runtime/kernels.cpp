@@ -12,6 +12,7 @@
 #include <thread>
 #include <unistd.h>
 
+#include "runtime/atomic_file.h"
 #include "runtime/device.h"
 #include "runtime/embedded_kernels.h"
 #include "runtime/error.h"
@@ -105,14 +106,7 @@ void Kernels::save_cache() {
   std::vector<char> data(size);
   check_vk(vkGetPipelineCacheData(device_.handle(), cache_, &size, data.data()), "vkGetPipelineCacheData");
   std::filesystem::create_directories(std::filesystem::path(cache_path_).parent_path());
-  // Write beside and rename, so a crash never leaves a torn cache file.
-  std::string tmp = fmt::format("{}.tmp{}", cache_path_, ::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    out.write(data.data(), std::streamsize(size));
-    if (!out) fail("writing pipeline cache {} failed", tmp);
-  }
-  std::filesystem::rename(tmp, cache_path_);
+  write_file_atomically(cache_path_, std::string_view(data.data(), size));
 }
 
 const Kernels::Layout& Kernels::layout(uint32_t binding_count) {

@@ -18,6 +18,7 @@
 #include "layers/ops/eltwise.h"
 #include "layers/ops/loss.h"
 #include "layers/ops/matmul.h"
+#include "runtime/clock.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
@@ -31,7 +32,6 @@ namespace vkp {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 double median(std::vector<double> v) {
   if (v.empty()) return std::nan("");

@@ -9,6 +9,7 @@
 #include "data/event_image.h"
 #include "layers/ops/loss.h"
 #include "layers/optimizers.h"
+#include "runtime/clock.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
@@ -21,7 +22,6 @@ namespace vkp {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 }  // namespace
 

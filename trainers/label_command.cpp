@@ -6,6 +6,7 @@
 
 #include "data/text_io.h"
 #include "label/labeler.h"
+#include "runtime/atomic_file.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
 
@@ -53,7 +54,7 @@ void run_label(LabelCommandOptions& o) {
         csv += fmt::format("{},{},{:.4f},{:.5f},{:.4f},{:.4f},{:.4f}\n", e.name, r.im_ids[i], d.norm(),
                            e.frame_rotation_error_deg[i], d.x(), d.y(), d.z());
       }
-    data::write_file_atomically(o.errors_csv, csv);
+    write_file_atomically(o.errors_csv, csv);
   }
   fmt::print("label: wrote {} in {:.1f} s (front end {:.1f} s, output {:.1f} s)\n", o.label.out_dir, r.seconds_total,
              r.seconds_front_end, r.seconds_output);

@@ -14,6 +14,7 @@
 #include "layers/ops/eltwise.h"
 #include "layers/ops/loss.h"
 #include "layers/optimizers.h"
+#include "runtime/clock.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
@@ -99,7 +100,6 @@ size_t PoseLecTrPipeline::nodes() const { return step_->stats().nodes; }
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 // The square [centre - side/2, centre + side/2] resampled to size x size.
 std::vector<float> crop_planar(const data::ImageU8& rgb, Eigen::Vector2d centre, double side, int size) {

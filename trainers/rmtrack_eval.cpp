@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "runtime/atomic_file.h"
 #include "runtime/error.h"
 #include "trainers/rmtrack_data.h"
 #include "trainers/safetensors.h"
@@ -120,13 +121,7 @@ LeaveOneOutResult rmtrack_leave_one_out(std::shared_ptr<Device> device, const Le
          {"accuracy", thresholds}});
   }
   const std::string path = (fs::path(config.out_dir) / "leave_one_out.json").string();
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp);
-    f << report.dump(2) << "\n";
-    if (!f) fail("rmtrack leave-one-out: could not write '{}'", tmp);
-  }
-  fs::rename(tmp, path);
+  write_file_atomically(path, report.dump(2) + "\n");
   return result;
 }
 

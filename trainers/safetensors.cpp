@@ -1,8 +1,5 @@
 #include "trainers/safetensors.h"
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <bit>
 #include <cerrno>
@@ -12,6 +9,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "runtime/atomic_file.h"
 #include "runtime/error.h"
 
 namespace vkp {
@@ -141,15 +139,6 @@ HeaderEntry parse_entry(const std::string& path, const std::string& name, const 
 }
 
 // Removes the temporary file unless the write completed and renamed it.
-struct TempFile {
-  std::string path;
-  int fd = -1;
-  bool renamed = false;
-  ~TempFile() {
-    if (fd >= 0) ::close(fd);
-    if (!renamed) ::unlink(path.c_str());
-  }
-};
 
 }  // namespace
 
@@ -286,33 +275,17 @@ void SafeTensorsFile::write(const std::string& path) const {
   }
   text.append((text.size() + 7) / 8 * 8 - text.size(), ' ');  // the spec allows trailing spaces
 
-  TempFile tmp{path + ".tmp." + std::to_string(::getpid())};
-  tmp.fd = ::open(tmp.path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (tmp.fd < 0) fail("safetensors file '{}': cannot create '{}': {}", path, tmp.path, std::strerror(errno));
-  auto write_all = [&](const void* data, size_t bytes) {
-    const char* p = static_cast<const char*>(data);
-    while (bytes > 0) {
-      ssize_t n = ::write(tmp.fd, p, bytes);
-      if (n < 0 && errno == EINTR) continue;
-      if (n < 0) fail("safetensors file '{}': writing '{}' failed: {}", path, tmp.path, std::strerror(errno));
-      p += n;
-      bytes -= size_t(n);
-    }
-  };
-  const uint64_t length = text.size();
-  write_all(&length, 8);
-  write_all(text.data(), text.size());
-  for (const auto* item : order) write_all(item->second.bytes.data(), item->second.bytes.size());
-  // On disk before the rename, so a crash leaves the old file or the whole new one, never a torn one.
-  if (::fsync(tmp.fd) != 0)
-    fail("safetensors file '{}': fsync of '{}' failed: {}", path, tmp.path, std::strerror(errno));
-  const int fd = tmp.fd;
-  tmp.fd = -1;
-  if (::close(fd) != 0) fail("safetensors file '{}': closing '{}' failed: {}", path, tmp.path, std::strerror(errno));
-  std::error_code ec;
-  std::filesystem::rename(tmp.path, path, ec);
-  if (ec) fail("safetensors file '{}': renaming '{}' over it failed: {}", path, tmp.path, ec.message());
-  tmp.renamed = true;
+  // Checkpoints and weights: on disk before the rename, so a crash leaves the old file or the whole new one.
+  try {
+    AtomicFile file(path, true);
+    const uint64_t length = text.size();
+    file.write(&length, 8);
+    file.write(text.data(), text.size());
+    for (const auto* item : order) file.write(item->second.bytes.data(), item->second.bytes.size());
+    file.commit();
+  } catch (const Error& e) {
+    fail("safetensors file '{}': {}", path, e.what());
+  }
 }
 
 }  // namespace vkp

@@ -19,6 +19,7 @@
 #include "layers/optimizers.h"
 #include "layers/pose_geometry.h"
 #include "layers/position_embedding.h"
+#include "runtime/clock.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
@@ -186,7 +187,6 @@ const char* stpose_box_source_name(STPoseBoxSource s) {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 // The images `keys` of `split` (each scene's JSON files read once), with at most max_instances usable instances.
 std::vector<STPoseImage> load_images(const STPoseTrainOptions& o, const std::string& split,

@@ -10,6 +10,7 @@
 #include <set>
 #include <sstream>
 
+#include "runtime/atomic_file.h"
 #include "runtime/error.h"
 
 namespace vkp {
@@ -85,13 +86,7 @@ void write_run_metrics(const std::string& path, const std::map<std::string, doub
   for (const auto& [k, v] : metrics) j[k] = std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
   const std::filesystem::path p(path);
   if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path());
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp);
-    f << j.dump(2) << "\n";
-    if (!f) fail("metrics: could not write '{}'", tmp);
-  }
-  std::filesystem::rename(tmp, path);
+  write_file_atomically(path, j.dump(2) + "\n");
 }
 
 std::map<std::string, double> read_run_metrics(const std::string& path) {

@@ -102,27 +102,5 @@ TEST_F(LabelSequence, FrameWithoutFeaturesFallsBackToIcp) {
   EXPECT_LT(r.errors.back().label_add_mean_mm, 3.0) << format_stage_table(r.errors);
 }
 
-class LabelAtomicOutput : public test::TempDirTest {};
-
-TEST_F(LabelAtomicOutput, ReplacesWholeFilesAndKeepsTheOldOneOnFailure) {
-  const std::string file = path("scene_gt.json");
-  data::write_file_atomically(file, "first\n");
-  data::write_file_atomically(file, "second\n");
-  std::ifstream in(file);
-  std::string line;
-  std::getline(in, line);
-  EXPECT_EQ(line, "second");
-  // The target is a non-empty directory: the rename fails, the error names it, nothing is left behind.
-  fs::create_directories(path("taken/inside"));
-  test::expect_error([&] { data::write_file_atomically(path("taken"), "x"); }, {path("taken")});
-  EXPECT_TRUE(fs::is_directory(path("taken/inside")));
-  size_t files = 0;
-  for (const auto& entry : fs::directory_iterator(dir_)) {
-    EXPECT_EQ(entry.path().filename().string().rfind(".tmp", 0), std::string::npos) << entry.path();
-    ++files;
-  }
-  EXPECT_EQ(files, 2u);  // scene_gt.json and taken/
-}
-
 }  // namespace
 }  // namespace vkp::label

@@ -55,7 +55,8 @@ TEST_F(SweepFiles, MetricsRoundTripAndBadFilesAreNamed) {
   EXPECT_EQ(m.at("loss"), 0.25);
   EXPECT_EQ(m.at("acc"), 0.5);
   EXPECT_TRUE(std::isnan(m.at("diverged")));
-  EXPECT_FALSE(std::filesystem::exists(p + ".tmp"));
+  for (const auto& e : std::filesystem::directory_iterator(path("sub")))  // no temporary left beside it
+    EXPECT_EQ(e.path().filename().string(), "run.json");
   std::ofstream(path("bad.json")) << "[1, 2]";
   expect_error([&] { read_run_metrics(path("bad.json")); }, {"bad.json", "not a JSON object"});
   std::ofstream(path("text.json")) << R"({"loss": "low"})";
