@@ -85,7 +85,8 @@ struct ErrorStats {
 };
 ErrorStats error_stats(std::vector<double> values);  // NaN for an empty list
 
-// Symmetric-object conventions (FORMATS.md): pick the list of the table being compared.
+// Symmetric-object conventions (the BOP toolkit's list and PoseCNN's differ): pick the list of the table being
+// compared.
 std::set<int> ycbv_symmetric_ids_bop();      // 1, 13, 14, 16, 18, 19, 20, 21
 std::set<int> ycbv_symmetric_ids_posecnn();  // 024_bowl, 036_wood_block, 051/052 clamps, 061_foam_brick
 std::set<int> linemod_symmetric_ids();       // eggbox (10), glue (11)

@@ -1,7 +1,8 @@
 #pragma once
-// Synthetic datasets in the real formats (FORMATS.md), rendered by render/renderer.h and written through the data/
-// writers, so they read back with the data/ readers. Every generator is deterministic by its seed (same seed and
-// config, same bytes; the renderer's output is deterministic on one device).
+// Synthetic datasets in the real formats (data/bop.h, event_camera.h, cambridge.h), rendered by render/renderer.h
+// and written through the data/ writers, so they read back with the data/ readers. Every generator is
+// deterministic by its seed (same seed and config, same bytes; the renderer's output is deterministic on one
+// device).
 //   generate_bop        BOP scenes: random poses, backgrounds, lighting gain/tint, other objects as occluders
 //   generate_sequence   BOP scenes of continuous (sinusoidal) trajectories, one object each, for tracking
 //   generate_events     Event Camera Dataset sequence: ESIM-style events from renders along a 6-DOF camera path

@@ -1,7 +1,8 @@
 #pragma once
 // Pose quantities as graph ops, built from primitives (elementwise, reductions, layers/ops/elementary.h), so their
-// gradients come for free: PoET's 6-D rotation (Zhou et al. 2019, MATH.md), the geodesic angle between rotations
-// and the Euclidean distance between translations, the two losses PoET and STPose sum over decoder layers.
+// gradients come for free: PoET's 6-D rotation (Zhou et al. 2019, docs/formulas.md), the geodesic angle between
+// rotations and the Euclidean distance between translations, the two losses PoET and STPose sum over decoder
+// layers.
 #include "runtime/tensor.h"
 
 namespace vkp {

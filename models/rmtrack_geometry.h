@@ -39,7 +39,7 @@ ViewFieldWindow view_field_crop(const Eigen::Vector3d& t_m, const Eigen::Matrix3
 // (shaders/render/setup.comp): fx' = fx side / width, cx' = (cx - x0 + 0.5) side / width - 0.5, likewise in y.
 std::array<double, 4> crop_intrinsics(const Eigen::Matrix3d& K, const ViewFieldWindow& window, int side);
 
-// DeepIM's training perturbation (MATH.md): rotation by Euler angles each N(0, rotation_deg) about the camera
+// DeepIM's training perturbation (docs/formulas.md): rotation by Euler angles each N(0, rotation_deg) about the camera
 // axes (R_src = Rz Ry Rx R_gt), translation + N(0, xy_m) in x and y and N(0, z_m) in z. The perturbed depth is
 // kept at least min_z_fraction of the true one (a pose behind the camera cannot be rendered).
 struct Perturbation {

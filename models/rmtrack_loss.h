@@ -2,8 +2,9 @@
 // RMTrack's training losses on the predicted relative pose (models/rmtrack_geometry.h has the label convention).
 //   Label:         MSE between the network's output and the scaled label (rotation vector, translation / tz
 //                  * translation_output_scale), the paper's regression target.
-//   PointMatching: DeepIM's point-matching loss (MATH.md): the mean squared distance between the object's model
-//                  points moved by the predicted pose and by the ground truth, in units of the object's diameter.
+//   PointMatching: DeepIM's point-matching loss (docs/formulas.md): the mean squared distance between the
+//                  object's model points moved by the predicted pose and by the ground truth, in units of the
+//                  object's diameter.
 //                  It weighs rotation and translation by how far they move the object's surface, where the label
 //                  MSE weighs a radian of rotation like a tenth of tz of translation whatever the object's size.
 //   Both:          their sum.

@@ -6,9 +6,9 @@
 // rest of the queries padded and masked). Query boxes (cx, cy, w, h of bbox_obj, else bbox_visib) come from the
 // ground truth (PoET's "gt" mode), the ground truth with a uniform jitter of the centre and size (training only), or
 // a detector file. Targets are the instance's R and t in metres; the loss is PoET's, summed over decoder layers:
-// translation = mean Euclidean distance, rotation = mean geodesic angle (MATH.md) over the real queries. With the
-// box-code translation (STPoseTranslation::BoxCode) the translation target is the code in the query's box (the
-// jittered box when training on jittered boxes) and its distance is taken in standardized units.
+// translation = mean Euclidean distance, rotation = mean geodesic angle (docs/formulas.md) over the real queries.
+// With the box-code translation (STPoseTranslation::BoxCode) the translation target is the code in the query's
+// box (the jittered box when training on jittered boxes) and its distance is taken in standardized units.
 // Each epoch is scored on a validation split carved out of the training images (last decoder layer, data/metrics.h);
 // the epoch of least median ADD(-S) error is selected, and its weights score the test split once, at the end, next
 // to the mean-pose baseline and the box prior (trainers/bop_pose_common.h). Nothing of the test split is read
