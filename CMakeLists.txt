@@ -29,47 +29,27 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d aruco 
 find_package(Ceres REQUIRED)
 find_program(GLSLANG glslangValidator REQUIRED)
 
-# Every shaders/<family>/<name>.comp becomes the kernel "<family>/<name>", embedded in the library.
+# Every shaders/<family>/<name>.comp becomes the kernel "<family>/<name>", embedded in vkpose_runtime.
 include(cmake/shaders.cmake)
-vkpose_embed_shaders(vkpose_shaders ${CMAKE_SOURCE_DIR}/shaders)
-
-file(GLOB VKPOSE_RUNTIME_SOURCES CONFIGURE_DEPENDS runtime/*.cpp)
-file(GLOB VKPOSE_LAYER_SOURCES CONFIGURE_DEPENDS layers/*.cpp layers/ops/*.cpp render/*.cpp data/*.cpp)
-file(GLOB VKPOSE_MODEL_SOURCES CONFIGURE_DEPENDS models/*.cpp)
-file(GLOB VKPOSE_TRAINER_SOURCES CONFIGURE_DEPENDS trainers/*.cpp)
-# The command line (main, commands, *_command.cpp, bench*.cpp) builds into the executable, not the library.
-set(VKPOSE_CLI_SOURCES ${VKPOSE_TRAINER_SOURCES})
-list(FILTER VKPOSE_CLI_SOURCES INCLUDE REGEX ".*/(main|commands|[a-z_]*_command|bench[a-z0-9_]*)\\.cpp$")
-list(REMOVE_ITEM VKPOSE_TRAINER_SOURCES ${VKPOSE_CLI_SOURCES})
-
-add_library(vkpose STATIC ${VKPOSE_RUNTIME_SOURCES} ${VKPOSE_LAYER_SOURCES} ${VKPOSE_MODEL_SOURCES}
-                          ${VKPOSE_TRAINER_SOURCES})
-target_include_directories(vkpose PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(vkpose PUBLIC Vulkan::Vulkan fmt::fmt PRIVATE vkpose_shaders Eigen3::Eigen assimp::assimp ${OpenCV_LIBS}
-                                                     nlohmann_json::nlohmann_json)
 # Vulkan's graphics pipeline, the renderer's second reference and yardstick, has its own .vert/.frag shaders.
 include(cmake/graphics_shaders.cmake)
-vkpose_graphics_shaders(vkpose_graphics_shaders ${CMAKE_SOURCE_DIR}/shaders/render/graphics)
-add_dependencies(vkpose vkpose_graphics_shaders)
-target_include_directories(vkpose PRIVATE ${vkpose_graphics_shaders_DIR})
+include(cmake/layers.cmake)
 
-# OpenBLAS only serves `vkpose bench gemm` as the CPU yardstick.
-find_library(OPENBLAS_LIB openblas PATHS /usr/lib/x86_64-linux-gnu/openblas-pthread NO_DEFAULT_PATH)
-find_path(OPENBLAS_INCLUDE cblas.h PATHS /usr/include/x86_64-linux-gnu/openblas-pthread NO_DEFAULT_PATH)
-
-# The automatic labeler (label/): its own library so Ceres' and OpenCV's feature modules reach only these files.
-file(GLOB VKPOSE_LABEL_SOURCES CONFIGURE_DEPENDS label/*.cpp)
-add_library(vkpose_label STATIC ${VKPOSE_LABEL_SOURCES})
-target_link_libraries(vkpose_label PUBLIC vkpose PRIVATE Eigen3::Eigen Ceres::ceres ${OpenCV_LIBS} fmt::fmt)
-
-add_executable(vkpose_cli ${VKPOSE_CLI_SOURCES})
-set_target_properties(vkpose_cli PROPERTIES OUTPUT_NAME vkpose)
-target_link_libraries(vkpose_cli PRIVATE vkpose vkpose_label CLI11::CLI11 Eigen3::Eigen)
-if(OPENBLAS_LIB AND OPENBLAS_INCLUDE)
-  target_compile_definitions(vkpose_cli PRIVATE VKPOSE_HAVE_OPENBLAS=1)
-  target_include_directories(vkpose_cli PRIVATE ${OPENBLAS_INCLUDE})
-  target_link_libraries(vkpose_cli PRIVATE ${OPENBLAS_LIB})
-endif()
+# One static library per layer, each linking only to the layers below it (cmake/layers.cmake):
+#   vkpose_runtime   device, memory, tensors, the step graph, autograd, planner, recorder, the kernel registry
+#   vkpose_layers    ops (one family per file, its shaders under shaders/<family>) and modules
+#   vkpose_render    meshes and the compute renderer
+#   vkpose_data      dataset readers and writers, synthetic data, metrics
+#   vkpose_models    the five papers' networks and their ResNet50/VGG19/ViT backbones
+#   vkpose_label     the automatic labeler (Ceres and OpenCV's feature modules stay in it)
+#   vkpose_trainers  training loops, tracking, weight I/O, tools; the `vkpose` executable (cli/, bench/)
+add_subdirectory(runtime)
+add_subdirectory(layers)
+add_subdirectory(render)
+add_subdirectory(data)
+add_subdirectory(models)
+add_subdirectory(label)
+add_subdirectory(trainers)
 
 enable_testing()
 add_subdirectory(tests)

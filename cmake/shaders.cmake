@@ -43,5 +43,6 @@ const size_t kEmbeddedKernelCount = sizeof(kEmbeddedKernels) / sizeof(kEmbeddedK
   # Only touch the registry when its text changes, so unrelated reconfigures rebuild nothing.
   execute_process(COMMAND ${CMAKE_COMMAND} -E copy_if_different ${registry}.in ${registry})
   add_library(${target} STATIC ${registry} ${headers})
-  target_include_directories(${target} PRIVATE ${gen_dir} ${CMAKE_SOURCE_DIR})
+  target_include_directories(${target} PRIVATE ${gen_dir})
+  vkpose_include_root(${target} runtime)
 endfunction()

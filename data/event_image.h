@@ -1,5 +1,6 @@
 #pragma once
-// Event images and the train/test splits of paper 000 (sec. 4.1), which follows SP-LSTM (Nguyen et al. 2019):
+// Event images and the train/test splits of the event-camera pose paper (sec. 4.1), which follows SP-LSTM (Nguyen et
+// al. 2019):
 // - one image per ground-truth pose k from every event with t_{k-1} < t <= t_k (the first image takes every event
 //   up to t_0; events after the last pose are unused);
 // - background 0.5 grey; a pixel where events fell holds the polarity of the latest one (1 brighter, 0 darker);

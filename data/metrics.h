@@ -81,7 +81,7 @@ double auc_posecnn(const std::vector<double>& errors_m, double max_m = 0.10);
 inline constexpr double kNotApplicable = std::numeric_limits<double>::quiet_NaN();
 struct ErrorStats {
   double median = kNotApplicable, mean = kNotApplicable;
-  double rms = kNotApplicable;  // sqrt(mean of squares): paper 001's RMSE
+  double rms = kNotApplicable;  // sqrt(mean of squares): the camera-pose CNN paper's RMSE
 };
 ErrorStats error_stats(std::vector<double> values);  // NaN for an empty list
 

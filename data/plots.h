@@ -1,5 +1,5 @@
 #pragma once
-// PNG plots of pose errors (paper 000 figs. 5-6, PoseCNN's accuracy curves), drawn with OpenCV.
+// PNG plots of pose errors (the event-camera pose paper's figs. 5-6, PoseCNN's accuracy curves), drawn with OpenCV.
 #include <string>
 #include <vector>
 

@@ -22,9 +22,9 @@ struct SynthObject {
 // The object kinds, in obj_id order: bumpy_sphere, box, cylinder, torus, cone, drill, checker_block.
 const std::vector<std::string>& object_names();
 // Object `obj_id` (1..object_names().size()); the seed varies the bumpy sphere's bumps, the colours, the surface
-// pattern and the sizes (within +-10%), never the symmetries. `surface_pattern` (the default since 2026-12-24)
+// pattern and the sizes (within +-10%), never the symmetries. `surface_pattern` (the default)
 // shades the colours with a smooth random brightness pattern over the surface that keeps the declared symmetries,
-// and subdivides the box-shaped parts to carry it; false gives the plain-coloured objects of before.
+// and subdivides the box-shaped parts to carry it; false gives plain-coloured objects.
 SynthObject make_object(int obj_id, uint64_t seed, bool surface_pattern = true);
 // Objects `obj_ids` in that order, or all of them when it is empty.
 std::vector<SynthObject> make_objects(uint64_t seed, bool surface_pattern = true, const std::vector<int>& obj_ids = {});

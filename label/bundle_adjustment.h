@@ -1,5 +1,5 @@
 #pragma once
-// Bundle adjustment of the camera poses and the 3-D feature points on the reprojection error (paper 002 eq. 2:
+// Bundle adjustment of the camera poses and the 3-D feature points on the reprojection error (the STPose paper's eq. 2:
 // min sum_ij sigma_ij ||u_ij - v_ij||, sigma_ij = 1 where point j is seen in frame i), with a Huber loss. RGB-D
 // frames also measure each point's depth, which is added as a residual; the relative poses of the pose graph
 // enter as priors so the dense ICP alignment is not thrown away where a frame has few features. Frame 0 is fixed.

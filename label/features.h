@@ -1,5 +1,5 @@
 #pragma once
-// Sparse features of one RGB-D frame (paper 002 section 3.4): ArUco marker corners, matched by their id, fused
+// Sparse features of one RGB-D frame (the STPose paper's section 3.4): ArUco marker corners, matched by their id, fused
 // with SIFT keypoints, matched by descriptor; each lifted to a 3-D point of the camera frame with the depth image.
 // OpenCV stays inside features.cpp.
 #include <cstddef>  // data/image.h uses size_t without including it

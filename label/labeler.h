@@ -1,5 +1,5 @@
 #pragma once
-// The automatic labeling of paper 002 section 3.4: from an RGB-D sequence whose first frame's object poses are
+// The automatic labeling of the STPose paper's section 3.4: from an RGB-D sequence whose first frame's object poses are
 // known, recover the camera trajectory (features + RANSAC + ICP odometry, loop closures, pose graph, bundle
 // adjustment) and write every frame's object poses, in the BOP layout. Also scores each stage against a full
 // ground truth where one is given. OpenCV and Ceres stay inside label/*.cpp.

@@ -1,5 +1,5 @@
 #pragma once
-// The self-attention distillation step of PoseLecTr (paper 003 eq. 11, after Informer's distilling layer):
+// The self-attention distillation step of PoseLecTr (the PoseLecTr paper's eq. 11, after Informer's distilling layer):
 //   X_{l+1} = AvgPool(ReLU(Conv1d_k3(X_l)))
 // over the token axis of x [B, T, C] (the paper's Conv1d runs "in the time dimension" with kernel width 3, padding 1
 // keeps T). The paper's text pools with stride 3 while its Fig. 2 halves the sequence per section; the default here

@@ -1,6 +1,6 @@
 #pragma once
-// Polynomial graph convolution over a rescaled Laplacian (paper 003 sec. 3.2: Legendre; Chebyshev for the PoseLecTr+
-// ablation): y = sum_{k=0..K} P_k(L~) X W_k + b.
+// Polynomial graph convolution over a rescaled Laplacian (the PoseLecTr paper's sec. 3.2: Legendre; Chebyshev for the
+// PoseLecTr+ ablation): y = sum_{k=0..K} P_k(L~) X W_k + b.
 #include <string>
 
 #include "layers/ops/graph.h"
@@ -17,7 +17,7 @@ class GraphPolyConv {
   // x [..., N, C_in] over lt [..., N, N] (or [N, N]), the rescaled Laplacian -> [..., N, C_out].
   Tensor operator()(Tensor lt, Tensor x) const;
 
-  // The pixel graph of paper 003: L~ of the cosine-similarity adjacency of the node features [..., N, C].
+  // The pixel graph of the PoseLecTr paper: L~ of the cosine-similarity adjacency of the node features [..., N, C].
   static Tensor feature_laplacian(Tensor features, float eps = 1e-6f, float lambda_max = 2.0f);
 
   Tensor weight, bias;

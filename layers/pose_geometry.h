@@ -8,7 +8,7 @@
 namespace vkp {
 
 // r6 [..., 6] = (a1, a2) -> R [..., 3, 3] (row, column): x = normalize(a1), z = normalize(x cross a2),
-// y = z cross x, R = [x y z] as columns (the CPU form is rotation_from_6d in trainers/poselectr_train.h).
+// y = z cross x, R = [x y z] as columns (the CPU form is rotation_from_6d in trainers/bop_pose/poselectr.h).
 // `eps` under the square roots keeps a zero a1 or a1 parallel to a2 finite.
 Tensor rotation_matrix_from_6d(Tensor r6, float eps = 1e-12f);
 // The rotation angle of R_a^T R_b, both [..., 3, 3] -> [...]: acos(clamp((trace(R_a^T R_b) - 1) / 2)) in radians.

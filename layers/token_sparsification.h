@@ -1,5 +1,5 @@
 #pragma once
-// STPose's encoder token sparsification (TAS, paper 002 section 3.5.1, eq. 3) and encoder cross-layer
+// STPose's encoder token sparsification (TAS, the STPose paper's section 3.5.1, eq. 3) and encoder cross-layer
 // connection (ECN, section 3.5.2).
 //
 // TAS: a scoring network s rates every token of x [N, S, C]; per batch item the K = max(1, floor(keep_ratio S))

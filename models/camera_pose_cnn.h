@@ -1,5 +1,5 @@
 #pragma once
-// Paper 001 (Wattanacheep & Chitsobhuk, ICCCV 2020, section 2): VGG19 fc7 features (4096) -> Latent Semantic
+// Camera pose estimation using CNN (Wattanacheep & Chitsobhuk, ICCCV 2020, section 2): VGG19 fc7 features (4096) -> Latent Semantic
 // Analysis to 1000 dimensions -> a small CNN, one model for the rotation (quaternion, 4 outputs) and a separate one
 // for the translation (3 outputs).
 //
@@ -20,7 +20,7 @@
 
 namespace vkp {
 
-// One of the two regressors. Filter counts: paper 001 section 3, the outdoor (Cambridge) choice.
+// One of the two regressors. Filter counts: the camera-pose CNN paper's section 3, the outdoor (Cambridge) choice.
 struct PoseCnnConfig {
   std::array<int64_t, 4> filters = {128, 128, 64, 64};
   int kernel_size = 3;

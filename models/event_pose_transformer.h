@@ -1,5 +1,5 @@
 #pragma once
-// Paper 000 (6-DOF pose estimation for event cameras, sections 3 and 4.2): event image -> ResNet50 -> transformer
+// 6-DOF pose estimation for event cameras using a transformer (sections 3 and 4.2): event image -> ResNet50 -> transformer
 // encoder -> bilinear pooling -> one FC layer to the pose.
 //
 // What the paper leaves open and is chosen here: the encoder runs over the spatial tokens of ResNet50's layer4

@@ -1,7 +1,8 @@
 #pragma once
-// Latent Semantic Analysis as paper 001 uses it (section 2): a truncated SVD of the training feature matrix without
-// centering (as scikit-learn's TruncatedSVD), z = scale * x V_k, scaled by one scalar so that the projected training
-// features have unit RMS. Kept apart from the model so that its Eigen decompositions compile in one small file.
+// Latent Semantic Analysis as the camera-pose CNN paper uses it (section 2): a truncated SVD of the training feature
+// matrix without centering (as scikit-learn's TruncatedSVD), z = scale * x V_k, scaled by one scalar so that the
+// projected training features have unit RMS. Kept apart from the model so that its Eigen decompositions compile in one
+// small file.
 #include <cstdint>
 #include <vector>
 
@@ -10,7 +11,7 @@ namespace vkp {
 enum class LsaSolver { Auto, Exact, Randomized };
 
 struct LsaConfig {
-  int64_t components = 1000;  // paper 001: "a 1000-dimensional feature vector"
+  int64_t components = 1000;  // the camera-pose CNN paper: "a 1000-dimensional feature vector"
   // Exact: the eigen-decomposition of the smaller Gram matrix (X^T X or X X^T), whose eigenvalues are the squared
   // singular values. Randomized: Halko, Martinsson & Tropp (2011), a Gaussian range finder with power iterations
   // (re-orthonormalized by Householder QR), then the eigen-decomposition of the small sketch's Gram matrix B B^T.

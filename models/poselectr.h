@@ -1,5 +1,5 @@
 #pragma once
-// PoseLecTr (paper 003, "PoseLecTr: graph Legendre convolution ..."): 6D object pose from T RGB frames.
+// PoseLecTr ("PoseLecTr: graph Legendre convolution ..."): 6D object pose from T RGB frames.
 //   frames -> ResNet50 up to layer3 (sec. 3.1) -> per-pixel FC embedding of width d (eq. 1)
 //   -> pixel graph: cosine-similarity adjacency, normalized + rescaled Laplacian, Legendre convolution of order K
 //      (eqs. 2-8), added to the embedding as its spatial graph Laplacian embedding (sec. 3.2)

@@ -20,7 +20,7 @@ std::optional<ResNet50Stage> parse_resnet50_stage(const std::string& name);
 
 struct ResNet50Config {
   int64_t num_classes = 1000;
-  ResNet50Stage stop_after = ResNet50Stage::Logits;  // Layer3 for PoseLecTr, Pooled for paper 000
+  ResNet50Stage stop_after = ResNet50Stage::Logits;  // Layer3 for PoseLecTr, Pooled for the event-camera pose paper
   std::string prefix;  // prepended to every parameter name ("backbone."), empty for torchvision's own names
   // Inference with every BN folded into the conv before it (and that conv's ReLU fused into its epilogue): each
   // conv gets a bias "<conv>.bias", no BN parameters are declared, and the weights come from

@@ -35,7 +35,7 @@ RmtrackConfig RmtrackConfig::demo() {
   RmtrackConfig c;
   c.input_size = 64;
   c.stem_channels = {32, 64};
-  c.vit.depth = 4;
+  c.vit.depth = 2;
   c.vit.width = 128;
   c.vit.mlp_dim = 384;
   c.vit.heads = 4;

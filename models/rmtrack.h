@@ -1,5 +1,5 @@
 #pragma once
-// RMTrack (paper 004, section 3.2, figure 2): the current frame's crop and the rendering at the previous pose,
+// RMTrack (section 3.2, figure 2): the current frame's crop and the rendering at the previous pose,
 // stacked to [N, 6, S, S], go through three stride-2 convolutions without pooling to [N, C, S/8, S/8]
 // (112 -> 14x14x384), become S^2/64 tokens for the ViT encoder (models/vit.h: class token, sinusoidal position
 // embedding, pre-norm blocks, final LayerNorm), and one fully connected layer on the class token gives the
@@ -38,7 +38,7 @@ struct RmtrackConfig {
   double translation_output_scale = 10.0;
   // DeepIM's auxiliary flow branch (off in the paper's config): a linear map from each patch token to the mean
   // optical flow (x, y, in crop pixels / flow_scale) of the rendering's object pixels under that patch, trained
-  // against the flow the renderer's object coordinates give (trainers/rmtrack_pipeline.h); the tracker's flow
+  // against the flow the renderer's object coordinates give (trainers/rmtrack/pipeline.h); the tracker's flow
   // solvers fit poses to it (models/rmtrack_flow_pose.h).
   bool flow_head = false;
   // Where the pose head reads: false, the class token (the paper's); true, all patch tokens flattened
@@ -53,7 +53,7 @@ struct RmtrackConfig {
   int64_t correlation_displacement = 0;
 
   static RmtrackConfig paper() { return {}; }
-  // The demo and quick-training shape: 64x64 crops (8x8 tokens), 4 blocks of width 128, MLP 384, 4 heads.
+  // The demo's shape (scripts/demo.sh): 64x64 crops (8x8 tokens), 2 blocks of width 128, MLP 384, 4 heads.
   static RmtrackConfig demo();
   int64_t tokens() const { return (input_size / 8) * (input_size / 8); }
   bool cost_volume() const { return correlation_displacement > 0; }

@@ -1,5 +1,5 @@
 #pragma once
-// RMTrack's pose geometry on the host (paper 004, sections 3.1 and 3.3; docs/papers.md):
+// RMTrack's pose geometry on the host (the RMTrack paper, sections 3.1 and 3.3; docs/papers.md):
 // the relative-pose label the network regresses, its inverse, the view-field-corrected crop window, and the
 // DeepIM-style training perturbation. Poses map model -> OpenCV camera (x = R p + t), translations in metres.
 //

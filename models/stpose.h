@@ -1,5 +1,5 @@
 #pragma once
-// STPose (paper 002): PoET (Jantos et al. 2022) with the encoder's token sparsification (TAS, sec. 3.5.1) and encoder
+// STPose: PoET (Jantos et al. 2022) with the encoder's token sparsification (TAS, sec. 3.5.1) and encoder
 // cross-layer connection (ECN, sec. 3.5.2).
 //   image -> ResNet50 layer2/3/4 (strides 8, 16, 32) + a 3x3 stride-2 conv on layer4 (stride 64), each projected to
 //   the hidden width by a 1x1 (the extra level: that 3x3) conv + GroupNorm(32); 2-D sine position embedding plus a
@@ -29,7 +29,7 @@ namespace vkp {
 // clip 0.1, both loss weights 1.
 // What the translation head regresses. Metres is PoET's (and STPose's) t. BoxCode is this project's departure: the
 // translation relative to the query's box, as PoseLecTr's crops have it (box_translation_code in
-// trainers/bop_pose_common.h: the projected centre's offset from the box centre in box sides, and tz times the box
+// trainers/bop_pose/common.h: the projected centre's offset from the box centre in box sides, and tz times the box
 // side over fx times the diameter), so the head reads the geometry the box already fixes instead of having to
 // learn it from the sine box embedding. The trainer decodes it to metres in the query's box.
 enum class STPoseTranslation { Metres, BoxCode };

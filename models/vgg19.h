@@ -18,7 +18,7 @@ std::optional<Vgg19Stage> parse_vgg19_stage(const std::string& name);
 
 struct Vgg19Config {
   int64_t num_classes = 1000;
-  Vgg19Stage stop_after = Vgg19Stage::Logits;  // Fc7 for paper 001's 4096-d feature
+  Vgg19Stage stop_after = Vgg19Stage::Logits;  // Fc7 for the camera-pose CNN paper's 4096-d feature
   float dropout = 0.5f;
   // Reduced sizes for tests (VGG19's 143.7M parameters do not fit lavapipe's heap with gradients): every conv
   // width is divided by width_divisor, and fc6/fc7 have classifier_width outputs.
@@ -30,7 +30,7 @@ struct Vgg19Config {
 struct Vgg19Outputs {
   Tensor features;  // after features.36: [N, 512, H/32, W/32]
   Tensor fc6;       // ReLU(classifier.0(flatten(avgpool(features)))): [N, 4096]
-  Tensor fc7;       // ReLU(classifier.3(fc6)): [N, 4096], paper 001's feature
+  Tensor fc7;       // ReLU(classifier.3(fc6)): [N, 4096], the camera-pose CNN paper's feature
   Tensor logits;    // classifier.6: [N, num_classes]
 
   std::vector<std::pair<std::string, Tensor>> named() const;

@@ -1,5 +1,5 @@
 #pragma once
-// The ViT encoder of RMTrack (paper 004, section 3.2, eqs. 2-4):
+// The ViT encoder of RMTrack (section 3.2, eqs. 2-4):
 //   T_0 = [t_cls; T] + E                         (2)  class token prepended, sinusoidal position embedding
 //   T_i = MLP(MSA(T_{i-1})),  i = 1 .. b         (3)  pre-norm blocks: x + MSA(LN(x)), then x + MLP(LN(x))
 //   y   = fc(LN(T_b))                            (4)  the final LayerNorm is here; fc is the caller's head

@@ -28,7 +28,7 @@ mkdir -p "$out"
 # The demo config: 64x64 crops, ViT depth 2 x 128 (the paper's 14 x 384 is for GPUs), Adam 1e-3 with warm-up and
 # cosine decay, perturbations a little wider than the tracking's first-frame noise and per-frame motion, and
 # DeepIM's point-matching loss (one-iteration ADD(-S) < 0.1d after 800 steps: 38% vs 31% with the label MSE).
-./build/vkpose train rmtrack --dataset "$data" --split train --model demo --depth 2 --steps 2500 --lr 1e-3 \
+./build/vkpose train rmtrack --dataset "$data" --split train --model demo --steps 2500 --lr 1e-3 \
   --rotation-deg 10 --xy-m 0.015 --z-m 0.03 --loss point-matching --val-every 500 \
   --checkpoint "$out/rmtrack_demo.ckpt" --checkpoint-every 500 "$@"
 # The first pose is as far off as the training perturbation (10 deg, 15 mm, 30 mm sigmas): from there the

@@ -2,7 +2,7 @@ include(GoogleTest)
 file(GLOB_RECURSE VKPOSE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 add_executable(vkpose_tests ${VKPOSE_TEST_SOURCES} test_main.cpp op_harness.cpp)
 target_include_directories(vkpose_tests PRIVATE ${CMAKE_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(vkpose_tests PRIVATE vkpose vkpose_label GTest::gtest Eigen3::Eigen)
+target_link_libraries(vkpose_tests PRIVATE vkpose_trainers GTest::gtest Eigen3::Eigen)
 
 # Every test runs with the Khronos validation layer; a validation error fails the test (see test_main.cpp).
 gtest_discover_tests(vkpose_tests PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1" DISCOVERY_TIMEOUT 60)
@@ -89,3 +89,34 @@ vkpose_cli_test(cli.eval_bop_multi_instance
 # a test_* figure before running anything.
 vkpose_cli_test(cli.held_out_protocol
                 "rm -rf held_out && $<TARGET_FILE:vkpose_cli> synth bop --out held_out/bop --objects 1 6 --images 12 --objects-per-image 2 --size 160x120 && $<TARGET_FILE:vkpose_cli> train poselectr --data held_out/bop --image-size 32 --batch 2 --epochs 1 --steps-per-epoch 2 --metrics held_out/p.json | tee held_out/p.txt && grep -q '^validation (' held_out/p.txt && grep -q '^test (split test; ' held_out/p.txt && grep -q '\"val_add_error_median_d\"' held_out/p.json && grep -q '\"test_add_accuracy\"' held_out/p.json && $<TARGET_FILE:vkpose_cli> synth landmarks --out held_out/cam --frames 12 --train-sequences 1 --test-sequences 1 --size 96x64 && printf 'a\\nb\\n\\nnot a frame line\\n' > held_out/cam/dataset_test.txt && exits_with 1 $<TARGET_FILE:vkpose_cli> train camera-pose --data held_out/cam --demo --image-size 32 --epochs 3 --vgg-finetune-epochs 0 > held_out/cam.txt 2> held_out/cam_err.txt && grep -q '^epoch    3 ' held_out/cam.txt && grep -q 'dataset_test.txt' held_out/cam_err.txt && exits_with 1 $<TARGET_FILE:vkpose_cli> sweep --grid lr=0.01 --metric test_add_accuracy --out held_out/sweep -- train mlp --steps 1 2> held_out/sweep_err.txt && grep -q 'test-split figure' held_out/sweep_err.txt && test ! -e held_out/sweep/lr-0.01.log")
+# The layer map is enforced by the build (cmake/layers.cmake): each probe under layering/ is compiled against one
+# layer's include root. An upward include fails with "No such file or directory" for exactly that header, and a
+# file that includes every layer below its own compiles. The probes are not part of `all`; the test builds them.
+function(vkpose_layer_probe name layer)
+  add_library(${name} OBJECT EXCLUDE_FROM_ALL layering/${name}.cpp)
+  target_include_directories(${name} PRIVATE $<TARGET_PROPERTY:${layer},INCLUDE_DIRECTORIES>)
+  target_link_libraries(${name} PRIVATE ${layer})
+endfunction()
+vkpose_layer_probe(layers_includes_models vkpose_layers)
+vkpose_layer_probe(render_includes_data vkpose_render)
+vkpose_layer_probe(data_includes_models vkpose_data)
+vkpose_layer_probe(models_includes_label vkpose_models)
+vkpose_layer_probe(label_includes_trainers vkpose_label)
+vkpose_layer_probe(models_includes_every_lower_layer vkpose_models)
+set(upward "")
+foreach(probe_header layers_includes_models:models/vit.h render_includes_data:data/bop.h data_includes_models:models/vit.h
+                     models_includes_label:label/geometry.h label_includes_trainers:trainers/io/checkpoint.h)
+  string(REPLACE ":" ";" pair ${probe_header})
+  list(GET pair 0 probe)
+  list(GET pair 1 header)
+  string(APPEND upward "! cmake --build ${CMAKE_BINARY_DIR} --target ${probe} > layer_map/${probe}.txt 2>&1 && grep -q '${header}: No such file or directory' layer_map/${probe}.txt && ")
+endforeach()
+vkpose_cli_test(build.layer_map
+                "rm -rf layer_map && mkdir layer_map && ${upward} cmake --build ${CMAKE_BINARY_DIR} --target models_includes_every_lower_layer")
+# `cmake --install` puts the executable in <prefix>/bin and its scripts in <prefix>/share/vkpose/scripts: the
+# installed vkpose trains without the source or build tree and finds its benchmark scripts beside itself.
+vkpose_cli_test(cli.install
+                "rm -rf install_prefix && cmake --install ${CMAKE_BINARY_DIR} --prefix $PWD/install_prefix > /dev/null && test -x install_prefix/bin/vkpose && test -f install_prefix/share/vkpose/scripts/export_torchvision_weights.py && install_prefix/bin/vkpose train mlp --steps 2 | grep -q '^loss: ' && install_prefix/bin/vkpose bench vit --help | grep -q \"$PWD/install_prefix/share/vkpose/scripts/bench_torch_vit.py\"")
+# docs/cli.md is every command's --help (scripts/cli_docs.py): stale after any change to an option until regenerated.
+add_test(NAME scripts.cli_docs COMMAND ${VKPOSE_PYTHON} ${CMAKE_SOURCE_DIR}/scripts/cli_docs.py --vkpose $<TARGET_FILE:vkpose_cli>
+                                       --check ${CMAKE_SOURCE_DIR}/docs/cli.md)

@@ -443,7 +443,7 @@ namespace vkp {
 namespace {
 
 // A parameter of more than 65535 * 256 floats: Adam's one dispatch folds its workgroups into two grid rows,
-// and every float must be updated exactly once. (Until 2026-12-24 the kernels' index of the second row
+// and every float must be updated exactly once. (Once the kernels' index of the second row
 // repeated the first row's, so about half of such a parameter was updated twice per step, racing, and a
 // depth-14 ViT's training was not reproducible.) One step from zero state moves each value by
 // lr * g / (|g| + eps) with g = the constant weights of the loss sum(w * p).

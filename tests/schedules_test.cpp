@@ -1,6 +1,6 @@
 // Learning-rate schedules and early stopping against sequences worked out by hand from PyTorch's (and
 // Keras') definitions.
-#include "trainers/schedules.h"
+#include "trainers/common/schedules.h"
 
 #include <gtest/gtest.h>
 

@@ -20,7 +20,7 @@ namespace vkp {
 
 enum class AttentionKind {
   Softmax,    // softmax(Q K^T * scale + mask) V
-  Sparsemax,  // sparsemax(Q K^T * scale + mask) V: PoseLecTr's spatial feature attention (paper 003)
+  Sparsemax,  // sparsemax(Q K^T * scale + mask) V: PoseLecTr's spatial feature attention (the PoseLecTr paper)
 };
 
 struct AttentionOptions {

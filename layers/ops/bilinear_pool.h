@@ -1,8 +1,8 @@
 #pragma once
-// Bilinear pooling (paper 000, sec. 1: "aggregated using the outer product at each image location and pooled
-// using a bilinear pooling operation", its ref. [17]): the outer products of the feature vectors at every location,
-// averaged over the locations, then the signed square root and L2 normalization that bilinear CNNs apply (the paper
-// names neither; both can be switched off).
+// Bilinear pooling (the event-camera pose paper, sec. 1: "aggregated using the outer product at each image location and
+// pooled using a bilinear pooling operation", its ref. [17]): the outer products of the feature vectors at every
+// location, averaged over the locations, then the signed square root and L2 normalization that bilinear CNNs apply (the
+// paper names neither; both can be switched off).
 #include "runtime/tensor.h"
 
 namespace vkp {

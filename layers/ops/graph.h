@@ -1,5 +1,5 @@
 #pragma once
-// Graph ops on a dense pixel graph (PoseLecTr, paper 003 eqs. 2-8; ChebNet for the Chebyshev ablation): the
+// Graph ops on a dense pixel graph (PoseLecTr eqs. 2-8; ChebNet for the Chebyshev ablation): the
 // cosine-similarity adjacency of node features, the normalized and rescaled Laplacians, and polynomial graph
 // convolution. Node tensors are [..., N, C] (leading axes are batch), graph matrices [..., N, N]. Gradients flow
 // through every step, so a feature-dependent adjacency is trained through.
@@ -30,13 +30,13 @@ const char* graph_polynomial_name(GraphPolynomial kind);
 // The basis signals P_0 X .. P_K X of x [..., N, C] over the rescaled Laplacian lt ([..., N, N], or [N, N] shared by
 // the batch), stacked along channels: [..., N, (K + 1) C] with P_k X in channels [k C, (k + 1) C). P_0 X = X,
 // P_1 X = L~ X, then
-//   Legendre (paper 003 eq. 7):  P_{k+1} X = ((2k + 1) L~ P_k X - k P_{k-1} X) / (k + 1)
+//   Legendre (the PoseLecTr paper's eq. 7):  P_{k+1} X = ((2k + 1) L~ P_k X - k P_{k-1} X) / (k + 1)
 //   Chebyshev:                   T_{k+1} X = 2 L~ T_k X - T_{k-1} X
 // One backward rule runs the recurrence in reverse (dP_k = G_k + alpha_k L~^T dP_{k+1} + beta_{k+1} dP_{k+2}) and
 // forms dL~ = sum_k alpha_k dP_{k+1} P_k^T as a single GEMM, instead of K products and K - 1 accumulations.
 Tensor graph_poly_basis(Tensor lt, Tensor x, int order, GraphPolynomial kind);
 
-// y = sum_k P_k(L~) X W_k + bias (paper 003 eq. 8 with a weight matrix per order): x [..., N, C_in], weight
+// y = sum_k P_k(L~) X W_k + bias (the PoseLecTr paper's eq. 8 with a weight matrix per order): x [..., N, C_in], weight
 // [K + 1, C_in, C_out] (K = order), bias [C_out] or an invalid Tensor(); y [..., N, C_out].
 Tensor graph_poly_conv(Tensor lt, Tensor x, Tensor weight, Tensor bias, GraphPolynomial kind);
 

@@ -80,7 +80,7 @@ PaddedOperand pad_rows(const char* op, Tensor x) {
 }
 
 // Where a transposed A is copied to its plain layout first on the CPU path: a long reduction (K) over wide rows
-// (N), so the GEMM's time grows past the copy's (bench gemm, 2026-12-24; docs/throughput.md).
+// (N), so the GEMM's time grows past the copy's (`vkpose bench gemm`; docs/throughput.md).
 constexpr int64_t kTransposeCopyMinK = 1536;
 constexpr int64_t kTransposeCopyMinN = 1024;
 

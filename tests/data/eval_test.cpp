@@ -534,7 +534,7 @@ TEST_F(EvalRelocalizationTest, CambridgeAndEventsGiveTheHandComputedErrors) {
     EXPECT_NEAR(s.report.all.rotation_deg.median, 10.0, 1e-4);
     EXPECT_NEAR(s.report.all.rotation_deg.mean, 6.0, 1e-4);
     EXPECT_NEAR(s.report.all.translation_m.rms, 0.5, 1e-6);
-    EXPECT_NEAR(s.report.all.rotation_deg.rms, std::sqrt(300.0 / 5.0), 1e-4);  // paper 001's RMSE
+    EXPECT_NEAR(s.report.all.rotation_deg.rms, std::sqrt(300.0 / 5.0), 1e-4);  // the camera-pose CNN paper's RMSE
   }
   // A prediction further away in time than the tolerance is a miss.
   const auto strict =

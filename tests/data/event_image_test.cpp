@@ -1,5 +1,5 @@
 // SP-LSTM event images checked pixel by pixel on hand-made event streams, resizing, and the random and novel
-// splits of paper 000.
+// splits of the event-camera pose paper.
 #include "data/event_image.h"
 
 #include <gtest/gtest.h>

@@ -1,16 +1,17 @@
 // The graph-level 6-D rotation, geodesic angle and translation distance against float64 CPU references through the
 // op harness (forward and central finite differences), plus orthonormality of the 6-D head's output and agreement
 // with the CPU rotation_from_6d the trainers decode with.
+#include "layers/pose_geometry.h"
+
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
 #include <cmath>
 
-#include "layers/pose_geometry.h"
 #include "op_harness.h"
 #include "runtime/error.h"
 #include "test_support.h"
-#include "trainers/bop_pose_common.h"
+#include "trainers/bop_pose/common.h"
 
 namespace vkp::test {
 namespace {

@@ -1,4 +1,4 @@
-// STPose token sparsification (paper 002 eq. 3) and the encoder cross-layer connection, against float64 CPU
+// STPose token sparsification (the STPose paper's eq. 3) and the encoder cross-layer connection, against float64 CPU
 // references written here: top-k selection order (score descending, ties to the lower index, NaN last), unkept
 // tokens bit-exactly unchanged, kept tokens = the layer applied to them, and central finite differences through
 // the whole block (scoring network included) for both score relaxations.

@@ -1,4 +1,4 @@
-// Paper 001's camera-pose CNN: the regressor's shapes, a short training run on a tiny made-up dataset, and the
+// The camera-pose CNN (VGG19 + LSA): the regressor's shapes, a short training run on a tiny made-up dataset, and the
 // scoring helpers. The LSA fit is tested in lsa_test.cpp.
 #include "models/camera_pose_cnn.h"
 
@@ -13,8 +13,8 @@
 #include "runtime/random.h"
 #include "runtime/step.h"
 #include "test_support.h"
-#include "trainers/camera_pose_train.h"
-#include "trainers/checkpoint.h"
+#include "trainers/io/checkpoint.h"
+#include "trainers/relocalization/camera_pose.h"
 
 namespace vkp {
 namespace {

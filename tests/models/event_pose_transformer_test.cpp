@@ -1,4 +1,4 @@
-// Paper 000's event-camera pose transformer: output shapes of tiny configs (both heads), the Euler convention by
+// The event-camera pose transformer: output shapes of tiny configs (both heads), the Euler convention by
 // hand, and a short training run on a tiny made-up sequence whose loss falls.
 #include "models/event_pose_transformer.h"
 
@@ -9,7 +9,7 @@
 #include "runtime/graph.h"
 #include "runtime/step.h"
 #include "test_support.h"
-#include "trainers/event_pose_train.h"
+#include "trainers/relocalization/event_pose.h"
 
 namespace vkp {
 namespace {

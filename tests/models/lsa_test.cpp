@@ -1,4 +1,4 @@
-// Paper 001's LSA (models/lsa.h) against float64 references: Eigen's JacobiSVD of a small matrix (the library
+// The camera-pose CNN's LSA (models/lsa.h) against float64 references: Eigen's JacobiSVD of a small matrix (the library
 // itself uses no SVD, to keep its compile time small) for the randomized fit, and a factorization built by hand for
 // the exact one; reconstruction error against the Eckart-Young optimum.
 #include "models/lsa.h"
@@ -88,9 +88,8 @@ TEST(Lsa, ExactFitRecoversAHandBuiltFactorization) {
   test::expect_error([&] { fit_lsa(x, rows, dim + 1); }, {"lsa", "rows"});
 }
 
-
-// Fewer images than feature dimensions (paper 001: a few hundred images of 4096 fc7 values): the exact solver takes
-// the X X^T side; singular values and the rank-k reconstruction error match JacobiSVD.
+// Fewer images than feature dimensions (the camera-pose CNN paper: a few hundred images of 4096 fc7 values): the exact
+// solver takes the X X^T side; singular values and the rank-k reconstruction error match JacobiSVD.
 TEST(Lsa, ExactFitOfAWideMatrixMatchesJacobiSvd) {
   const int64_t rows = 15, dim = 53, k = 6;
   std::vector<float> x = decaying_matrix(rows, dim, 21);

@@ -1,18 +1,19 @@
-// PoseLecTr (paper 003): output shapes of every ablation variant, the 6D rotation decoding, and a short training
+// PoseLecTr: output shapes of every ablation variant, the 6D rotation decoding, and a short training
 // run whose loss falls. The Legendre / Chebyshev recursions against the Laplacian's eigen-decomposition and the
 // gradients through the feature-dependent adjacency are tested in tests/ops/graph_test.cpp
 // (LegendreRecursionMatchesEigenDecomposition and its neighbours), not repeated here.
+#include "models/poselectr.h"
+
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
 #include <cmath>
 #include <numeric>
 
-#include "models/poselectr.h"
 #include "runtime/graph.h"
 #include "runtime/parameters.h"
 #include "test_support.h"
-#include "trainers/poselectr_train.h"
+#include "trainers/bop_pose/poselectr.h"
 
 namespace vkp {
 namespace {

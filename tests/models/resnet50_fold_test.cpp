@@ -8,7 +8,7 @@
 #include "runtime/graph.h"
 #include "runtime/step.h"
 #include "test_support.h"
-#include "trainers/checkpoint.h"
+#include "trainers/io/checkpoint.h"
 
 namespace vkp {
 namespace {

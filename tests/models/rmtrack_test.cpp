@@ -1,6 +1,6 @@
 // RMTrack's network (shapes, parameter names and count) and its host geometry: the relative-pose label and its
-// inverse, the view-field crop window of paper 004's eqs. 5-8, the DeepIM perturbation. Expected values are hand
-// derivations or float64 formulas written here, independent of models/rmtrack_geometry.cpp.
+// inverse, the view-field crop window of the RMTrack paper's eqs. 5-8, the DeepIM perturbation. Expected values are
+// hand derivations or float64 formulas written here, independent of models/rmtrack_geometry.cpp.
 #include "models/rmtrack.h"
 
 #include <gtest/gtest.h>
@@ -68,6 +68,7 @@ TEST(RmtrackModel, ConfigJsonRoundTripsAndDefaultsArePapers) {
   const RmtrackConfig back = rmtrack_config_from_json(rmtrack_config_json(demo));
   EXPECT_EQ(rmtrack_config_json(back), rmtrack_config_json(demo));
   EXPECT_EQ(back.vit.width, 128);
+  EXPECT_EQ(demo.vit.depth, 2);  // what scripts/demo.sh trains
   expect_error([] { rmtrack_config_from_json("{\"input_size\": 64}"); }, {"rmtrack", "model config"});
   Graph g(device(), Graph::Mode::Eager);
   RmtrackConfig bad = tiny_config();

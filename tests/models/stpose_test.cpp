@@ -1,6 +1,8 @@
-// STPose (paper 002): the TAS-sparsified deformable encoder layer (untouched tokens pass through bit-exactly, kept
+// STPose: the TAS-sparsified deformable encoder layer (untouched tokens pass through bit-exactly, kept
 // tokens are the layer's output, their gradients against finite differences), the tiny model's shapes, DCN's
 // switch, and a short training run whose loss falls.
+#include "models/stpose.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -8,16 +10,15 @@
 #include <numeric>
 
 #include "layers/deformable_transformer.h"
+#include "layers/module_check.h"
 #include "layers/ops/eltwise.h"
 #include "layers/ops/reduce.h"
 #include "layers/position_embedding.h"
 #include "layers/token_sparsification.h"
-#include "layers/module_check.h"
-#include "models/stpose.h"
 #include "runtime/graph.h"
 #include "runtime/parameters.h"
 #include "test_support.h"
-#include "trainers/stpose_train.h"
+#include "trainers/bop_pose/stpose.h"
 
 namespace vkp {
 namespace {

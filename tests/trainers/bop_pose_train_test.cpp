@@ -15,9 +15,9 @@
 #include "data/bop.h"
 #include "data/synth.h"
 #include "test_support.h"
-#include "trainers/bop_pose_common.h"
-#include "trainers/poselectr_train.h"
-#include "trainers/stpose_train.h"
+#include "trainers/bop_pose/common.h"
+#include "trainers/bop_pose/poselectr.h"
+#include "trainers/bop_pose/stpose.h"
 
 namespace vkp {
 namespace {

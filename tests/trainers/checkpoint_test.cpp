@@ -1,6 +1,6 @@
 // Weights and checkpoints: load reports by name, checkpoint round trips of parameters and Adam state, errors
 // that name the mismatch, and the MLP example resumed from a checkpoint bit for bit.
-#include "trainers/checkpoint.h"
+#include "trainers/io/checkpoint.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -17,7 +17,7 @@
 #include "runtime/parameters.h"
 #include "runtime/step.h"
 #include "test_support.h"
-#include "trainers/mlp_example.h"
+#include "trainers/tools/mlp_example.h"
 
 namespace vkp {
 namespace {

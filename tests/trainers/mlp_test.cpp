@@ -5,7 +5,7 @@
 #include <cstring>
 
 #include "test_support.h"
-#include "trainers/mlp_example.h"
+#include "trainers/tools/mlp_example.h"
 
 namespace vkp {
 namespace {

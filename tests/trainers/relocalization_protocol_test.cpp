@@ -13,8 +13,8 @@
 
 #include "runtime/random.h"
 #include "test_support.h"
-#include "trainers/camera_pose_train.h"
-#include "trainers/event_pose_train.h"
+#include "trainers/relocalization/camera_pose.h"
+#include "trainers/relocalization/event_pose.h"
 
 namespace vkp::test {
 namespace {

@@ -1,7 +1,7 @@
-// Render-and-compare alignment by optical flow (trainers/render_align.h): a frame made by rendering the patterned
-// drill at a known pose over a cluttered background, lit with another gain and tint than the renderer's; the
+// Render-and-compare alignment by optical flow (trainers/tracking/render_align.h): a frame made by rendering the
+// patterned drill at a known pose over a cluttered background, lit with another gain and tint than the renderer's; the
 // aligner started from a perturbed pose must come back to the known one.
-#include "trainers/render_align.h"
+#include "trainers/tracking/render_align.h"
 
 #include <gtest/gtest.h>
 

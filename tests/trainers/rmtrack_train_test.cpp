@@ -1,8 +1,6 @@
 // RMTrack training end to end on a tiny BOP dataset written here (a bumpy sphere rendered into 96x96 frames at
 // random poses through the data/ writers): the loss falls, validation runs, and a resumed run repeats the
 // uninterrupted one bit for bit.
-#include "trainers/rmtrack_train.h"
-
 #include <fmt/ranges.h>
 #include <gtest/gtest.h>
 
@@ -19,12 +17,13 @@
 #include "render/renderer.h"
 #include "runtime/parameters.h"
 #include "test_support.h"
-#include "trainers/checkpoint.h"
-#include "trainers/rmtrack_data.h"
-#include "trainers/rmtrack_eval.h"
-#include "trainers/rmtrack_pipeline.h"
-#include "trainers/rmtrack_track.h"
-#include "trainers/safetensors.h"
+#include "trainers/io/checkpoint.h"
+#include "trainers/io/safetensors.h"
+#include "trainers/rmtrack/data.h"
+#include "trainers/rmtrack/leave_one_out.h"
+#include "trainers/rmtrack/pipeline.h"
+#include "trainers/rmtrack/train.h"
+#include "trainers/tracking/track.h"
 
 namespace vkp::test {
 namespace {

@@ -1,5 +1,5 @@
 // `vkpose run` through its function: safetensors in, stage outputs and gradients out.
-#include "trainers/run_model.h"
+#include "trainers/tools/run_model.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -11,8 +11,8 @@
 #include "runtime/graph.h"
 #include "runtime/step.h"
 #include "test_support.h"
-#include "trainers/checkpoint.h"
-#include "trainers/safetensors.h"
+#include "trainers/io/checkpoint.h"
+#include "trainers/io/safetensors.h"
 
 namespace vkp {
 namespace {

@@ -1,6 +1,6 @@
 // The safetensors reader and writer: round trips, a file written byte by byte, every malformed-file error,
 // atomic replacement.
-#include "trainers/safetensors.h"
+#include "trainers/io/safetensors.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>

@@ -1,7 +1,7 @@
 // Hyper-parameter grids: axis parsing and its errors, the cartesian expansion, point names, the metrics file round
 // trip, and the ranking table (best first, diverged runs last). The command itself runs as the CTest
 // `cli.sweep_mlp` (tests/CMakeLists.txt).
-#include "trainers/sweep.h"
+#include "trainers/tools/sweep.h"
 
 #include <gtest/gtest.h>
 

@@ -1,7 +1,7 @@
-// The validation split the trainers select on (trainers/validation_split.h): chunks of consecutive frames of each
-// sequence, the share asked for, disjoint from what trains, spread over the sequences, and refused when nothing
+// The validation split the trainers select on (trainers/common/validation_split.h): chunks of consecutive frames of
+// each sequence, the share asked for, disjoint from what trains, spread over the sequences, and refused when nothing
 // would be left to train on.
-#include "trainers/validation_split.h"
+#include "trainers/common/validation_split.h"
 
 #include <gtest/gtest.h>
 
