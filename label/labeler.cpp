@@ -114,13 +114,62 @@ BundleProblem build_bundle_problem(const std::vector<FrameFeatures>& features, c
 PoseEdge icp_edge(int from, int to, const IcpResult& icp, bool icp_information) {
   PoseEdge edge{from, to, icp.target_from_source};
   if (icp_information)
-    edge.information =
-        edge_information_from_icp(icp.information, icp.target_from_source, edge.sigma_m, edge.sigma_deg);
+    edge.information = edge_information_from_icp(icp.information, icp.target_from_source, edge.sigma_m, edge.sigma_deg);
   return edge;
 }
 
 Intrinsics intrinsics_of(const bop::CameraInfo& camera) {
   return {camera.K(0, 0), camera.K(1, 1), camera.K(0, 2), camera.K(1, 2)};
+}
+
+// Loop closures of frame i (index) against the keyframes the current odometry puts nearby: each verified by
+// feature RANSAC, ICP from there and their agreement becomes a pose-graph edge and a match set.
+void close_loops(int i, const FrameData& frame, const std::map<int, FrameData>& keyframes,
+                 const std::vector<Eigen::Isometry3d>& odometry, const Intrinsics& k, const LabelOptions& o,
+                 LabelReport& report, std::vector<MatchSet>& match_sets) {
+  std::vector<std::pair<double, int>> nearby;
+  for (const auto& [j, key] : keyframes) {
+    if (i - j < o.loop_min_gap) continue;
+    const Eigen::Isometry3d relative = odometry[size_t(j)].inverse() * odometry.back();
+    if (relative.translation().norm() > o.loop_max_distance_m || rotation_angle_deg(relative) > o.loop_max_angle_deg)
+      continue;
+    nearby.push_back({relative.translation().norm() + 0.01 * rotation_angle_deg(relative), j});
+  }
+  std::sort(nearby.begin(), nearby.end());
+  for (size_t c = 0; c < nearby.size() && int(c) < o.max_loops_per_check; ++c) {
+    const int j = nearby[c].second;
+    const FrameData& key = keyframes.at(j);
+    const FrameMatch loop = match_frames(key.features, frame.features, o.ransac);
+    if (!loop.fit.ok || int(loop.fit.inliers.size()) < o.min_loop_inliers) continue;
+    const IcpResult refined = icp_point_to_plane(frame.depth_m, key.depth_m, k, loop.fit.dst_from_src, o.icp,
+                                                 anchors_of(loop, key.features, frame.features));
+    const Eigen::Isometry3d change = loop.fit.dst_from_src.inverse() * refined.target_from_source;
+    if (!refined.ok || refined.rms_m > kMaxIcpRmsM || refined.overlap < kMinIcpOverlap ||
+        change.translation().norm() > kLoopAgreementM || rotation_angle_deg(change) > kLoopAgreementDeg)
+      continue;
+    PoseEdge edge = icp_edge(j, i, refined, o.icp_edge_information);
+    edge.loop_closure = true;
+    report.edges.push_back(edge);
+    match_sets.push_back({j, i, consistent_matches(loop, key.features, frame.features, refined.target_from_source)});
+    ++report.loop_closures;
+  }
+}
+
+// The back end's stages on the linked frames: the odometry, the pose graph over the odometry and loop edges, then
+// bundle adjustment of the poses and the feature points with the edges as priors.
+void run_back_end(LabelReport& report, const std::vector<Eigen::Isometry3d>& odometry,
+                  const std::vector<FrameFeatures>& features, const std::vector<MatchSet>& match_sets,
+                  const Intrinsics& k, const LabelOptions& o) {
+  auto stage_start = Clock::now();
+  report.stages.push_back({"odometry", odometry, 0});
+  std::vector<Eigen::Isometry3d> graph = odometry;
+  optimize_pose_graph(graph, report.edges);
+  report.stages.push_back({"+ pose graph", graph, seconds_since(stage_start)});
+  stage_start = Clock::now();
+  BundleProblem bundle = build_bundle_problem(features, match_sets, graph, k);
+  bundle.pose_priors = report.edges;
+  report.bundle = bundle_adjust(bundle, o.bundle);
+  report.stages.push_back({"+ bundle adjustment", bundle.world_from_frame, seconds_since(stage_start)});
 }
 
 }  // namespace
@@ -212,37 +261,7 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
       odometry.push_back(odometry.back() * icp.target_from_source);
       last_motion = icp.target_from_source;
 
-      // Loop closures against the keyframes the current estimate puts nearby.
-      if (int(i) % o.loop_check_stride == 0) {
-        std::vector<std::pair<double, int>> nearby;
-        for (const auto& [j, key] : keyframes) {
-          if (int(i) - j < o.loop_min_gap) continue;
-          const Eigen::Isometry3d relative = odometry[size_t(j)].inverse() * odometry.back();
-          if (relative.translation().norm() > o.loop_max_distance_m ||
-              rotation_angle_deg(relative) > o.loop_max_angle_deg)
-            continue;
-          nearby.push_back({relative.translation().norm() + 0.01 * rotation_angle_deg(relative), j});
-        }
-        std::sort(nearby.begin(), nearby.end());
-        for (size_t c = 0; c < nearby.size() && int(c) < o.max_loops_per_check; ++c) {
-          const int j = nearby[c].second;
-          const FrameData& key = keyframes.at(j);
-          const FrameMatch loop = match_frames(key.features, frame.features, o.ransac);
-          if (!loop.fit.ok || int(loop.fit.inliers.size()) < o.min_loop_inliers) continue;
-          const IcpResult refined = icp_point_to_plane(frame.depth_m, key.depth_m, k, loop.fit.dst_from_src, o.icp,
-                                                       anchors_of(loop, key.features, frame.features));
-          const Eigen::Isometry3d change = loop.fit.dst_from_src.inverse() * refined.target_from_source;
-          if (!refined.ok || refined.rms_m > kMaxIcpRmsM || refined.overlap < kMinIcpOverlap ||
-              change.translation().norm() > kLoopAgreementM || rotation_angle_deg(change) > kLoopAgreementDeg)
-            continue;
-          PoseEdge edge = icp_edge(j, int(i), refined, o.icp_edge_information);
-          edge.loop_closure = true;
-          report.edges.push_back(edge);
-          match_sets.push_back(
-              {j, int(i), consistent_matches(loop, key.features, frame.features, refined.target_from_source)});
-          ++report.loop_closures;
-        }
-      }
+      if (int(i) % o.loop_check_stride == 0) close_loops(int(i), frame, keyframes, odometry, k, o, report, match_sets);
     }
     if (int(i) % o.keyframe_stride == 0) keyframes[int(i)] = frame;
     features.push_back(frame.features);
@@ -258,17 +277,7 @@ LabelReport label_sequence(const LabelOptions& o, std::shared_ptr<Device> device
   report.im_ids.resize(linked);
   report.seconds_front_end = seconds_since(start);
 
-  // Back end: the three stages.
-  auto stage_start = Clock::now();
-  report.stages.push_back({"odometry", odometry, 0});
-  std::vector<Eigen::Isometry3d> graph = odometry;
-  optimize_pose_graph(graph, report.edges);
-  report.stages.push_back({"+ pose graph", graph, seconds_since(stage_start)});
-  stage_start = Clock::now();
-  BundleProblem bundle = build_bundle_problem(features, match_sets, graph, k);
-  bundle.pose_priors = report.edges;
-  report.bundle = bundle_adjust(bundle, o.bundle);
-  report.stages.push_back({"+ bundle adjustment", bundle.world_from_frame, seconds_since(stage_start)});
+  run_back_end(report, odometry, features, match_sets, k, o);
   say(fmt::format("label: bundle adjustment of {} points, {} observations: rms {:.3f} -> {:.3f} px",
                   report.bundle.points, report.bundle.observations, report.bundle.rms_reprojection_before_px,
                   report.bundle.rms_reprojection_after_px));

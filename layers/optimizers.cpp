@@ -181,6 +181,111 @@ Optimizer::~Optimizer() = default;
 Optimizer::Optimizer(Optimizer&&) noexcept = default;
 Optimizer& Optimizer::operator=(Optimizer&&) noexcept = default;
 
+namespace {
+
+// The parameter groups of a new optimizer: every parameter with a gradient as one group, or the config's groups
+// (each parameter in one group at most), with their learning rates and weight decays.
+void assign_groups(Optimizer::Shared& s, const ParameterStore& store, const std::vector<bool>& has_grad,
+                   const std::string& name) {
+  const OptimizerConfig& c = s.config;
+  const auto& entries = store.entries();
+  if (c.groups.empty()) {
+    s.entries.emplace_back();
+    for (size_t i = 0; i < entries.size(); ++i)
+      if (has_grad[i]) s.entries.back().push_back(int(i));
+    if (s.entries.back().empty())
+      fail("{}: no parameter gets a gradient; call backward(loss) on the graph before appending the optimizer", name);
+    s.lr.push_back(*c.lr);
+    s.weight_decay.push_back(*c.weight_decay);
+  }
+  std::vector<int> group_of(entries.size(), -1);
+  for (size_t gi = 0; gi < c.groups.size(); ++gi) {
+    const ParamGroup& group = c.groups[gi];
+    if (group.parameters.empty()) fail("{}: parameter group {} names no parameter", name, gi);
+    std::vector<int> indices;
+    for (const std::string& p : group.parameters) {
+      int index = store.find(p);
+      if (index < 0) fail("{}: parameter group {} names '{}', which is not a parameter of the model", name, gi, p);
+      if (group_of[size_t(index)] >= 0)
+        fail("{}: parameter '{}' is in groups {} and {}; a parameter may be in one group only", name, p,
+             group_of[size_t(index)], gi);
+      group_of[size_t(index)] = int(gi);
+      indices.push_back(index);
+    }
+    std::sort(indices.begin(), indices.end());
+    s.entries.push_back(std::move(indices));
+    s.lr.push_back(group.lr.value_or(*c.lr));
+    s.weight_decay.push_back(group.weight_decay.value_or(*c.weight_decay));
+  }
+}
+
+// Neighbouring entries are contiguous (with zero padding between them, which no update moves), so each run of
+// consecutive indices is one float range; ranges are split where one binding would be too large.
+std::vector<Chunk> chunk_ranges(const Optimizer::Shared& s, const ParameterStore& store, uint64_t chunk_floats) {
+  const auto& entries = store.entries();
+  std::vector<Chunk> chunks;
+  for (size_t gi = 0; gi < s.entries.size(); ++gi) {
+    const std::vector<int>& idx = s.entries[gi];
+    for (size_t k = 0; k < idx.size();) {
+      size_t last = k;
+      while (last + 1 < idx.size() && idx[last + 1] == idx[last] + 1) ++last;
+      uint64_t begin = entries[size_t(idx[k])].offset;
+      uint64_t end = entries[size_t(idx[last])].offset + uint64_t(entries[size_t(idx[last])].numel);
+      for (uint64_t b = begin; b < end; b += chunk_floats) chunks.push_back({gi, b, std::min(chunk_floats, end - b)});
+      k = last + 1;
+    }
+  }
+  return chunks;
+}
+
+// The store's state buffers outlive optimizers; a new one starts from zero over its own ranges only (another
+// optimizer of this kind may own other parameters of the same store). Written piecewise: bounded host memory.
+void zero_state(const std::vector<Chunk>& chunks, const std::vector<DeviceBuffer*>& state) {
+  const std::vector<float> zeros(size_t(1) << 20, 0.0f);
+  for (const Chunk& ch : chunks)
+    for (uint64_t at = ch.begin; at < ch.begin + ch.count; at += zeros.size()) {
+      uint64_t n = std::min<uint64_t>(zeros.size(), ch.begin + ch.count - at);
+      for (DeviceBuffer* buffer : state) buffer->write(at * 4, zeros.data(), n * 4);
+    }
+}
+
+// The update kernel of one chunk: `b` binds the values, the gradients, the state slots, the hyperparameters and
+// the clipping factor.
+Node update_node(const OptimizerConfig& c, const std::string& name, const std::vector<Binding>& b, const Chunk& ch,
+                 float wd) {
+  const uint32_t count = uint32_t(ch.count), base = uint32_t(ch.group * kHyperStride);
+  const AdamPush adam_push{
+      count, base, wd, float(c.beta1), float(c.beta2), float(*c.eps), float(1.0 - c.beta1), float(1.0 - c.beta2)};
+  Node n;
+  switch (c.kind) {
+    case OptimizerKind::SGD:
+      if (c.momentum == 0.0) {
+        n = make_node(name, "optim/sgd", b, grid_1d(count, kLocalSize));
+        n.set_push(SgdPush{count, base, wd});
+      } else {
+        n = make_node(name, "optim/sgd_momentum", b, grid_1d(count, kLocalSize), {uint32_t(c.nesterov)});
+        n.set_push(MomentumPush{count, base, wd, float(c.momentum), float(1.0 - c.dampening)});
+      }
+      break;
+    case OptimizerKind::Adam:
+    case OptimizerKind::AdamW:
+      n = make_node(name, "optim/adam", b, grid_1d(count, kLocalSize), {uint32_t(c.kind == OptimizerKind::AdamW)});
+      n.set_push(adam_push);
+      break;
+    case OptimizerKind::NAdam:
+      n = make_node(name, "optim/nadam", b, grid_1d(count, kLocalSize), {uint32_t(c.decoupled_weight_decay)});
+      n.set_push(adam_push);
+      break;
+    case OptimizerKind::Adadelta:
+      n = make_node(name, "optim/adadelta", b, grid_1d(count, kLocalSize));
+      n.set_push(AdadeltaPush{count, base, wd, float(c.rho), float(*c.eps), float(1.0 - c.rho)});
+      break;
+  }
+  return n;
+}
+
+}  // namespace
+
 void Optimizer::build(Graph& g, bool fresh) {
   Shared& s = *shared_;
   const OptimizerConfig& c = s.config;
@@ -197,36 +302,7 @@ void Optimizer::build(Graph& g, bool fresh) {
   for (Tensor p : g.parameter_tensors())
     if (g.has_parameter_grad(p)) has_grad[size_t(g.info(p).parameter)] = true;
 
-  if (fresh) {
-    if (c.groups.empty()) {
-      s.entries.emplace_back();
-      for (size_t i = 0; i < entries.size(); ++i)
-        if (has_grad[i]) s.entries.back().push_back(int(i));
-      if (s.entries.back().empty())
-        fail("{}: no parameter gets a gradient; call backward(loss) on the graph before appending the optimizer", name);
-      s.lr.push_back(*c.lr);
-      s.weight_decay.push_back(*c.weight_decay);
-    }
-    std::vector<int> group_of(entries.size(), -1);
-    for (size_t gi = 0; gi < c.groups.size(); ++gi) {
-      const ParamGroup& group = c.groups[gi];
-      if (group.parameters.empty()) fail("{}: parameter group {} names no parameter", name, gi);
-      std::vector<int> indices;
-      for (const std::string& p : group.parameters) {
-        int index = store.find(p);
-        if (index < 0) fail("{}: parameter group {} names '{}', which is not a parameter of the model", name, gi, p);
-        if (group_of[size_t(index)] >= 0)
-          fail("{}: parameter '{}' is in groups {} and {}; a parameter may be in one group only", name, p,
-               group_of[size_t(index)], gi);
-        group_of[size_t(index)] = int(gi);
-        indices.push_back(index);
-      }
-      std::sort(indices.begin(), indices.end());
-      s.entries.push_back(std::move(indices));
-      s.lr.push_back(group.lr.value_or(*c.lr));
-      s.weight_decay.push_back(group.weight_decay.value_or(*c.weight_decay));
-    }
-  }
+  if (fresh) assign_groups(s, store, has_grad, name);
   for (size_t gi = 0; gi < s.entries.size(); ++gi)
     for (int index : s.entries[gi])
       if (!has_grad[size_t(index)])
@@ -235,38 +311,16 @@ void Optimizer::build(Graph& g, bool fresh) {
             "out of the groups",
             name, entries[size_t(index)].name, gi);
 
-  // Neighbouring entries are contiguous (with zero padding between them, which no update moves), so each
-  // run of consecutive indices is one float range; ranges are split where one binding would be too large.
+  // Each binding at most the device's storage-buffer range (or the config's chunk size).
   const uint64_t align = storage_alignment(g.device());
   uint64_t limit = g.device().profile().max_storage_buffer_range;
   if (c.max_chunk_bytes) limit = std::min(limit, c.max_chunk_bytes);
-  const uint64_t chunk_floats = std::max<uint64_t>(align, limit / align * align) / 4;
-  std::vector<Chunk> chunks;
-  for (size_t gi = 0; gi < s.entries.size(); ++gi) {
-    const std::vector<int>& idx = s.entries[gi];
-    for (size_t k = 0; k < idx.size();) {
-      size_t last = k;
-      while (last + 1 < idx.size() && idx[last + 1] == idx[last] + 1) ++last;
-      uint64_t begin = entries[size_t(idx[k])].offset;
-      uint64_t end = entries[size_t(idx[last])].offset + uint64_t(entries[size_t(idx[last])].numel);
-      for (uint64_t b = begin; b < end; b += chunk_floats) chunks.push_back({gi, b, std::min(chunk_floats, end - b)});
-      k = last + 1;
-    }
-  }
+  const std::vector<Chunk> chunks = chunk_ranges(s, store, std::max<uint64_t>(align, limit / align * align) / 4);
 
   const std::vector<std::string> slots = state_slots(c);
   std::vector<DeviceBuffer*> state;
   for (const std::string& slot : slots) state.push_back(&store.state(name + "." + slot));
-  if (fresh && !state.empty()) {
-    // The store's state buffers outlive optimizers; a new one starts from zero over its own ranges only
-    // (another optimizer of this kind may own other parameters of the same store).
-    const std::vector<float> zeros(size_t(1) << 20, 0.0f);  // written piecewise: bounded host memory
-    for (const Chunk& ch : chunks)
-      for (uint64_t at = ch.begin; at < ch.begin + ch.count; at += zeros.size()) {
-        uint64_t n = std::min<uint64_t>(zeros.size(), ch.begin + ch.count - at);
-        for (DeviceBuffer* buffer : state) buffer->write(at * 4, zeros.data(), n * 4);
-      }
-  }
+  if (fresh && !state.empty()) zero_state(chunks, state);
 
   struct ChunkTensors {
     Tensor value, grad;
@@ -317,40 +371,11 @@ void Optimizer::build(Graph& g, bool fresh) {
   for (size_t k = 0; k < chunks.size(); ++k) {
     const Chunk& ch = chunks[k];
     const ChunkTensors& t = bound[k];
-    const uint32_t count = uint32_t(ch.count), base = uint32_t(ch.group * kHyperStride);
-    const float wd = float(s.weight_decay[ch.group]);
     std::vector<Binding> b = {inout(t.value), in(t.grad)};
     for (const Tensor& st : t.state) b.push_back(inout(st));
     b.push_back(in(hyper));
     b.push_back(in(factor));
-    const AdamPush adam_push{
-        count, base, wd, float(c.beta1), float(c.beta2), float(*c.eps), float(1.0 - c.beta1), float(1.0 - c.beta2)};
-    Node n;
-    switch (c.kind) {
-      case OptimizerKind::SGD:
-        if (c.momentum == 0.0) {
-          n = make_node(name, "optim/sgd", b, grid_1d(count, kLocalSize));
-          n.set_push(SgdPush{count, base, wd});
-        } else {
-          n = make_node(name, "optim/sgd_momentum", b, grid_1d(count, kLocalSize), {uint32_t(c.nesterov)});
-          n.set_push(MomentumPush{count, base, wd, float(c.momentum), float(1.0 - c.dampening)});
-        }
-        break;
-      case OptimizerKind::Adam:
-      case OptimizerKind::AdamW:
-        n = make_node(name, "optim/adam", b, grid_1d(count, kLocalSize), {uint32_t(c.kind == OptimizerKind::AdamW)});
-        n.set_push(adam_push);
-        break;
-      case OptimizerKind::NAdam:
-        n = make_node(name, "optim/nadam", b, grid_1d(count, kLocalSize), {uint32_t(c.decoupled_weight_decay)});
-        n.set_push(adam_push);
-        break;
-      case OptimizerKind::Adadelta:
-        n = make_node(name, "optim/adadelta", b, grid_1d(count, kLocalSize));
-        n.set_push(AdadeltaPush{count, base, wd, float(c.rho), float(*c.eps), float(1.0 - c.rho)});
-        break;
-    }
-    g.dispatch(std::move(n));
+    g.dispatch(update_node(c, name, b, ch, float(s.weight_decay[ch.group])));
   }
   dispatches_ = chunks.size();
 }

@@ -136,10 +136,13 @@ MeshTensors MeshLibrary::to_graph(Graph& graph) const {
   return out;
 }
 
-RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, Tensor intrinsics, Tensor crops,
-                     int width, int height, const RenderSettings& settings) {
+namespace {
+
+// Every argument against the renderer's limits (shapes, sizes, settings, what one dispatch and the triangle ids
+// can address); errors name the tensor or setting.
+void check_render_inputs(Graph& g, const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, Tensor intrinsics,
+                         Tensor crops, int width, int height, const RenderSettings& settings) {
   const char* op = "render";
-  Graph& g = graph_of(op, {mesh_ids, poses, intrinsics, crops, meshes.table});
   if (!meshes.table.valid() || &meshes.table.graph() != &g)
     fail("render: the mesh tensors belong to another graph (call MeshLibrary::to_graph on this one)");
   if (!mesh_ids.valid() || mesh_ids.rank() != 1 || mesh_ids.dtype() != DType::I32)
@@ -165,7 +168,6 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
   if (settings.big_triangle_area < 1 || settings.big_triangle_area > 16384)
     fail("render: big_triangle_area {} is outside 1..16384 (pixels a raster lane walks by itself)",
          settings.big_triangle_area);
-  const int64_t N = B / G;
   const uint32_t max_t = std::max<uint32_t>(meshes.max_triangles, 1);
   // Triangle ids are slot << 24 | triangle (shaders/render/render_common.glsl); all ones means empty.
   if (max_t >= (1u << 24)) fail("render: a mesh of {} triangles exceeds the renderer's 16,777,215", max_t);
@@ -174,6 +176,44 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
   const uint64_t hw = uint64_t(width) * uint64_t(height);
   if ((hw + 63) / 64 > 65535) fail("render: {}x{} pixels exceed one resolve dispatch", width, height);
   if (B > 65535) fail("render: {} items exceed one dispatch", B);
+}
+
+// The push constants every render kernel reads.
+RenderPush render_push(const RenderSettings& settings, const MeshTensors& meshes, int width, int height, int64_t B,
+                       uint32_t max_t, uint32_t capacity) {
+  RenderPush push{};
+  push.width = uint32_t(width);
+  push.height = uint32_t(height);
+  push.origin_x = width / 2;
+  push.origin_y = height / 2;
+  push.near_mm = settings.near_mm;
+  push.far_mm = settings.far_mm;
+  push.max_triangles = max_t;
+  push.items_per_image = uint32_t(settings.items_per_image);
+  push.items = uint32_t(B);
+  push.mesh_count = uint32_t(meshes.mesh_count);
+  push.big_capacity = capacity;
+  push.ambient = settings.ambient;
+  push.diffuse = settings.diffuse;
+  push.specular = settings.specular;
+  push.shininess = settings.shininess;
+  std::copy(settings.background.begin(), settings.background.end(), push.background);
+  std::copy(settings.default_color.begin(), settings.default_color.end(), push.default_color);
+  return push;
+}
+
+}  // namespace
+
+RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, Tensor intrinsics, Tensor crops,
+                     int width, int height, const RenderSettings& settings) {
+  const char* op = "render";
+  Graph& g = graph_of(op, {mesh_ids, poses, intrinsics, crops, meshes.table});
+  check_render_inputs(g, meshes, mesh_ids, poses, intrinsics, crops, width, height, settings);
+  const int64_t B = mesh_ids.dim(0);
+  const int G = settings.items_per_image;
+  const int64_t N = B / G;
+  const uint32_t max_t = std::max<uint32_t>(meshes.max_triangles, 1);
+  const uint64_t hw = uint64_t(width) * uint64_t(height);
 
   const DeviceProfile& profile = g.device().profile();
   RasterPath path = settings.path;
@@ -187,24 +227,7 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
       std::clamp<uint64_t>(std::min<uint64_t>(uint64_t(G) * max_t, settings.big_triangle_capacity), 1, 0x7fffffff));
   const uint32_t tiles_x = (uint32_t(width) + kTile - 1) / kTile, tiles_y = (uint32_t(height) + kTile - 1) / kTile;
 
-  RenderPush push{};
-  push.width = uint32_t(width);
-  push.height = uint32_t(height);
-  push.origin_x = width / 2;
-  push.origin_y = height / 2;
-  push.near_mm = settings.near_mm;
-  push.far_mm = settings.far_mm;
-  push.max_triangles = max_t;
-  push.items_per_image = uint32_t(G);
-  push.items = uint32_t(B);
-  push.mesh_count = uint32_t(meshes.mesh_count);
-  push.big_capacity = capacity;
-  push.ambient = settings.ambient;
-  push.diffuse = settings.diffuse;
-  push.specular = settings.specular;
-  push.shininess = settings.shininess;
-  std::copy(settings.background.begin(), settings.background.end(), push.background);
-  std::copy(settings.default_color.begin(), settings.default_color.end(), push.default_color);
+  const RenderPush push = render_push(settings, meshes, width, height, B, max_t, capacity);
 
   Tensor setup = g.temporary("render.setup", {B, kSetupWords}, DType::U32);
   // Keys: (id, depth bits) per pixel, padded to the clear kernel's whole grid (64 uvec4 per workgroup).

@@ -94,85 +94,62 @@ Split classify(const std::vector<OpTime>& times) {
   return s;
 }
 
-void run_bench_rmtrack(const Options& o) {
-  if (o.repeats < 1 || o.batch < 1) fail("bench rmtrack: --repeats and --batch must be positive");
-  const RmtrackConfig model = o.model == "paper" ? RmtrackConfig::paper() : RmtrackConfig::demo();
-  std::shared_ptr<Device> dev = Device::open();
-  fmt::print("device: {} (kernel profile {})\n", dev->profile().name, to_string(dev->profile().kernel_profile));
-  fmt::print("model: {} ({}x{} crops, ViT depth {} width {} MLP {} heads {}), batch {}, frames {}x{}; {} repeats\n",
-             o.model, model.input_size, model.input_size, model.vit.depth, model.vit.width, model.vit.mlp_dim,
-             model.vit.heads, o.batch, o.frame_width, o.frame_height, o.repeats);
-  fmt::print("load average at start: {:.2f}\n", load_average());
-
-  MeshLibrary meshes;
-  meshes.add(make_bumpy_sphere(5, 50.0, 0.1, 1));
-  const double diameter_m = 2 * meshes.mesh(0).bounding_radius() * 1e-3;
-  Rng rng(3, "bench_rmtrack");
-  auto frame = std::make_shared<std::vector<float>>(size_t(3 * o.frame_width * o.frame_height));
-  for (float& v : *frame) v = float(rng.uniform());
-  const std::vector<RmtrackItem> items = make_items(o.batch, o, frame, diameter_m, rng);
-  const int64_t B = o.batch, S = model.input_size;
-
-  double render_ms = 0, forward_ms = 0, step_ms = 0, track_ms = 0;
-  {
-    // The renderer alone: B crops at the items' view-field windows.
-    Graph g(dev);
-    MeshTensors mt = meshes.to_graph(g);
-    Tensor ids = g.input("ids", {B}, DType::I32), poses = g.input("poses", {B, 3, 4}), k = g.input("k", {B, 4}),
-           crops = g.input("crops", {B, 4});
-    Tensor rgb = render(mt, ids, poses, k, crops, int(S), int(S)).rgb;
-    g.retain(rgb);
-    CompiledStep step = g.compile();
-    std::vector<float> pose_data, k_data, crop_data;
-    for (const RmtrackItem& it : items) {
-      for (int r = 0; r < 3; ++r) {
-        for (int c = 0; c < 3; ++c) pose_data.push_back(float(it.source.R(r, c)));
-        pose_data.push_back(float(it.source.t_m(r) * 1e3));
-      }
-      k_data.insert(k_data.end(), {float(it.K(0, 0)), float(it.K(1, 1)), float(it.K(0, 2)), float(it.K(1, 2))});
-      auto w = rmtrack::view_field_crop(it.source.t_m, it.K, it.diameter_m, 1.4);
-      crop_data.insert(crop_data.end(), {float(w.x0), float(w.y0), float(w.width), float(w.height)});
+// The renderer alone: B crops at the items' view-field windows, timed and printed.
+void bench_render(const std::shared_ptr<Device>& dev, const MeshLibrary& meshes, const std::vector<RmtrackItem>& items,
+                  const Options& o, int64_t S) {
+  const int64_t B = o.batch;
+  Graph g(dev);
+  MeshTensors mt = meshes.to_graph(g);
+  Tensor ids = g.input("ids", {B}, DType::I32), poses = g.input("poses", {B, 3, 4}), k = g.input("k", {B, 4}),
+         crops = g.input("crops", {B, 4});
+  Tensor rgb = render(mt, ids, poses, k, crops, int(S), int(S)).rgb;
+  g.retain(rgb);
+  CompiledStep step = g.compile();
+  std::vector<float> pose_data, k_data, crop_data;
+  for (const RmtrackItem& it : items) {
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) pose_data.push_back(float(it.source.R(r, c)));
+      pose_data.push_back(float(it.source.t_m(r) * 1e3));
     }
-    step.upload_int(ids, std::vector<int32_t>(size_t(B), 0));
-    step.upload(poses, pose_data);
-    step.upload(k, k_data);
-    step.upload(crops, crop_data);
-    render_ms = median_ms(o.repeats, [&] { step.run(); });
-    fmt::print("render ({} crops of {}x{}):        {:9.2f} ms  ({} dispatches)\n", B, S, S, render_ms,
-               step.stats().nodes);
+    k_data.insert(k_data.end(), {float(it.K(0, 0)), float(it.K(1, 1)), float(it.K(0, 2)), float(it.K(1, 2))});
+    auto w = rmtrack::view_field_crop(it.source.t_m, it.K, it.diameter_m, 1.4);
+    crop_data.insert(crop_data.end(), {float(w.x0), float(w.y0), float(w.width), float(w.height)});
   }
-  auto store = std::make_shared<ParameterStore>(7);
-  {
-    Graph g(dev, Graph::Mode::Capture, store);
-    g.training = false;
-    Rmtrack net(g, model);
-    Tensor x = g.input("x", {B, 6, S, S});
-    Tensor y = net(x);
-    g.retain(y);
-    CompiledStep step = g.compile();
-    Rng data_rng(4, "bench_rmtrack.x");
-    std::vector<float> xs(size_t(B * 6 * S * S));
-    for (float& v : xs) v = float(data_rng.uniform());
-    step.upload(x, xs);
-    forward_ms = median_ms(o.repeats, [&] { step.run(); });
-    fmt::print("network forward (eval graph):      {:9.1f} ms  ({} dispatches; first run {:.0f} ms)\n", forward_ms,
-               step.stats().nodes, bench::first_run_ms());
-  }
-  RmtrackPipelineOptions po;
-  po.batch = o.batch;
-  po.frame_width = o.frame_width;
-  po.frame_height = o.frame_height;
-  po.training = true;
-  po.optimizer.lr = 1e-4;
-  float loss = 0;
-  {
-    RmtrackPipeline train(dev, store, meshes, model, po);
-    step_ms = median_ms(o.repeats, [&] { loss = train.run(items); });
-    fmt::print(
-        "training step (render + crop + forward + backward + Adam): {:9.1f} ms  ({} dispatches, {} barriers; first "
-        "run {:.0f} ms), loss {:.4f}\n",
-        step_ms, train.step().stats().nodes, train.step().stats().barriers, bench::first_run_ms(), loss);
-  }
+  step.upload_int(ids, std::vector<int32_t>(size_t(B), 0));
+  step.upload(poses, pose_data);
+  step.upload(k, k_data);
+  step.upload(crops, crop_data);
+  const double render_ms = median_ms(o.repeats, [&] { step.run(); });
+  fmt::print("render ({} crops of {}x{}):        {:9.2f} ms  ({} dispatches)\n", B, S, S, render_ms,
+             step.stats().nodes);
+}
+
+// The network's forward pass (eval graph) on random inputs. Returns the median ms.
+double bench_forward(const std::shared_ptr<Device>& dev, std::shared_ptr<ParameterStore> store,
+                     const RmtrackConfig& model, const Options& o) {
+  const int64_t B = o.batch, S = model.input_size;
+  Graph g(dev, Graph::Mode::Capture, store);
+  g.training = false;
+  Rmtrack net(g, model);
+  Tensor x = g.input("x", {B, 6, S, S});
+  Tensor y = net(x);
+  g.retain(y);
+  CompiledStep step = g.compile();
+  Rng data_rng(4, "bench_rmtrack.x");
+  std::vector<float> xs(size_t(B * 6 * S * S));
+  for (float& v : xs) v = float(data_rng.uniform());
+  step.upload(x, xs);
+  const double forward_ms = median_ms(o.repeats, [&] { step.run(); });
+  fmt::print("network forward (eval graph):      {:9.1f} ms  ({} dispatches; first run {:.0f} ms)\n", forward_ms,
+             step.stats().nodes, bench::first_run_ms());
+  return forward_ms;
+}
+
+// The training step by device timestamps: its parts (render, crop, convolutions, attention, GEMM, Adam) and its
+// largest ops, or every op with --profile.
+void print_step_profile(const std::shared_ptr<Device>& dev, std::shared_ptr<ParameterStore> store,
+                        const MeshLibrary& meshes, const RmtrackConfig& model, const RmtrackPipelineOptions& po,
+                        const std::vector<RmtrackItem>& items, const Options& o) {
   std::vector<OpTime> times;
   {
     RmtrackPipelineOptions pp = po;
@@ -201,43 +178,93 @@ void run_bench_rmtrack(const Options& o) {
     std::vector<OpTime> top(times.begin(), times.begin() + std::min<size_t>(times.size(), 10));
     fmt::print("{}", CompiledStep::format_profile(top));
   }
-  {
-    RmtrackPipelineOptions to = po;
-    to.batch = 1;
-    to.training = false;
-    RmtrackPipeline track(dev, store, meshes, model, to);
-    std::vector<RmtrackItem> one = {items[0]};
+}
+
+// Tracking at batch 1: one refinement iteration (render + crop + network + pose update) per run, timed and
+// printed.
+void bench_tracking(const std::shared_ptr<Device>& dev, std::shared_ptr<ParameterStore> store,
+                    const MeshLibrary& meshes, const RmtrackConfig& model, const RmtrackPipelineOptions& po,
+                    const std::vector<RmtrackItem>& items, const Options& o) {
+  RmtrackPipelineOptions to = po;
+  to.batch = 1;
+  to.training = false;
+  RmtrackPipeline track(dev, store, meshes, model, to);
+  std::vector<RmtrackItem> one = {items[0]};
+  track.run(one);
+  one[0].frame = nullptr;  // a frame is uploaded once; iterations re-render and re-run the network
+  const double track_ms = median_ms(o.repeats, [&] {
     track.run(one);
-    one[0].frame = nullptr;  // a frame is uploaded once; iterations re-render and re-run the network
-    track_ms = median_ms(o.repeats, [&] {
-      track.run(one);
-      one[0].source = track.refined(one)[0];
-    });
+    one[0].source = track.refined(one)[0];
+  });
+  fmt::print(
+      "tracking, batch 1: {:.1f} ms per refinement iteration (render + crop + network + pose update) = "
+      "{:.2f} frames/s at 1 iteration per frame\n",
+      track_ms, 1000.0 / track_ms);
+}
+
+// The same network (stem, ViT, head), MSE and Adam in PyTorch on the CPU (no renderer or crop there), in the same
+// run, next to vkpose's forward and training step.
+void compare_with_torch(const Options& o, const RmtrackConfig& model, double forward_ms, double step_ms) {
+  const std::string script = bench::find_script(o.torch_script, "bench_torch_vit.py");
+  fmt::print("pytorch: {} ...\n", script);
+  std::fflush(stdout);
+  const nlohmann::json t = bench::run_json_command(fmt::format(
+      "'{}' '{}' --stem {},{} --image {} --batch {} --depth {} --width {} --mlp {} --heads {} --repeats {} 2>&1",
+      bench::find_python(o.python), script, model.stem_channels[0], model.stem_channels[1], model.input_size, o.batch,
+      model.vit.depth, model.vit.width, model.vit.mlp_dim, model.vit.heads, o.repeats));
+  if (t.contains("error")) {
+    fmt::print("pytorch: not measured ({})\n", t["error"].get<std::string>());
+  } else {
+    const double torch_forward = t.value("forward_ms", 0.0), torch_step = t.value("step_ms", 0.0);
+    fmt::print("pytorch {} ({} threads), network only:\n", t.value("torch", "?"), t.value("threads", 0));
+    fmt::print("  forward       {:9.1f} ms   vkpose / pytorch = {:.2f}\n", torch_forward,
+               torch_forward > 0 ? forward_ms / torch_forward : 0.0);
+    fmt::print("  training step {:9.1f} ms   vkpose (with render + crop) / pytorch = {:.2f}\n", torch_step,
+               torch_step > 0 ? step_ms / torch_step : 0.0);
+  }
+}
+
+void run_bench_rmtrack(const Options& o) {
+  if (o.repeats < 1 || o.batch < 1) fail("bench rmtrack: --repeats and --batch must be positive");
+  const RmtrackConfig model = o.model == "paper" ? RmtrackConfig::paper() : RmtrackConfig::demo();
+  std::shared_ptr<Device> dev = Device::open();
+  fmt::print("device: {} (kernel profile {})\n", dev->profile().name, to_string(dev->profile().kernel_profile));
+  fmt::print("model: {} ({}x{} crops, ViT depth {} width {} MLP {} heads {}), batch {}, frames {}x{}; {} repeats\n",
+             o.model, model.input_size, model.input_size, model.vit.depth, model.vit.width, model.vit.mlp_dim,
+             model.vit.heads, o.batch, o.frame_width, o.frame_height, o.repeats);
+  fmt::print("load average at start: {:.2f}\n", load_average());
+
+  MeshLibrary meshes;
+  meshes.add(make_bumpy_sphere(5, 50.0, 0.1, 1));
+  const double diameter_m = 2 * meshes.mesh(0).bounding_radius() * 1e-3;
+  Rng rng(3, "bench_rmtrack");
+  auto frame = std::make_shared<std::vector<float>>(size_t(3 * o.frame_width * o.frame_height));
+  for (float& v : *frame) v = float(rng.uniform());
+  const std::vector<RmtrackItem> items = make_items(o.batch, o, frame, diameter_m, rng);
+  const int64_t S = model.input_size;
+
+  double step_ms = 0;
+  bench_render(dev, meshes, items, o, S);
+  auto store = std::make_shared<ParameterStore>(7);
+  const double forward_ms = bench_forward(dev, store, model, o);
+  RmtrackPipelineOptions po;
+  po.batch = o.batch;
+  po.frame_width = o.frame_width;
+  po.frame_height = o.frame_height;
+  po.training = true;
+  po.optimizer.lr = 1e-4;
+  float loss = 0;
+  {
+    RmtrackPipeline train(dev, store, meshes, model, po);
+    step_ms = median_ms(o.repeats, [&] { loss = train.run(items); });
     fmt::print(
-        "tracking, batch 1: {:.1f} ms per refinement iteration (render + crop + network + pose update) = "
-        "{:.2f} frames/s at 1 iteration per frame\n",
-        track_ms, 1000.0 / track_ms);
+        "training step (render + crop + forward + backward + Adam): {:9.1f} ms  ({} dispatches, {} barriers; first "
+        "run {:.0f} ms), loss {:.4f}\n",
+        step_ms, train.step().stats().nodes, train.step().stats().barriers, bench::first_run_ms(), loss);
   }
-  if (o.torch) {
-    // The same network (stem, ViT, head), MSE and Adam in PyTorch on the CPU: no renderer or crop there.
-    const std::string script = bench::find_script(o.torch_script, "bench_torch_vit.py");
-    fmt::print("pytorch: {} ...\n", script);
-    std::fflush(stdout);
-    const nlohmann::json t = bench::run_json_command(fmt::format(
-        "'{}' '{}' --stem {},{} --image {} --batch {} --depth {} --width {} --mlp {} --heads {} --repeats {} 2>&1",
-        bench::find_python(o.python), script, model.stem_channels[0], model.stem_channels[1], model.input_size, o.batch,
-        model.vit.depth, model.vit.width, model.vit.mlp_dim, model.vit.heads, o.repeats));
-    if (t.contains("error")) {
-      fmt::print("pytorch: not measured ({})\n", t["error"].get<std::string>());
-    } else {
-      const double torch_forward = t.value("forward_ms", 0.0), torch_step = t.value("step_ms", 0.0);
-      fmt::print("pytorch {} ({} threads), network only:\n", t.value("torch", "?"), t.value("threads", 0));
-      fmt::print("  forward       {:9.1f} ms   vkpose / pytorch = {:.2f}\n", torch_forward,
-                 torch_forward > 0 ? forward_ms / torch_forward : 0.0);
-      fmt::print("  training step {:9.1f} ms   vkpose (with render + crop) / pytorch = {:.2f}\n", torch_step,
-                 torch_step > 0 ? step_ms / torch_step : 0.0);
-    }
-  }
+  print_step_profile(dev, store, meshes, model, po, items, o);
+  bench_tracking(dev, store, meshes, model, po, items, o);
+  if (o.torch) compare_with_torch(o, model, forward_ms, step_ms);
   fmt::print("load average at end: {:.2f}\n", load_average());
 }
 
