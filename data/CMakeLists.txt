@@ -12,6 +12,7 @@ add_library(vkpose_data STATIC
   metrics_report.cpp
   plots.cpp
   ply.cpp
+  rotation_check.cpp
   pose_eval.cpp
   synth_bop.cpp
   synth_events.cpp

@@ -4,6 +4,7 @@
 
 #include "data/json_doc.h"
 #include "data/ply.h"
+#include "data/rotation_check.h"
 #include "runtime/error.h"
 
 namespace vkp::bop {
@@ -56,7 +57,9 @@ ModelsInfo read_models_info(const std::string& path) {
       m.min_m[a] = doc.number(entry, at, "min_" + axis) * kMetresPerMm;
       m.size_m[a] = doc.number(entry, at, "size_" + axis) * kMetresPerMm;
     }
-    if (m.diameter_m <= 0) doc.fail(at + "/diameter", "diameter must be positive");
+    // An object of more than a kilometre is a unit mix-up or a broken file, and would overflow the metrics' sums.
+    if (!(m.diameter_m > 0) || m.diameter_m > 1e3)
+      doc.fail(at + "/diameter", fmt::format("diameter {} mm is outside (0, 1e6] mm", m.diameter_m / kMetresPerMm));
     if (const json* d = doc.optional_member(entry, at, "symmetries_discrete")) {
       const std::string sat = at + "/symmetries_discrete";
       for (size_t i = 0; i < doc.array_at(*d, sat).size(); ++i) {
@@ -117,15 +120,17 @@ namespace {
 
 SceneGt parse_scene_gt(const JsonDoc& doc) {
   SceneGt scene;
+  data::RotationChecker rotations(doc.path());
   for (const auto& [key, instances] : doc.object_at(doc.root(), "").items()) {
     const std::string at = "/" + key;
     std::vector<GtInstance>& list = scene[doc.id_key(key, "an image id")];
     for (size_t i = 0; i < doc.array_at(instances, at).size(); ++i) {
       const std::string iat = at + "/" + std::to_string(i);
       GtInstance g;
-      g.R_m2c = matrix3(doc.numbers(instances[i], iat, "cam_R_m2c", 9));
+      g.R_m2c = rotations.check(matrix3(doc.numbers(instances[i], iat, "cam_R_m2c", 9)),
+                                fmt::format("line {}, {}/cam_R_m2c", doc.line(iat), iat));
       g.t_m2c_m = vector3(doc.numbers(instances[i], iat, "cam_t_m2c", 3), kMetresPerMm);
-      g.obj_id = int(doc.integer(instances[i], iat, "obj_id"));
+      g.obj_id = doc.natural(instances[i], iat, "obj_id");
       list.push_back(g);
     }
   }
@@ -153,17 +158,21 @@ void write_scene_gt(const std::string& path, const SceneGt& scene) {
 SceneCamera read_scene_camera(const std::string& path) {
   const JsonDoc doc = JsonDoc::read(path);
   SceneCamera cameras;
+  data::RotationChecker rotations(path);
   for (const auto& [key, entry] : doc.object_at(doc.root(), "").items()) {
     const std::string at = "/" + key;
     CameraInfo c;
     c.K = matrix3(doc.numbers(entry, at, "cam_K", 9));
+    if (!(c.K(0, 0) > 0) || !(c.K(1, 1) > 0) || c.K(1, 0) != 0 || c.K(2, 0) != 0 || c.K(2, 1) != 0 || c.K(2, 2) != 1)
+      doc.fail(at + "/cam_K", "not a camera matrix [fx s cx; 0 fy cy; 0 0 1] with fx, fy > 0");
     // depth_scale is absent from some datasets' RGB-only splits; BOP's default is 1.
     if (doc.optional_member(entry, at, "depth_scale")) c.depth_scale = doc.number(entry, at, "depth_scale");
     if (c.depth_scale <= 0) doc.fail(at + "/depth_scale", "depth_scale must be positive");
     const bool has_R = doc.optional_member(entry, at, "cam_R_w2c"), has_t = doc.optional_member(entry, at, "cam_t_w2c");
     if (has_R != has_t) doc.fail(at, fmt::format("missing key \"{}\"", has_R ? "cam_t_w2c" : "cam_R_w2c"));
     if (has_R) {
-      c.R_w2c = matrix3(doc.numbers(entry, at, "cam_R_w2c", 9));
+      c.R_w2c = rotations.check(matrix3(doc.numbers(entry, at, "cam_R_w2c", 9)),
+                                fmt::format("line {}, {}/cam_R_w2c", doc.line(at), at));
       c.t_w2c_m = vector3(doc.numbers(entry, at, "cam_t_w2c", 3), kMetresPerMm);
     }
     cameras[doc.id_key(key, "an image id")] = c;
@@ -198,10 +207,10 @@ SceneGtInfo parse_scene_gt_info(const JsonDoc& doc) {
       GtInfo g;
       g.bbox_obj = box(doc, e, iat, "bbox_obj");
       g.bbox_visib = box(doc, e, iat, "bbox_visib");
-      g.px_count_visib = int(doc.integer(e, iat, "px_count_visib"));
+      g.px_count_visib = doc.natural(e, iat, "px_count_visib");
       g.visib_fract = doc.number(e, iat, "visib_fract");
-      if (doc.optional_member(e, iat, "px_count_all")) g.px_count_all = int(doc.integer(e, iat, "px_count_all"));
-      if (doc.optional_member(e, iat, "px_count_valid")) g.px_count_valid = int(doc.integer(e, iat, "px_count_valid"));
+      if (doc.optional_member(e, iat, "px_count_all")) g.px_count_all = doc.natural(e, iat, "px_count_all");
+      if (doc.optional_member(e, iat, "px_count_valid")) g.px_count_valid = doc.natural(e, iat, "px_count_valid");
       list.push_back(g);
     }
   }

@@ -73,6 +73,7 @@ size_t for_each_event_image(const std::string& events_path, const std::vector<ev
   ImageF32 canvas(config.sensor_width, config.sensor_height, 1, kBackground);
   Event e;
   bool pending = reader.next(e);  // the first event not yet drawn
+  if (!pending) vkp::fail("{}: no events (an empty file would make every event image blank)", reader.path());
   for (size_t k = 0; k < groundtruth.size(); ++k) {
     const event_camera::StampedPose& pose = groundtruth[k];
     EventImageSample sample;

@@ -3,6 +3,7 @@
 #include <cerrno>
 #include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <fstream>
 #include <iterator>
@@ -189,14 +190,29 @@ const char* type_of(const json& v) { return v.is_null() ? "null" : v.type_name()
 double JsonDoc::number(const json& object, const std::string& pointer, const std::string& key) const {
   const json& v = member(object, pointer, key);
   if (!v.is_number()) fail(pointer + "/" + key, fmt::format("\"{}\" is {}, expected a number", key, type_of(v)));
+  if (!std::isfinite(v.get<double>()))
+    fail(pointer + "/" + key, fmt::format("\"{}\" is {}, not finite", key, v.dump()));
   return v.get<double>();
 }
 
 int64_t JsonDoc::integer(const json& object, const std::string& pointer, const std::string& key) const {
   const json& v = member(object, pointer, key);
+  if (v.is_number_unsigned() && v.get<uint64_t>() > uint64_t(INT64_MAX))
+    fail(pointer + "/" + key, fmt::format("\"{}\" is {}, out of the 64-bit integer range", key, v.dump()));
   if (v.is_number_integer()) return v.get<int64_t>();
-  if (v.is_number_float() && std::floor(v.get<double>()) == v.get<double>()) return int64_t(v.get<double>());
+  if (v.is_number_float() && std::floor(v.get<double>()) == v.get<double>()) {
+    // Whole floats such as 3.0 are integers; beyond +-2^63 they are not representable.
+    if (std::abs(v.get<double>()) >= 9.2233720368547758e18)
+      fail(pointer + "/" + key, fmt::format("\"{}\" is {}, out of the 64-bit integer range", key, v.dump()));
+    return int64_t(v.get<double>());
+  }
   fail(pointer + "/" + key, fmt::format("\"{}\" is {}, expected an integer", key, v.dump()));
+}
+
+int JsonDoc::natural(const json& object, const std::string& pointer, const std::string& key) const {
+  const int64_t v = integer(object, pointer, key);
+  if (v < 0 || v > INT32_MAX) fail(pointer + "/" + key, fmt::format("\"{}\" is {}, outside 0..{}", key, v, INT32_MAX));
+  return int(v);
 }
 
 std::vector<double> JsonDoc::numbers(const json& object, const std::string& pointer, const std::string& key,
@@ -211,6 +227,8 @@ std::vector<double> JsonDoc::numbers_of(const json& array, const std::string& po
   values.reserve(count);
   for (const json& v : array) {
     if (!v.is_number()) fail(pointer, fmt::format("element {} is {}, expected a number", values.size(), type_of(v)));
+    if (!std::isfinite(v.get<double>()))
+      fail(pointer, fmt::format("element {} is {}, not finite", values.size(), v.dump()));
     values.push_back(v.get<double>());
   }
   return values;

@@ -26,6 +26,8 @@ class JsonDoc {
   const json* optional_member(const json& object, const std::string& pointer, const std::string& key) const;
   double number(const json& object, const std::string& pointer, const std::string& key) const;
   int64_t integer(const json& object, const std::string& pointer, const std::string& key) const;
+  // A non-negative integer that fits an int (an id, a pixel count): larger values are errors, not wrapped.
+  int natural(const json& object, const std::string& pointer, const std::string& key) const;
   std::vector<double> numbers(const json& object, const std::string& pointer, const std::string& key,
                               size_t count) const;
   std::vector<double> numbers_of(const json& array, const std::string& pointer, size_t count) const;

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "data/metrics.h"
+#include "runtime/atomic_file.h"
 #include "runtime/error.h"
 
 namespace vkp::metrics {
@@ -130,12 +131,7 @@ std::string PoseReport::json() const {
 }
 
 void PoseReport::write_json(const std::string& path) const {
-  const std::string text = json() + "\n";
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) vkp::fail("{}: cannot create: {}", path, std::strerror(errno));
-  out.write(text.data(), std::streamsize(text.size()));
-  out.close();
-  if (!out) vkp::fail("{}: write failed", path);
+  write_file_atomically(path, json() + "\n");
 }
 
 }  // namespace vkp::metrics

@@ -12,6 +12,7 @@
 #include "data/synth_objects.h"
 #include "data/synth_textures.h"
 #include "render/renderer.h"
+#include "runtime/atomic_file.h"
 #include "runtime/error.h"
 
 namespace vkp::synth {
@@ -54,9 +55,7 @@ void write_camera_json(const std::string& out_dir, int width, int height, const 
                             {"fx", k.fx},    {"fy", k.fy}, {"height", height},
                             {"width", width}};
   const std::string path = (fs::path(out_dir) / "camera.json").string();
-  std::ofstream out(path);
-  out << j.dump(2) << "\n";
-  if (!out) fail("{}: write failed", path);
+  write_file_atomically(path, j.dump(2) + "\n");
 }
 
 CameraIntrinsics scaled_intrinsics(double fx, double fy, double cx, double cy, int width, int height) {

@@ -6,9 +6,11 @@
 #include <algorithm>
 #include <cerrno>
 #include <charconv>
+#include <cstdint>
 #include <cmath>
 #include <cstring>
 
+#include "runtime/atomic_file.h"
 #include "runtime/error.h"
 
 namespace vkp::data {
@@ -127,8 +129,15 @@ int64_t Fields::integer(size_t i) const {
   int64_t value = 0;
   const std::string_view s = fields_[i];
   const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), value);
+  if (ec == std::errc::result_out_of_range) fail(i, "out of the 64-bit integer range");
   if (ec != std::errc() || end != s.data() + s.size()) fail(i, "not an integer");
   return value;
+}
+
+int Fields::natural(size_t i) const {
+  const int64_t value = integer(i);
+  if (value < 0 || value > INT32_MAX) fail(i, fmt::format("{} is outside 0..{}", value, INT32_MAX));
+  return int(value);
 }
 
 std::vector<double> parse_reals(const Fields& fields, size_t i, size_t expected_count) {
@@ -152,21 +161,14 @@ std::vector<double> parse_reals(const Fields& fields, size_t i, size_t expected_
   return values;
 }
 
-TextWriter::TextWriter(std::string path) : path_(std::move(path)), buffer_(size_t(1) << 20) {
-  file_ = std::fopen(path_.c_str(), "wb");
-  if (!file_) vkp::fail("{}: cannot create: {}", path_, std::strerror(errno));
-}
+TextWriter::TextWriter(std::string path)
+    : path_(std::move(path)), file_(std::make_unique<AtomicFile>(path_)), buffer_(size_t(1) << 20) {}
 
-TextWriter::~TextWriter() {
-  if (file_) {
-    if (used_ > 0) std::fwrite(buffer_.data(), 1, used_, file_);
-    std::fclose(file_);
-  }
-}
+TextWriter::~TextWriter() = default;  // without close(): the temporary goes, the old file stays
 
 void TextWriter::flush() {
-  if (used_ > 0 && std::fwrite(buffer_.data(), 1, used_, file_) != used_)
-    vkp::fail("{}: write failed: {}", path_, std::strerror(errno));
+  if (!file_) vkp::fail("{}: written after close()", path_);
+  if (used_ > 0) file_->write(buffer_.data(), used_);
   used_ = 0;
 }
 
@@ -215,9 +217,8 @@ TextWriter& TextWriter::integer(int64_t v) {
 void TextWriter::close() {
   if (!file_) return;
   flush();
-  std::FILE* f = file_;
-  file_ = nullptr;
-  if (std::fclose(f) != 0) vkp::fail("{}: close failed: {}", path_, std::strerror(errno));
+  file_->commit();
+  file_.reset();
 }
 
 }  // namespace vkp::data

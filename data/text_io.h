@@ -3,10 +3,14 @@
 // any size (events.txt has tens of millions of lines) is streamed in bounded memory; numbers are parsed with
 // std::from_chars and written with std::to_chars (no iostreams per token). Every error names the file and line.
 #include <cstdint>
-#include <cstdio>
+#include <memory>
 #include <string>
 #include <string_view>
 #include <vector>
+
+namespace vkp {
+class AtomicFile;
+}
 
 namespace vkp::data {
 
@@ -49,6 +53,7 @@ class Fields {
   std::string_view text(size_t i) const { return fields_[i]; }
   double real(size_t i) const;  // finite only: NaN and infinities are errors
   int64_t integer(size_t i) const;
+  int natural(size_t i) const;  // a non-negative integer that fits an int (an id): larger values are errors
   [[noreturn]] void fail(size_t i, std::string_view problem) const;  // "<path>:<line>: <column> ...: problem"
 
  private:
@@ -60,8 +65,9 @@ class Fields {
 // Splits `text` (one field holding several numbers, like BOP's "R" column) into finite doubles.
 std::vector<double> parse_reals(const Fields& fields, size_t i, size_t expected_count);
 
-// Buffered text output with numbers written by std::to_chars. Errors name the file; close() reports a failed
-// final write (the destructor closes silently).
+// Buffered text output with numbers written by std::to_chars, into a temporary renamed over `path` by close()
+// (runtime/atomic_file.h): an error on the way, or a writer destroyed without close(), leaves the old file as it
+// was and no partial one. Errors name the file.
 class TextWriter {
  public:
   explicit TextWriter(std::string path);
@@ -81,7 +87,7 @@ class TextWriter {
   void reserve(size_t n);
   void flush();
   std::string path_;
-  std::FILE* file_ = nullptr;
+  std::unique_ptr<AtomicFile> file_;
   std::vector<char> buffer_;
   size_t used_ = 0;
 };

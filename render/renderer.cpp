@@ -136,6 +136,14 @@ MeshTensors MeshLibrary::to_graph(Graph& graph) const {
   return out;
 }
 
+std::string render_size_problem(int width, int height) {
+  if (width < 1 || height < 1 || width > 16384 || height > 16384)
+    return fmt::format("output size {}x{} is outside 1..16384", width, height);
+  if ((uint64_t(width) * uint64_t(height) + 63) / 64 > 65535)
+    return fmt::format("{}x{} pixels exceed the {} one resolve dispatch covers", width, height, 65535 * 64);
+  return {};
+}
+
 namespace {
 
 // Every argument against the renderer's limits (shapes, sizes, settings, what one dispatch and the triangle ids
@@ -159,8 +167,7 @@ void check_render_inputs(Graph& g, const MeshTensors& meshes, Tensor mesh_ids, T
   require(poses, "poses", {B, 3, 4});
   require(intrinsics, "intrinsics", {B, 4});
   if (crops.valid()) require(crops, "crop windows", {B, 4});
-  if (width < 1 || height < 1 || width > 16384 || height > 16384)
-    fail("render: output size {}x{} is outside 1..16384", width, height);
+  if (const std::string problem = render_size_problem(width, height); !problem.empty()) fail("render: {}", problem);
   const int G = settings.items_per_image;
   if (G < 1 || B % G) fail("render: {} items do not fill whole images of {} items", B, G);
   if (!(settings.near_mm > 0.0f) || !(settings.far_mm > settings.near_mm))
@@ -173,8 +180,6 @@ void check_render_inputs(Graph& g, const MeshTensors& meshes, Tensor mesh_ids, T
   if (max_t >= (1u << 24)) fail("render: a mesh of {} triangles exceeds the renderer's 16,777,215", max_t);
   if (G > 255) fail("render: {} items per image exceed the renderer's 255", G);
 
-  const uint64_t hw = uint64_t(width) * uint64_t(height);
-  if ((hw + 63) / 64 > 65535) fail("render: {}x{} pixels exceed one resolve dispatch", width, height);
   if (B > 65535) fail("render: {} items exceed one dispatch", B);
 }
 

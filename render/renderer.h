@@ -90,6 +90,10 @@ struct RenderTensors {
   uint32_t large_triangle_capacity = 0;
 };
 
+// Empty when one render of width x height fits the renderer (each side 1..16384, the pixels one resolve dispatch
+// covers), else why not: commands check their sizes with it before any work.
+std::string render_size_problem(int width, int height);
+
 // Renders B items into N = B / items_per_image images of width x height. mesh_ids [B] i32; poses [B, 3, 4]
 // (R | t, model -> camera, mm); intrinsics [B, 4] (fx, fy, cx, cy of the full image); crops [B, 4] (x0, y0,
 // width, height in full-image pixels: the window rendered zoomed to width x height, K adjusted) or an invalid

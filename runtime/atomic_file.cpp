@@ -1,12 +1,15 @@
 #include "runtime/atomic_file.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <cstdio>
+#include <charconv>
 #include <cstring>
 #include <filesystem>
+#include <system_error>
 
 #include "runtime/error.h"
 
@@ -19,6 +22,26 @@ std::string temp_path_beside(const std::string& path) {
   return (p.parent_path() / name).string();
 }
 
+size_t remove_stale_temporaries(const std::string& path) {
+  namespace fs = std::filesystem;
+  const fs::path p(path);
+  const fs::path dir = p.has_parent_path() ? p.parent_path() : fs::path(".");
+  const std::string suffix = "." + p.filename().string();
+  std::error_code error;
+  size_t removed = 0;
+  for (const fs::directory_entry& entry : fs::directory_iterator(dir, error)) {
+    const std::string name = entry.path().filename().string();
+    if (!name.starts_with(".tmp") || !name.ends_with(suffix) || name.size() <= 4 + suffix.size()) continue;
+    const std::string_view digits(name.data() + 4, name.size() - 4 - suffix.size());
+    int pid = 0;
+    const auto [end, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), pid);
+    if (ec != std::errc() || end != digits.data() + digits.size() || pid <= 0 || pid == ::getpid()) continue;
+    if (::kill(pid, 0) == 0 || errno != ESRCH) continue;  // alive, or not ours to judge
+    if (fs::remove(entry.path(), error)) ++removed;
+  }
+  return removed;
+}
+
 void replace_with(const std::string& temp_path, const std::string& path) {
   if (std::rename(temp_path.c_str(), path.c_str()) != 0) {
     const int error = errno;
@@ -29,6 +52,7 @@ void replace_with(const std::string& temp_path, const std::string& path) {
 
 AtomicFile::AtomicFile(std::string path, bool durable)
     : path_(std::move(path)), temp_(temp_path_beside(path_)), durable_(durable) {
+  if (durable_) remove_stale_temporaries(path_);
   fd_ = ::open(temp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd_ < 0) fail("{}: cannot create {}: {}", path_, temp_, std::strerror(errno));
 }
@@ -63,6 +87,31 @@ void AtomicFile::commit() {
     fail("{}: closing {} failed: {}", path_, temp_, std::strerror(error));
   }
   replace_with(temp_, path_);
+}
+
+void prepare_output_dir(const std::string& dir) {
+  namespace fs = std::filesystem;
+  std::error_code error;
+  fs::create_directories(dir, error);
+  if (error) fail("{}: cannot make the folder: {}", dir, error.message());
+  if (!fs::is_directory(dir, error)) fail("{}: not a folder", dir);
+  const std::string probe = temp_path_beside((fs::path(dir) / "write_probe").string());
+  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd < 0) fail("{}: cannot create a file in it: {}", dir, std::strerror(errno));
+  ::close(fd);
+  ::unlink(probe.c_str());
+}
+
+void prepare_output_file(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::error_code error;
+  if (fs::is_directory(path, error)) fail("{}: a folder, not a file", path);
+  const fs::path parent = fs::path(path).parent_path();
+  try {
+    prepare_output_dir(parent.empty() ? "." : parent.string());
+  } catch (const Error& e) {
+    fail("{}: {}", path, e.what());
+  }
 }
 
 void write_file_atomically(const std::string& path, std::string_view bytes, bool durable) {

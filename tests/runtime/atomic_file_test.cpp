@@ -3,6 +3,8 @@
 #include "runtime/atomic_file.h"
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -66,6 +68,26 @@ TEST_F(AtomicFileTest, ErrorsNameTheFile) {
   f.commit();
   expect_error([&] { f.write("late"); }, {path("b.txt"), "after commit"});
   EXPECT_EQ(contents("b.txt"), "");
+}
+
+// A run killed mid-write leaves its temporary (`.tmp<pid>.<name>`); the next durable write of the same file removes
+// it, and leaves a live process's temporary and another file's alone.
+TEST_F(AtomicFileTest, ADurableWriteRemovesTheTemporariesOfDeadProcesses) {
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  ASSERT_GT(child, 0);
+  ASSERT_EQ(::waitpid(child, nullptr, 0), child);  // reaped: its pid names no process now
+  const std::string dead = ".tmp" + std::to_string(child) + ".m.ckpt";
+  const std::string live = ".tmp" + std::to_string(::getppid()) + ".m.ckpt";
+  const std::string other = ".tmp" + std::to_string(child) + ".other.ckpt";
+  for (const std::string& name : {dead, live, other}) write_file_atomically(path(name), "partial");
+  write_file_atomically(path("m.ckpt"), "not durable");
+  EXPECT_EQ(files().size(), 4u);  // a plain write does not look
+  write_file_atomically(path("m.ckpt"), "whole", true);
+  std::vector<std::string> expected = {live, other, "m.ckpt"};
+  std::sort(expected.begin(), expected.end());
+  EXPECT_EQ(files(), expected);
+  EXPECT_EQ(contents("m.ckpt"), "whole");
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <optional>
@@ -172,6 +173,50 @@ TEST_F(CheckpointTest, RoundTripOfParametersAndAdamState) {
     EXPECT_EQ(std::memcmp(&a, &b, sizeof(float)), 0) << "step " << i << ": " << a << " vs " << b;
   }
   EXPECT_TRUE(bit_equal(resumed.store().read_values(0), trained.store().read_values(0)));
+}
+
+// A checkpoint whose parameter holds a NaN, or whose parameter is an integer tensor, is refused naming the tensor,
+// and the store keeps every value it had: nothing is written before everything is checked.
+TEST_F(CheckpointTest, NonFiniteOrIntegerTensorsAreRefusedBeforeAnythingIsWritten) {
+  TinyModel trained(1);
+  trained.run();
+  const std::string file = path("good.ckpt");
+  save_checkpoint(file, trained.store(), &*trained.opt, {.step = 1, .epoch = 0, .config_json = "{}", .extra = {}});
+  const SafeTensorsFile good = SafeTensorsFile::read(file);
+  std::string key;  // the last parameter tensor: every other one would be written first by a careless loader
+  for (const auto& [name, t] : good.tensors)
+    if (name.find("lin1.bias") != std::string::npos && name.find("adam") == std::string::npos) key = name;
+  ASSERT_FALSE(key.empty());
+  const SafeTensor& original = good.tensors.at(key);
+
+  SafeTensorsFile with_nan = good;
+  std::vector<float> v = original.to_f32();
+  v[1] = std::nanf("");
+  with_nan.tensors[key] = SafeTensor::from_f32(original.shape, v);
+  with_nan.write(path("nan.ckpt"));
+  SafeTensorsFile with_ints = good;
+  SafeTensor ints = original;
+  ints.dtype = "I32";
+  with_ints.tensors[key] = ints;
+  with_ints.write(path("ints.ckpt"));
+
+  TinyModel other(99);
+  std::vector<std::vector<float>> before;
+  for (size_t i = 0; i < other.store().entries().size(); ++i) before.push_back(other.store().read_values(int(i)));
+  const std::string nan_error = error_of([&] { load_checkpoint(path("nan.ckpt"), other.store(), &*other.opt); });
+  EXPECT_CONTAINS(nan_error, "nan.ckpt");
+  EXPECT_CONTAINS(nan_error, "lin1.bias");
+  EXPECT_CONTAINS(nan_error, "NaN at element 1");
+  const std::string int_error = error_of([&] { load_checkpoint(path("ints.ckpt"), other.store(), &*other.opt); });
+  EXPECT_CONTAINS(int_error, "lin1.bias");
+  EXPECT_CONTAINS(int_error, "is I32");
+  const std::string weights_error =
+      error_of([&] { load_parameters(other.store(), SafeTensorsFile::read(path("nan.ckpt")), {.prefix = "param/"}); });
+  EXPECT_CONTAINS(weights_error, "NaN");
+  for (size_t i = 0; i < before.size(); ++i)
+    EXPECT_TRUE(bit_equal(other.store().read_values(int(i)), before[i])) << other.store().entry(int(i)).name;
+  load_checkpoint(file, other.store(), &*other.opt);  // the good one still loads
+  EXPECT_TRUE(bit_equal(other.store().read_values(0), trained.store().read_values(0)));
 }
 
 TEST_F(CheckpointTest, ParametersAndStateAreStoredPerParameterWhateverTheLayout) {

@@ -137,12 +137,14 @@ void run_bench_deform(const Options& o) {
 void register_bench_deform(CLI::App& bench) {
   auto* deform = bench.add_subcommand("deform", "Multi-scale deformable attention forward / backward (STPose size)");
   static Options options;
-  deform->add_option("--image", options.image, "Image side in pixels (levels at strides 8, 16, 32, 64)");
-  deform->add_option("--batch", options.batch, "Batch size");
-  deform->add_option("--heads", options.heads, "Attention heads");
-  deform->add_option("--dim", options.dim, "Head dimension D");
-  deform->add_option("--points", options.points, "Sampling points per level");
-  deform->add_option("--repeats", options.repeats, "Timed runs (after one warm-up); the median is shown");
+  deform->add_option("--image", options.image, "Image side in pixels (levels at strides 8, 16, 32, 64)")
+      ->check(CLI::PositiveNumber);
+  deform->add_option("--batch", options.batch, "Batch size")->check(CLI::PositiveNumber);
+  deform->add_option("--heads", options.heads, "Attention heads")->check(CLI::PositiveNumber);
+  deform->add_option("--dim", options.dim, "Head dimension D")->check(CLI::PositiveNumber);
+  deform->add_option("--points", options.points, "Sampling points per level")->check(CLI::PositiveNumber);
+  deform->add_option("--repeats", options.repeats, "Timed runs (after one warm-up); the median is shown")
+      ->check(CLI::PositiveNumber);
   deform->callback([] { run_bench_deform(options); });
 }
 

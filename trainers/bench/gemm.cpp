@@ -44,7 +44,7 @@ const Layout kLayouts[] = {{"A B", false, false}, {"A^T B", true, false}, {"A B^
 
 struct GemmResult {
   double ms = 0;
-  double first_ms = 0;  // the first run, with the kernel's compilation
+  double first_ms = 0;   // the first run, with the kernel's compilation
   double max_error = 0;  // sampled outputs against a float64 dot product, relative to 1 + |reference|
 };
 
@@ -158,8 +158,9 @@ void run_bench_gemm(const Options& o) {
 void register_bench_gemm(CLI::App& bench) {
   auto* gemm = bench.add_subcommand("gemm", "GEMM GFLOP/s for square sizes and ViT-384 block shapes");
   static Options options;
-  gemm->add_option("--sizes", options.sizes, "Square sizes (M = N = K)")->delimiter(',');
-  gemm->add_option("--repeats", options.repeats, "Timed runs per shape (after one warm-up); the median is shown");
+  gemm->add_option("--sizes", options.sizes, "Square sizes (M = N = K)")->delimiter(',')->check(CLI::PositiveNumber);
+  gemm->add_option("--repeats", options.repeats, "Timed runs per shape (after one warm-up); the median is shown")
+      ->check(CLI::PositiveNumber);
   gemm->add_option("--kernel", options.kernel, "Kernel variant: auto (from the device), cpu or gpu")
       ->check(CLI::IsMember({"auto", "cpu", "gpu"}));
   gemm->add_flag("!--no-vit", options.vit, "Skip the ViT-384 block shapes");

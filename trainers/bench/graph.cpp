@@ -173,11 +173,14 @@ void run_bench_graph(const Options& o) {
 void register_bench_graph(CLI::App& bench) {
   auto* cmd = bench.add_subcommand("graph", "PoseLecTr pixel-graph layer (adjacency, Laplacian, Legendre conv)");
   static Options options;
-  cmd->add_option("--nodes", options.nodes, "Node counts N (196 = 14x14, 784 = 28x28)")->delimiter(',');
-  cmd->add_option("--batch", options.batch, "Graphs per step");
-  cmd->add_option("--channels", options.channels, "Feature channels C (in = out)");
-  cmd->add_option("--order", options.order, "Polynomial order K");
-  cmd->add_option("--repeats", options.repeats, "Timed runs (after one warm-up); the median is shown");
+  cmd->add_option("--nodes", options.nodes, "Node counts N (196 = 14x14, 784 = 28x28)")
+      ->delimiter(',')
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--batch", options.batch, "Graphs per step")->check(CLI::PositiveNumber);
+  cmd->add_option("--channels", options.channels, "Feature channels C (in = out)")->check(CLI::PositiveNumber);
+  cmd->add_option("--order", options.order, "Polynomial order K")->check(CLI::PositiveNumber);
+  cmd->add_option("--repeats", options.repeats, "Timed runs (after one warm-up); the median is shown")
+      ->check(CLI::PositiveNumber);
   cmd->add_flag("--detail", options.detail, "Also print the per-op tables of the fused-vs-composed comparisons");
   cmd->callback([] { run_bench_graph(options); });
 }

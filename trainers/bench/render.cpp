@@ -205,13 +205,15 @@ void run_bench_render(const Options& o) {
 void register_bench_render(CLI::App& bench) {
   auto* cmd = bench.add_subcommand("render", "Renders/s of the compute renderer vs Vulkan's graphics pipeline");
   static Options options;
-  cmd->add_option("--repeats", options.repeats, "Timed runs per case (after one warm-up); the median is shown");
+  cmd->add_option("--repeats", options.repeats, "Timed runs per case (after one warm-up); the median is shown")
+      ->check(CLI::PositiveNumber);
   cmd->add_flag("!--no-graphics", options.graphics, "Skip the graphics-pipeline comparison");
   cmd->add_flag("!--no-bop", options.bop, "Skip the BOP-sized mesh");
   cmd->add_option("--mesh", options.mesh, "Also time this mesh file");
   cmd->add_option("--sizes", options.sizes, "Output widths: 112 (112x112 crops) and/or 640 (640x480 frames)")
-      ->delimiter(',');
-  cmd->add_option("--batches", options.batches, "Batch sizes")->delimiter(',');
+      ->delimiter(',')
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--batches", options.batches, "Batch sizes")->delimiter(',')->check(CLI::PositiveNumber);
   cmd->add_flag("--profile", options.profile, "Print the device time of each render pass (timestamps)");
   cmd->callback([] { run_bench_render(options); });
 }

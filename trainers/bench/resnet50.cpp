@@ -224,8 +224,8 @@ void run_bench_resnet50(const Options& o) {
     CompiledStep step = b.graph->compile();
     upload(step, b);
     forward_ms = median_ms(o.repeats, [&] { step.run(); });
-    fmt::print("vkpose forward:       {:9.1f} ms  ({} dispatches; first run {:.0f} ms)\n", forward_ms, step.stats().nodes,
-               bench::first_run_ms());
+    fmt::print("vkpose forward:       {:9.1f} ms  ({} dispatches; first run {:.0f} ms)\n", forward_ms,
+               step.stats().nodes, bench::first_run_ms());
   }
   if (o.batch1) {
     auto store1 = std::make_shared<ParameterStore>(7);
@@ -245,10 +245,11 @@ void run_bench_resnet50(const Options& o) {
     CompiledStep step = b.graph->compile();
     upload(step, b);
     step_ms = median_ms(o.repeats, [&] { step.run(); });
-    fmt::print("vkpose training step: {:9.1f} ms  ({} dispatches, {} barriers, arena {:.0f} MiB; first run {:.0f} ms), "
-               "loss {:.4f}\n",
-               step_ms, step.stats().nodes, step.stats().barriers, double(step.stats().arena_bytes) / (1 << 20),
-               bench::first_run_ms(), step.read_scalar(b.loss));
+    fmt::print(
+        "vkpose training step: {:9.1f} ms  ({} dispatches, {} barriers, arena {:.0f} MiB; first run {:.0f} ms), "
+        "loss {:.4f}\n",
+        step_ms, step.stats().nodes, step.stats().barriers, double(step.stats().arena_bytes) / (1 << 20),
+        bench::first_run_ms(), step.read_scalar(b.loss));
   }
   fmt::print("load average after vkpose timings: {:.2f}\n", load_average());
 
@@ -325,9 +326,11 @@ void run_bench_resnet50(const Options& o) {
 void register_bench_resnet50(CLI::App& bench) {
   auto* cmd = bench.add_subcommand("resnet50", "ResNet50 forward / training step ms, conv GFLOP/s, PyTorch ratio");
   static Options options;
-  cmd->add_option("--batch", options.batch, "Batch size of the forward and the training step (default 4)");
-  cmd->add_option("--size", options.size, "Input height and width (default 224)");
-  cmd->add_option("--repeats", options.repeats, "Timed runs after one warm-up; the median is shown (default 3)");
+  cmd->add_option("--batch", options.batch, "Batch size of the forward and the training step (default 4)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--size", options.size, "Input height and width (default 224)")->check(CLI::PositiveNumber);
+  cmd->add_option("--repeats", options.repeats, "Timed runs after one warm-up; the median is shown (default 3)")
+      ->check(CLI::PositiveNumber);
   cmd->add_flag("!--no-torch", options.torch, "Skip the PyTorch comparison");
   cmd->add_flag("!--no-batch1", options.batch1, "Skip the batch-1 forward");
   cmd->add_flag("!--no-conv-shapes", options.conv_shapes, "Skip the per-shape conv2d GFLOP/s table");

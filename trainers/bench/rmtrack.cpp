@@ -274,8 +274,9 @@ void register_bench_rmtrack(CLI::App& bench) {
   auto* cmd = bench.add_subcommand("rmtrack", "RMTrack: render, network forward, full training step, tracking fps");
   static Options options;
   cmd->add_option("--repeats", options.repeats, "Timed runs (after one warm-up); the median is shown")
-      ->capture_default_str();
-  cmd->add_option("--batch", options.batch, "Batch size")->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--batch", options.batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--model", options.model, "paper (112x112, 14 x 384) or demo (64x64, 2 x 128)")
       ->check(CLI::IsMember({"paper", "demo"}))
       ->capture_default_str();

@@ -65,15 +65,17 @@ double time_encoder(const std::shared_ptr<Device>& dev, const Options& o, bool t
 
 void run(const Options& o) {
   if (o.repeats < 1) fail("bench stpose-encoder: --repeats must be at least 1");
-  if (!(o.keep_ratio > 0 && o.keep_ratio <= 1)) fail("bench stpose-encoder: --keep-ratio {} must be in (0, 1]", o.keep_ratio);
+  if (!(o.keep_ratio > 0 && o.keep_ratio <= 1))
+    fail("bench stpose-encoder: --keep-ratio {} must be in (0, 1]", o.keep_ratio);
   std::shared_ptr<Device> dev = Device::open();
   const std::vector<SpatialShape> shapes = levels_of(o.width, o.height);
   fmt::print("device: {}; load average {:.2f}\n", dev->profile().name, bench::load_average());
   fmt::print("STPose encoder: {}x{} image -> levels", o.width, o.height);
   for (const SpatialShape& l : shapes) fmt::print(" {}x{}", l.w, l.h);
-  fmt::print(" (S = {}), batch {}, {} layers, hidden {}, FFN {}, {} heads, {} points, ECN {}; median of {} after a warm-up\n",
-             total_spatial_size(shapes), o.batch, o.layers, o.hidden, o.ffn, o.heads, o.points, o.ecn ? "on" : "off",
-             o.repeats);
+  fmt::print(
+      " (S = {}), batch {}, {} layers, hidden {}, FFN {}, {} heads, {} points, ECN {}; median of {} after a warm-up\n",
+      total_spatial_size(shapes), o.batch, o.layers, o.hidden, o.ffn, o.heads, o.points, o.ecn ? "on" : "off",
+      o.repeats);
   fmt::print("{:<22} {:>14} {:>14} {:>10}\n", "step", "dense ms", "TAS ms", "TAS/dense");
   for (bool backward : {false, true}) {
     int64_t kept_dense = 0, kept_tas = 0;
@@ -91,16 +93,20 @@ void run(const Options& o) {
 void register_bench_stpose_encoder(CLI::App& bench) {
   auto* cmd = bench.add_subcommand("stpose-encoder", "STPose's deformable encoder with and without TAS (paper size)");
   static Options o;
-  cmd->add_option("--width", o.width, "Image width in pixels")->capture_default_str();
-  cmd->add_option("--height", o.height, "Image height in pixels")->capture_default_str();
-  cmd->add_option("--batch", o.batch, "Batch size")->capture_default_str();
-  cmd->add_option("--layers", o.layers, "Encoder layers")->capture_default_str();
-  cmd->add_option("--hidden", o.hidden, "Hidden width")->capture_default_str();
-  cmd->add_option("--ffn", o.ffn, "Feed-forward width")->capture_default_str();
-  cmd->add_option("--heads", o.heads, "Attention heads")->capture_default_str();
-  cmd->add_option("--points", o.points, "Sampling points per level and head")->capture_default_str();
-  cmd->add_option("--keep-ratio", o.keep_ratio, "TAS's k")->capture_default_str();
-  cmd->add_option("--repeats", o.repeats, "Timed runs after one warm-up")->capture_default_str();
+  cmd->add_option("--width", o.width, "Image width in pixels")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--height", o.height, "Image height in pixels")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--batch", o.batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--layers", o.layers, "Encoder layers")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--hidden", o.hidden, "Hidden width")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--ffn", o.ffn, "Feed-forward width")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--heads", o.heads, "Attention heads")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--points", o.points, "Sampling points per level and head")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--keep-ratio", o.keep_ratio, "TAS's k")->capture_default_str()->check(CLI::Range(1e-6, 1.0));
+  cmd->add_option("--repeats", o.repeats, "Timed runs after one warm-up")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->callback([] { run(o); });
 }
 

@@ -125,8 +125,8 @@ void run_bench_vit(const Options& o) {
     CompiledStep step = b.graph->compile();
     upload_batch(step, b, o);
     forward_ms = median_ms(o.repeats, [&] { step.run(); });
-    fmt::print("vkpose forward:       {:9.1f} ms  ({} dispatches; first run {:.0f} ms)\n", forward_ms, step.stats().nodes,
-               bench::first_run_ms());
+    fmt::print("vkpose forward:       {:9.1f} ms  ({} dispatches; first run {:.0f} ms)\n", forward_ms,
+               step.stats().nodes, bench::first_run_ms());
   }
   Breakdown parts;
   std::vector<OpTime> times;
@@ -136,10 +136,11 @@ void run_bench_vit(const Options& o) {
     CompiledStep step = b.graph->compile();
     upload_batch(step, b, o);
     step_ms = median_ms(o.repeats, [&] { step.run(); });
-    fmt::print("vkpose training step: {:9.1f} ms  ({} dispatches, {} barriers, arena {:.0f} MiB; first run {:.0f} ms), "
-               "loss {:.4f}\n",
-               step_ms, step.stats().nodes, step.stats().barriers, double(step.stats().arena_bytes) / (1 << 20),
-               bench::first_run_ms(), step.read_scalar(b.loss));
+    fmt::print(
+        "vkpose training step: {:9.1f} ms  ({} dispatches, {} barriers, arena {:.0f} MiB; first run {:.0f} ms), "
+        "loss {:.4f}\n",
+        step_ms, step.stats().nodes, step.stats().barriers, double(step.stats().arena_bytes) / (1 << 20),
+        bench::first_run_ms(), step.read_scalar(b.loss));
   }
   {
     // The breakdown from one more step with timestamps after every dispatch (kept apart from the timings).
@@ -188,10 +189,12 @@ void run_bench_vit(const Options& o) {
 void register_bench_vit(CLI::App& bench) {
   auto* vit = bench.add_subcommand("vit", "RMTrack ViT (14 x 384) forward and training step, vs PyTorch CPU");
   static Options options;
-  vit->add_option("--repeats", options.repeats, "Timed runs (after one warm-up); the median is shown");
-  vit->add_option("--batch", options.batch, "Batch size");
-  vit->add_option("--depth", options.depth, "Transformer blocks");
-  vit->add_option("--tokens", options.tokens, "Patch tokens per image (the class token is added)");
+  vit->add_option("--repeats", options.repeats, "Timed runs (after one warm-up); the median is shown")
+      ->check(CLI::PositiveNumber);
+  vit->add_option("--batch", options.batch, "Batch size")->check(CLI::PositiveNumber);
+  vit->add_option("--depth", options.depth, "Transformer blocks")->check(CLI::PositiveNumber);
+  vit->add_option("--tokens", options.tokens, "Patch tokens per image (the class token is added)")
+      ->check(CLI::PositiveNumber);
   vit->add_flag("!--no-torch", options.torch, "Skip the PyTorch comparison");
   vit->add_flag("--profile", options.profile_table, "Print every op of the profiled step");
   vit->add_option("--torch-script", options.torch_script, "The PyTorch side")

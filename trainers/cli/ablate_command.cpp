@@ -25,19 +25,30 @@ void register_ablate(CLI::App& app) {
   static int epochs = 3, image_size = 0;
   cmd->add_option("--data", o.data, "BOP dataset root")->required();
   cmd->add_option("--epochs", epochs, "Epochs per variant")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--steps-per-epoch", o.steps_per_epoch, "Steps per epoch (default: one pass)");
-  cmd->add_option("--max-train", o.max_train_items, "At most this many training crops (0: all)")->capture_default_str();
-  cmd->add_option("--max-val", o.max_val_items, "At most this many validation crops (0: all)")->capture_default_str();
-  cmd->add_option("--max-test", o.max_test_items, "At most this many test crops (0: all)")->capture_default_str();
+  cmd->add_option("--steps-per-epoch", o.steps_per_epoch, "Steps per epoch (default: one pass)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--max-train", o.max_train_items, "At most this many training crops (0: all)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--max-val", o.max_val_items, "At most this many validation crops (0: all)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--max-test", o.max_test_items, "At most this many test crops (0: all)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   add_bop_validation_options(*cmd, o.validation);
-  cmd->add_option("--image-size", image_size, "Square crop side, a multiple of 16 (default: the demo's 64)");
-  cmd->add_option("--lr", o.model.lr, "Initial Adam learning rate")->capture_default_str();
+  cmd->add_option("--image-size", image_size, "Square crop side, a multiple of 16 (default: the demo's 64)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--lr", o.model.lr, "Initial Adam learning rate")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--crop-jitter", o.crop_jitter, "Training-crop jitter (train poselectr --crop-jitter)")
       ->check(CLI::Range(0.0, 0.5))
       ->capture_default_str();
   static bool allocentric_rotation = false;
-  cmd->add_flag("--allocentric", allocentric_rotation, "Rotation target relative to the crop's viewing ray (see train)");
-  cmd->add_option("--seed", o.seed, "Seed for initialization and order")->capture_default_str();
+  cmd->add_flag("--allocentric", allocentric_rotation,
+                "Rotation target relative to the crop's viewing ray (see train)");
+  cmd->add_option("--seed", o.seed, "Seed for initialization and order")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--device", device_selector, "Device index or name substring");
   cmd->callback([] {
     auto device = Device::open({.selector = device_selector});

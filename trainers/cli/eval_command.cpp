@@ -5,6 +5,7 @@
 
 #include "data/pose_eval.h"
 #include "runtime/error.h"
+#include "trainers/cli/option_checks.h"
 
 namespace vkp::cli {
 
@@ -33,8 +34,9 @@ void run_eval_bop(const EvalBopOptions& o) {
     fmt::print("; {} instances below visib_fract {:g} ignored", s.ignored_instances, o.min_visib_fract);
   fmt::print("; {} estimates left out (beyond the top n of their image and object, or no instance)\n",
              s.unmatched_estimates);
-  fmt::print("rates: the BOP toolkit's per-threshold matching; errors, AUCs and plots: one fixed assignment "
-             "(least ADD(-S))\n");
+  fmt::print(
+      "rates: the BOP toolkit's per-threshold matching; errors, AUCs and plots: one fixed assignment "
+      "(least ADD(-S))\n");
   fmt::print("{}", s.report.table());
   if (!o.out.empty()) {
     std::filesystem::create_directories(o.out);
@@ -87,7 +89,7 @@ void register_eval(CLI::App& app) {
                     "(BOP19's test targets: 0.1)")
         ->capture_default_str()
         ->check(CLI::Range(0.0, 1.0));
-    cmd->add_option("--out", o.out, "Directory for report.json and the PNG plots");
+    cmd->add_option("--out", o.out, "Directory for report.json and the PNG plots")->check(output_dir());
     cmd->callback([sym] {
       o.symmetric_given = sym->count() > 0;
       run_eval_bop(o);
@@ -96,15 +98,17 @@ void register_eval(CLI::App& app) {
   {
     static EvalRelocOptions o;
     auto* cmd = eval_cmd->add_subcommand(
-        "relocalization", "Camera poses vs ground truth (same file format): median / mean / RMSE translation and rotation");
+        "relocalization",
+        "Camera poses vs ground truth (same file format): median / mean / RMSE translation and rotation");
     cmd->add_option("--gt", o.ground_truth, "Ground truth: dataset_test.txt or groundtruth.txt")->required();
     cmd->add_option("--pred", o.predicted, "Predictions in the same format")->required();
     cmd->add_option("--format", o.format, "cambridge (match by image) or events (match by timestamp)")
         ->required()
         ->check(CLI::IsMember({"cambridge", "events"}));
     cmd->add_option("--time-tolerance", o.time_tolerance_s, "events: largest timestamp difference (s)")
-        ->capture_default_str();
-    cmd->add_option("--out", o.out, "Directory for report.json and the PNG plots");
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    cmd->add_option("--out", o.out, "Directory for report.json and the PNG plots")->check(output_dir());
     cmd->callback([] { run_eval_relocalization(o); });
   }
 }

@@ -4,6 +4,7 @@
 
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "trainers/cli/option_checks.h"
 #include "trainers/cli/rmtrack_options.h"
 #include "trainers/rmtrack/leave_one_out.h"
 
@@ -24,10 +25,13 @@ void register_eval_rmtrack(CLI::App& eval) {
       ->capture_default_str();
   cmd->add_option("--test-split", config.test_split, "Split with each object's test sequence")->capture_default_str();
   cmd->add_option("--objects", config.objects, "Objects to hold out in turn (default: every one with a test scene)")
-      ->delimiter(',');
+      ->delimiter(',')
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--weights", config.all_objects_weights,
                   "A model trained on every object (e.g. the demo's); default: trained here with the same options");
-  cmd->add_option("--out", config.out_dir, "Checkpoints (reused when complete) and leave_one_out.json")->required();
+  cmd->add_option("--out", config.out_dir, "Checkpoints (reused when complete) and leave_one_out.json")
+      ->required()
+      ->check(output_dir());
   cmd->add_option("--iterations", config.track.iterations, "Refinement iterations per frame")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
@@ -38,8 +42,11 @@ void register_eval_rmtrack(CLI::App& eval) {
   cmd->add_option("--init-noise", init_noise, "First-frame noise: rotation_deg,xy_m,z_m")
       ->delimiter(',')
       ->expected(3)
-      ->capture_default_str();
-  cmd->add_option("--track-seed", config.track.seed, "Seed of the first frame's noise")->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--track-seed", config.track.seed, "Seed of the first frame's noise")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   add_rmtrack_train_options(*cmd, train);
   cmd->add_option("--device", device_selector, "Device index or name substring");
   cmd->callback([] {

@@ -9,6 +9,7 @@
 #include "runtime/atomic_file.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "trainers/cli/option_checks.h"
 
 namespace vkp::cli {
 
@@ -74,37 +75,48 @@ void register_label(CLI::App& app) {
   cmd->add_option("--first-frame", o.label.first_frame_path,
                   "scene_gt.json-layout file with the first frame's object poses")
       ->required();
-  cmd->add_option("--out", o.label.out_dir, "Output scene directory")->required();
+  cmd->add_option("--out", o.label.out_dir, "Output scene directory")->required()->check(output_dir());
   cmd->add_option("--models", o.label.models_dir, "Models directory (obj_XXXXXX.ply, mm; default SCENE/../../models)");
   cmd->add_option("--gt", o.label.gt_path, "Full ground-truth scene_gt.json: score each stage against it");
   cmd->add_flag("--no-masks", o.no_masks, "Write scene_gt.json and scene_camera.json only (no mask rendering)");
   cmd->add_option("--keyframe-stride", o.label.keyframe_stride, "Frames kept for loop closure: every N-th")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--loop-check-stride", o.label.loop_check_stride, "Look for loop closures every N frames")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--loop-min-gap", o.label.loop_min_gap, "Frames between the ends of a loop closure")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--sift-features", o.label.features.max_sift_features, "SIFT keypoints per frame")
-      ->capture_default_str();
-  cmd->add_option("--errors-csv", o.errors_csv, "With --gt: write every frame's camera pose error per stage here");
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--errors-csv", o.errors_csv, "With --gt: write every frame's camera pose error per stage here")
+      ->check(output_file());
   cmd->add_flag("--isotropic-edges", o.isotropic_edges,
                 "Pose-graph edges and bundle-adjustment priors with fixed sigmas instead of ICP's information shape");
-  cmd->add_option("--ba-pixel-sigma", o.label.bundle.pixel_sigma, "Bundle adjustment: SIFT keypoint position noise (px)")
-      ->capture_default_str();
+  cmd->add_option("--ba-pixel-sigma", o.label.bundle.pixel_sigma,
+                  "Bundle adjustment: SIFT keypoint position noise (px)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--ba-sift-reference-size", o.label.bundle.sift_reference_size_px,
                   "Bundle adjustment: SIFT keypoints larger than this (px) get a proportionally larger sigma (0: off)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--ba-depth-sigma", o.label.bundle.depth_sigma_fraction,
                   "Bundle adjustment: feature depth noise as a fraction of the depth")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_flag("--marker-subpix", o.marker_subpix,
                 "ArUco corners by OpenCV's corner search (CORNER_REFINE_SUBPIX) instead of the fitted border lines");
   cmd->add_option("--ba-marker-pixel-sigma", o.label.bundle.marker_pixel_sigma,
                   "Bundle adjustment: ArUco corner position noise (px)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--ba-prior-weight", o.label.bundle.prior_weight,
                   "Bundle adjustment: weight of the pose-graph edges against the reprojection errors")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--device", o.device, "Device index or name substring (renders the masks)");
   cmd->callback([] { run_label(o); });
 }

@@ -1,6 +1,9 @@
 // The vkpose command line.
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <filesystem>
+#include <new>
+#include <string>
 #include <iostream>
 
 #include "runtime/device.h"
@@ -38,6 +41,14 @@ int main(int argc, char** argv) {
     return exit_status(app.exit(e));
   } catch (const vkp::Error& e) {
     std::fprintf(stderr, "vkpose: error: %s\n", e.what());
+    return exit_status(1);
+  } catch (const std::filesystem::filesystem_error& e) {  // one the commands did not wrap: still name the path
+    std::string paths = e.path1().string();
+    if (!e.path2().empty()) paths += " -> " + e.path2().string();
+    std::fprintf(stderr, "vkpose: error: %s: %s\n", paths.c_str(), e.code().message().c_str());
+    return exit_status(1);
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr, "vkpose: error: out of host memory\n");
     return exit_status(1);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "vkpose: unexpected error: %s\n", e.what());

@@ -9,6 +9,7 @@
 #include "render/renderer.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "trainers/cli/option_checks.h"
 
 namespace vkp::cli {
 
@@ -100,17 +101,20 @@ void register_render(CLI::App& app) {
   cmd->add_option("mesh", o.mesh, "Mesh file (PLY, OBJ, ...; BOP models are in mm)")->required();
   cmd->add_option("--pose", o.pose, "Model->camera pose: 12 values R (row-major) t (mm), or 6: axis-angle t (mm)")
       ->required()
-      ->delimiter(',');
+      ->delimiter(',')
+      ->check(finite_number());
   cmd->add_option("--K", o.intrinsics, "Intrinsics: fx fy cx cy, or the 3x3 matrix row-major")
       ->required()
-      ->delimiter(',');
-  cmd->add_option("--out", o.out_dir, "Output directory")->required();
+      ->delimiter(',')
+      ->check(finite_number());
+  cmd->add_option("--out", o.out_dir, "Output directory")->required()->check(output_dir());
   cmd->add_option("--size", o.size, "Output size WIDTHxHEIGHT")->capture_default_str();
   cmd->add_option("--crop", o.crop, "Render this window x0 y0 width height (full-image pixels) zoomed to --size")
-      ->delimiter(',');
+      ->delimiter(',')
+      ->check(finite_number());
   cmd->add_option("--background", o.background, "Image for the contour overlay (default: the rendered RGB)");
-  cmd->add_option("--near", o.near_mm, "Near plane (mm)")->capture_default_str();
-  cmd->add_option("--far", o.far_mm, "Far plane (mm)")->capture_default_str();
+  cmd->add_option("--near", o.near_mm, "Near plane (mm)")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--far", o.far_mm, "Far plane (mm)")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_flag("--cull", o.cull, "Cull back faces (closed meshes only)");
   cmd->add_option("--device", o.device, "Device index or name substring");
   cmd->callback([] { run_render(o); });

@@ -18,13 +18,14 @@ struct RmtrackTrainOptions {
   std::string preset = "demo";
   int64_t depth = 0, width = 0, input_size = 0;
   std::vector<int64_t> stem_kernels;  // empty: the preset's
-  int64_t correlation = 0;             // RmtrackConfig::correlation_displacement
+  int64_t correlation = 0;            // RmtrackConfig::correlation_displacement
   std::string pose_head = "cls";      // cls | patches (RmtrackConfig::pose_from_patches)
   // config.model from the preset and the overrides; call once the command line is parsed.
   void resolve_model();
 };
 
-// --model, --depth, --width, --input-size, --stem-kernels, --batch, --steps, --lr, --lr-schedule, --warmup-steps, the perturbation,
+// --model, --depth, --width, --input-size, --stem-kernels, --batch, --steps, --lr, --lr-schedule, --warmup-steps, the
+// perturbation,
 // --crop-scale, --min-visib and --seed.
 void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& options);
 // One line each for the model and the perturbation of a run about to start.

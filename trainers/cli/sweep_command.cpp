@@ -11,6 +11,7 @@
 #include <filesystem>
 
 #include "runtime/error.h"
+#include "trainers/cli/option_checks.h"
 #include "trainers/tools/sweep.h"
 
 extern char** environ;
@@ -110,7 +111,7 @@ void register_sweep(CLI::App& app) {
                   "test_* figures are refused")
       ->required();
   cmd->add_flag("--maximize", o.maximize, "Higher is better (default: lower)");
-  cmd->add_option("--out", o.out, "Directory of each point's metrics JSON and log")->required();
+  cmd->add_option("--out", o.out, "Directory of each point's metrics JSON and log")->required()->check(output_dir());
   cmd->add_option("command", o.command, "After --: the vkpose command to run, e.g. train camera-pose --data D")
       ->required();
   cmd->callback([] { run_sweep(o); });

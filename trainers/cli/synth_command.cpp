@@ -7,8 +7,10 @@
 #include "data/synth.h"
 #include "data/synth_objects.h"
 #include "label/synth_rgbd_sequence.h"
+#include "render/renderer.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "trainers/cli/option_checks.h"
 
 namespace vkp::cli {
 
@@ -24,6 +26,8 @@ void parse_size(const std::string& text, int& width, int& height) {
   if (text.empty()) return;
   if (std::sscanf(text.c_str(), "%dx%d", &width, &height) != 2 || width <= 0 || height <= 0)
     fail("--size '{}' is not WIDTHxHEIGHT", text);
+  if (const std::string problem = render_size_problem(width, height); !problem.empty())
+    fail("--size '{}': {}", text, problem);
 }
 
 synth::Progress print_progress() {
@@ -44,8 +48,10 @@ void timed(const std::string& what, const std::string& out, Body body) {
 
 CLI::App* add_common(CLI::App& synth, const char* name, const char* help, SynthOptions& o) {
   auto* cmd = synth.add_subcommand(name, help);
-  cmd->add_option("--out", o.out, "Output directory")->required();
-  cmd->add_option("--seed", o.seed, "Random seed (same seed, same files)")->capture_default_str();
+  cmd->add_option("--out", o.out, "Output directory")->required()->check(output_dir());
+  cmd->add_option("--seed", o.seed, "Random seed (same seed, same files)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   return cmd;
 }
 
@@ -72,7 +78,7 @@ void register_synth_objects(CLI::App& synth) {
   static std::vector<int> ids;
   auto* cmd =
       add_common(synth, "objects", "The procedural objects: models/obj_XXXXXX.ply (mm) and models/models_info.json", o);
-  cmd->add_option("--objects", ids, "Object ids (default: all, 1..7)")->delimiter(',');
+  cmd->add_option("--objects", ids, "Object ids (default: all, 1..7)")->delimiter(',')->check(CLI::PositiveNumber);
   add_plain_objects(cmd, o);
   cmd->callback([] {
     timed("objects", o.out, [] {
@@ -95,24 +101,38 @@ void register_synth_bop(CLI::App& synth) {
                          o);
   add_device(cmd, o);
   add_plain_objects(cmd, o);
-  cmd->add_option("--objects", c.obj_ids, "Object ids (default: all)")->delimiter(',');
+  cmd->add_option("--objects", c.obj_ids, "Object ids (default: all)")->delimiter(',')->check(CLI::PositiveNumber);
   cmd->add_option("--splits", c.splits, "Split directories")->delimiter(',')->capture_default_str();
-  cmd->add_option("--scenes", c.scenes_per_split, "Scenes per split")->capture_default_str();
-  cmd->add_option("--images", c.images_per_scene, "Images per scene")->capture_default_str();
-  cmd->add_option("--objects-per-image", c.objects_per_image, "Annotated objects per image")->capture_default_str();
+  cmd->add_option("--scenes", c.scenes_per_split, "Scenes per split")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--images", c.images_per_scene, "Images per scene")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--objects-per-image", c.objects_per_image, "Annotated objects per image")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--instances-per-object", c.instances_per_object,
                   "Instances of each of those objects per image (BOP scenes with several of one object)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--occlusion", c.occlusion_probability, "Chance an object is put in front of an earlier one")
-      ->capture_default_str();
-  cmd->add_option("--depth-scale", c.depth_scale, "Depth PNG unit in mm")->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--depth-scale", c.depth_scale, "Depth PNG unit in mm")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--size", o.size, "Image size WIDTHxHEIGHT (default 640x480; LINEMOD's K is scaled)");
   cmd->add_option("--max-rotation-deg", c.max_rotation_deg,
                   "Object rotations: 180 uniform over SO(3), less: a random axis and an angle up to this")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 180.0));
-  cmd->add_option("--z-min-mm", c.z_min_mm, "Nearest object depth (mm)")->capture_default_str();
-  cmd->add_option("--z-max-mm", c.z_max_mm, "Farthest object depth (mm)")->capture_default_str();
+  cmd->add_option("--z-min-mm", c.z_min_mm, "Nearest object depth (mm)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--z-max-mm", c.z_max_mm, "Farthest object depth (mm)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->callback([] {
     if (!(c.z_min_mm > 0 && c.z_max_mm >= c.z_min_mm))
       fail("synth bop: --z-min-mm {} and --z-max-mm {} must satisfy 0 < min <= max", c.z_min_mm, c.z_max_mm);
@@ -126,14 +146,17 @@ void register_synth_sequence(CLI::App& synth) {
   auto* cmd =
       add_common(synth, "sequence", "BOP-layout tracking sequences: one object per scene on a smooth trajectory", o);
   add_device(cmd, o);
-  cmd->add_option("--objects", c.obj_ids, "Object ids")->delimiter(',')->capture_default_str();
+  cmd->add_option("--objects", c.obj_ids, "Object ids")
+      ->delimiter(',')
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--scenes-per-object", c.scenes_per_object,
                   "Scenes per object (object k: scenes k n .. k n + n - 1), each with its own trajectory, background "
                   "and lighting")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  cmd->add_option("--frames", c.frames, "Frames per scene")->capture_default_str();
-  cmd->add_option("--fps", c.fps, "Frame rate of the trajectory")->capture_default_str();
+  cmd->add_option("--frames", c.frames, "Frames per scene")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--fps", c.fps, "Frame rate of the trajectory")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--split", c.split, "Split directory")->capture_default_str();
   cmd->add_option("--size", o.size, "Image size WIDTHxHEIGHT (default 640x480)");
   add_plain_objects(cmd, o);
@@ -149,13 +172,18 @@ void register_synth_rgbd_sequence(CLI::App& synth) {
                          "alone in scene_gt_0.json",
                          o);
   add_device(cmd, o);
-  cmd->add_option("--objects", c.obj_ids, "Object ids on the table (at most 5)")->delimiter(',')->capture_default_str();
-  cmd->add_option("--frames", c.frames, "Frames")->capture_default_str();
-  cmd->add_option("--fps", c.fps, "Frame rate of the camera path")->capture_default_str();
+  cmd->add_option("--objects", c.obj_ids, "Object ids on the table (at most 5)")
+      ->delimiter(',')
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--frames", c.frames, "Frames")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--fps", c.fps, "Frame rate of the camera path")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--arc-deg", c.arc_deg, "The camera swings this far around the table and back")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 180.0));
   cmd->add_option("--depth-noise-mm", c.depth_noise_mm_at_1m, "Depth noise sigma at 1 m (grows with depth^2)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--split", c.split, "Split directory")->capture_default_str();
   cmd->add_option("--size", o.size, "Image size WIDTHxHEIGHT (default 640x480; LINEMOD's K is scaled)");
   cmd->callback([] { run_generator("rgbd-sequence", o, c, label::generate_rgbd_sequence); });
@@ -170,12 +198,19 @@ void register_synth_events(CLI::App& synth) {
                          "imu.txt, calib.txt",
                          o);
   add_device(cmd, o);
-  cmd->add_option("--duration", c.duration_s, "Length (s)")->capture_default_str();
-  cmd->add_option("--rate", c.render_rate_hz, "Internal render rate (Hz)")->capture_default_str();
+  cmd->add_option("--duration", c.duration_s, "Length (s)")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--rate", c.render_rate_hz, "Internal render rate (Hz)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--contrast", c.sim.contrast_pos, "Contrast threshold C (log intensity), both polarities")
-      ->capture_default_str();
-  cmd->add_option("--contrast-sigma", c.sim.contrast_sigma, "Standard deviation of C per pixel")->capture_default_str();
-  cmd->add_option("--noise-rate", c.sim.noise_rate_hz, "Noise events per pixel and second")->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--contrast-sigma", c.sim.contrast_sigma, "Standard deviation of C per pixel")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--noise-rate", c.sim.noise_rate_hz, "Noise events per pixel and second")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--no-objects", no_objects, "The textured poster alone (no objects in front)");
   cmd->add_option("--size", o.size, "Sensor size WIDTHxHEIGHT (default 240x180, DAVIS240C)");
   cmd->callback([] {
@@ -197,10 +232,18 @@ void register_synth_landmarks(CLI::App& synth) {
   auto* cmd = add_common(synth, "landmarks",
                          "Cambridge Landmarks scene: dataset_train.txt, dataset_test.txt and seqN/ images", o);
   add_device(cmd, o);
-  cmd->add_option("--frames", c.frames_per_sequence, "Frames per sequence")->capture_default_str();
-  cmd->add_option("--train-sequences", c.train_sequences, "Sequences in dataset_train.txt")->capture_default_str();
-  cmd->add_option("--test-sequences", c.test_sequences, "Sequences in dataset_test.txt")->capture_default_str();
-  cmd->add_option("--buildings", c.buildings, "Buildings around the square")->capture_default_str();
+  cmd->add_option("--frames", c.frames_per_sequence, "Frames per sequence")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--train-sequences", c.train_sequences, "Sequences in dataset_train.txt")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--test-sequences", c.test_sequences, "Sequences in dataset_test.txt")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--buildings", c.buildings, "Buildings around the square")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--size", o.size, "Image size WIDTHxHEIGHT (default 455x256)");
   cmd->callback([] { run_generator("landmarks", o, c, synth::generate_landmarks); });
 }

@@ -6,6 +6,7 @@
 
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "trainers/cli/option_checks.h"
 #include "trainers/rmtrack/data.h"
 #include "trainers/tracking/track.h"
 
@@ -130,8 +131,11 @@ void register_track(CLI::App& app) {
   static TrackOptions o;
   cmd->add_option("--dataset", o.dataset, "BOP-layout dataset root")->required();
   cmd->add_option("--split", o.split, "Split")->capture_default_str();
-  cmd->add_option("--scene", o.scene, "Scene id (its images, in im_id order, are the sequence)")->required();
-  cmd->add_option("--obj-id", o.obj_id, "Object to track (default: the first annotated one)");
+  cmd->add_option("--scene", o.scene, "Scene id (its images, in im_id order, are the sequence)")
+      ->required()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--obj-id", o.obj_id, "Object to track (default: the first annotated one)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--weights", o.weights, "Checkpoint of `vkpose train rmtrack`")->required();
   cmd->add_option("--iterations", o.iterations, "Network refinement iterations per frame (0: alignment only)")
       ->capture_default_str()
@@ -144,11 +148,14 @@ void register_track(CLI::App& app) {
   cmd->add_option("--init-noise", o.init_noise, "First-frame noise: rotation_deg,xy_m,z_m (DeepIM-style sigmas)")
       ->delimiter(',')
       ->expected(3)
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--frame-step", o.frame_step, "Track every this many frames (faster motion between them)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  cmd->add_option("--seed", o.seed, "Seed of the initial noise (start k uses seed + k)")->capture_default_str();
+  cmd->add_option("--seed", o.seed, "Seed of the initial noise (start k uses seed + k)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--starts", o.starts,
                   "Track from this many noisy first poses; the table gives the mean and the worst")
       ->capture_default_str()
@@ -165,7 +172,7 @@ void register_track(CLI::App& app) {
                   "of the fit); the flow solvers need a checkpoint trained with --flow-loss-weight")
       ->transform(CLI::CheckedTransformer(solver_names, CLI::ignore_case))
       ->capture_default_str();
-  cmd->add_option("--out", o.out, "Output directory (results CSV, overlays/)")->required();
+  cmd->add_option("--out", o.out, "Output directory (results CSV, overlays/)")->required()->check(output_dir());
   cmd->add_flag("!--no-overlays", o.overlays, "Skip the overlay PNGs");
   cmd->add_option("--device", o.device, "Device index or name substring");
   cmd->callback([] { run_track(o); });

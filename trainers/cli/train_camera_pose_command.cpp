@@ -11,6 +11,7 @@
 #include "data/cambridge.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "trainers/cli/option_checks.h"
 #include "trainers/cli/validation_options.h"
 #include "trainers/relocalization/camera_pose.h"
 #include "trainers/tools/sweep.h"
@@ -80,9 +81,10 @@ void run(const CameraPoseOptions& o) {
       o.validation.chunk, c.image_size, c.image_size, c.vgg.width_divisor, c.vgg.classifier_width,
       o.vgg_weights.empty() ? " (random init: no --vgg-weights)" : "");
   if (c.vgg_finetune.epochs > 0)
-    fmt::print("vgg19 fine-tuned on the training poses first: {} epochs, Adam lr {}, batch {} (the paper keeps "
-               "ImageNet's VGG19 fixed: --vgg-finetune-epochs 0)\n",
-               c.vgg_finetune.epochs, c.vgg_finetune.lr, c.vgg_finetune.batch);
+    fmt::print(
+        "vgg19 fine-tuned on the training poses first: {} epochs, Adam lr {}, batch {} (the paper keeps "
+        "ImageNet's VGG19 fixed: --vgg-finetune-epochs 0)\n",
+        c.vgg_finetune.epochs, c.vgg_finetune.lr, c.vgg_finetune.batch);
   fmt::print("regressors: rotation filters {}, translation filters {}, {} {} lr {}, batch {}, {} epochs\n",
              fmt::join(c.rotation.filters, ","), fmt::join(c.translation.filters, ","),
              activation_name(c.rotation.activation), optimizer_name(c.optimizer), c.lr, c.batch, c.epochs);
@@ -165,10 +167,12 @@ void register_train_camera_pose(CLI::App& train) {
                                    "Camera pose by CNN (Wattanacheep & Chitsobhuk): VGG19 fc7 -> LSA -> rotation and "
                                    "translation CNNs on a Cambridge Landmarks scene");
   static CameraPoseOptions o;
-  cmd->add_option("--metrics", o.metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)");
+  cmd->add_option("--metrics", o.metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)")
+      ->check(output_file());
   cmd->add_option("--data", o.data, "Scene directory (dataset_train.txt, dataset_test.txt, images)")->required();
-  cmd->add_flag("--demo", o.demo,
-                "Reduced config for lavapipe: 64x64 images, VGG widths /8 fine-tuned 30 epochs, narrow CNNs, 150 epochs");
+  cmd->add_flag(
+      "--demo", o.demo,
+      "Reduced config for lavapipe: 64x64 images, VGG widths /8 fine-tuned 30 epochs, narrow CNNs, 150 epochs");
   cmd->add_option("--epochs", o.epochs, "Epochs (paper 500)")->check(CLI::PositiveNumber);
   cmd->add_option("--batch", o.batch, "Batch size (paper 32)")->check(CLI::PositiveNumber);
   cmd->add_option("--lr", o.lr, "Learning rate (1e-3)")->check(CLI::PositiveNumber);
@@ -187,12 +191,17 @@ void register_train_camera_pose(CLI::App& train) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--vgg-finetune-lr", o.vgg_finetune_lr, "Adam learning rate of the VGG19 fine-tuning (1e-4)")
       ->check(CLI::PositiveNumber);
-  cmd->add_option("--max-train", o.max_train, "Use at most N training images (evenly spread; validation included)");
+  cmd->add_option("--max-train", o.max_train, "Use at most N training images (evenly spread; validation included)")
+      ->check(CLI::NonNegativeNumber);
   add_validation_carve_options(*cmd, o.validation, "images");
   cmd->add_option("--vgg-weights", o.vgg_weights, "torchvision vgg19 weights (safetensors); else random init");
-  cmd->add_option("--model", o.model, "Write the trained model (LSA + both CNNs, a fine-tuned VGG19 too) here (safetensors)");
+  cmd->add_option("--model", o.model,
+                  "Write the trained model (LSA + both CNNs, a fine-tuned VGG19 too) here (safetensors)")
+      ->check(output_file());
   cmd->add_option("--predictions", o.predictions, "Write test predictions in dataset_test.txt's format");
-  cmd->add_option("--seed", o.seed, "Seed (initialization, order, LSA sketch)")->capture_default_str();
+  cmd->add_option("--seed", o.seed, "Seed (initialization, order, LSA sketch)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--device", o.device, "Device index or name substring");
   cmd->callback([] { run(o); });
 }

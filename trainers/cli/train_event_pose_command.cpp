@@ -6,6 +6,7 @@
 #include "data/event_image.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "trainers/cli/option_checks.h"
 #include "trainers/cli/validation_options.h"
 #include "trainers/relocalization/event_pose.h"
 #include "trainers/tools/sweep.h"
@@ -105,10 +106,12 @@ void register_train_event_pose(CLI::App& train) {
                                    "The event-camera pose transformer: ResNet50 -> transformer encoder -> bilinear "
                                    "pooling -> pose, on an event sequence");
   static EventPoseOptions o;
-  cmd->add_option("--metrics", o.metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)");
+  cmd->add_option("--metrics", o.metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)")
+      ->check(output_file());
   cmd->add_option("--data", o.data, "Sequence directory (events.txt, groundtruth.txt)")->required();
   cmd->add_option("--split", o.split, "random (shuffled 70/30) or novel (first 70% train)")->capture_default_str();
-  cmd->add_flag("--demo", o.demo, "Reduced config for lavapipe: 64x64, quarter-width backbone to layer3, d_model 32, 50 epochs");
+  cmd->add_flag("--demo", o.demo,
+                "Reduced config for lavapipe: 64x64, quarter-width backbone to layer3, d_model 32, 50 epochs");
   cmd->add_option("--epochs", o.epochs, "Epochs (paper 100)")->check(CLI::PositiveNumber);
   cmd->add_option("--batch", o.batch, "Batch size (paper 32)")->check(CLI::PositiveNumber);
   cmd->add_option("--lr", o.lr, "Adam learning rate (paper 1e-4)")->check(CLI::PositiveNumber);
@@ -119,7 +122,9 @@ void register_train_event_pose(CLI::App& train) {
   cmd->add_option("--image-size", o.image_size, "Square event image side (paper 224)")->check(CLI::PositiveNumber);
   cmd->add_option("--predictions", o.predictions, "Write test predictions in groundtruth.txt's format");
   add_validation_carve_options(*cmd, o.validation, "samples");
-  cmd->add_option("--seed", o.seed, "Seed (initialization, split, order)")->capture_default_str();
+  cmd->add_option("--seed", o.seed, "Seed (initialization, split, order)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--device", o.device, "Device index or name substring");
   cmd->callback([] { run(o); });
 }

@@ -3,6 +3,7 @@
 
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "trainers/cli/option_checks.h"
 #include "trainers/tools/mlp_example.h"
 #include "trainers/tools/sweep.h"
 
@@ -19,12 +20,16 @@ void register_train_mlp(CLI::App& train) {
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--samples", config.samples, "Synthetic samples")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--lr", config.lr, "Adam learning rate")->capture_default_str();
-  cmd->add_option("--seed", config.seed, "Seed for data, initialization and order")->capture_default_str();
+  cmd->add_option("--lr", config.lr, "Adam learning rate")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--seed", config.seed, "Seed for data, initialization and order")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--profile", config.profile, "Timestamp every node and print a per-op time table");
   cmd->add_option("--device", device_selector, "Device index or name substring");
-  cmd->add_option("--metrics", metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)");
-  cmd->add_option("--checkpoint", config.checkpoint, "Write a checkpoint (safetensors) here after the last step");
+  cmd->add_option("--metrics", metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)")
+      ->check(output_file());
+  cmd->add_option("--checkpoint", config.checkpoint, "Write a checkpoint (safetensors) here after the last step")
+      ->check(output_file());
   cmd->add_option("--checkpoint-every", config.checkpoint_every, "Also write the checkpoint every N steps")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--resume", config.resume, "Continue from this checkpoint up to --steps in total");

@@ -7,6 +7,7 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "trainers/bop_pose/poselectr.h"
+#include "trainers/cli/option_checks.h"
 #include "trainers/cli/validation_options.h"
 #include "trainers/tools/sweep.h"
 
@@ -23,14 +24,16 @@ void register_train_poselectr(CLI::App& train) {
   cmd->add_option("--variant", variant, "legendre | chebyshev (PoseLecTr+) | no-attention (*) | no-distillation (#)")
       ->capture_default_str();
   cmd->add_flag("--paper-size", paper_size, "224x224 crops, d 256, K 3, 3 sections, batch 32, lr 1e-4 (default: demo)");
-  cmd->add_option("--epochs", epochs, "Epochs (default: the config's, 8)");
-  cmd->add_option("--steps-per-epoch", o.steps_per_epoch, "Steps per epoch (default: one pass)");
-  cmd->add_option("--batch", batch, "Batch size (default: the config's)");
-  cmd->add_option("--image-size", image_size, "Square crop side, a multiple of 16 (default: the config's)");
+  cmd->add_option("--epochs", epochs, "Epochs (default: the config's, 8)")->check(CLI::PositiveNumber);
+  cmd->add_option("--steps-per-epoch", o.steps_per_epoch, "Steps per epoch (default: one pass)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--batch", batch, "Batch size (default: the config's)")->check(CLI::PositiveNumber);
+  cmd->add_option("--image-size", image_size, "Square crop side, a multiple of 16 (default: the config's)")
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--backbone-width-divisor", width_divisor,
                   "ResNet50 with every width divided by this (default: the config's; 1 is the paper's)")
       ->check(CLI::IsMember({1, 2, 4, 8, 16}));
-  cmd->add_option("--lr", lr, "Initial Adam learning rate (default: the config's)");
+  cmd->add_option("--lr", lr, "Initial Adam learning rate (default: the config's)")->check(CLI::PositiveNumber);
   cmd->add_option("--lr-decay", lr_decay, "Learning-rate factor per epoch (default: the config's, 0.5 as the paper)")
       ->check(CLI::Range(1e-6, 1.0));
   cmd->add_option("--crop-jitter", o.crop_jitter,
@@ -42,15 +45,21 @@ void register_train_poselectr(CLI::App& train) {
                 "Rotation target relative to the crop's viewing ray (default: in the camera frame)");
   add_bop_split_options(*cmd, "crops", o.max_train_items, o.max_val_items, o.max_test_items, o.train_split,
                         o.test_split, o.validation);
-  cmd->add_option("--seed", o.seed, "Seed for initialization and order")->capture_default_str();
-  cmd->add_option("--checkpoint", o.checkpoint, "Write the best validation epoch's parameters here (safetensors)");
+  cmd->add_option("--seed", o.seed, "Seed for initialization and order")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--checkpoint", o.checkpoint, "Write the best validation epoch's parameters here (safetensors)")
+      ->check(output_file());
   cmd->add_option("--out", o.out_dir,
                   "Write the test estimates (poselectr_results.csv), the baseline's (mean_pose_results.csv) and "
-                  "report.json here, for `vkpose eval bop`");
+                  "report.json here, for `vkpose eval bop`")
+      ->check(output_dir());
   cmd->add_option("--crop-scale", o.crop_scale, "Crop side / the larger side of the object's box")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--device", device_selector, "Device index or name substring");
-  cmd->add_option("--metrics", metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)");
+  cmd->add_option("--metrics", metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)")
+      ->check(output_file());
   cmd->callback([] {
     auto parsed = parse_poselectr_variant(variant);
     if (!parsed)
@@ -72,8 +81,7 @@ void register_train_poselectr(CLI::App& train) {
         "Adam lr {:g} x {:g} per epoch, {} epochs (early stopping, patience {})\n",
         poselectr_paper_name(*parsed), model.image_width, model.image_height,
         model.backbone_width_divisor > 1 ? fmt::format(" (widths / {})", model.backbone_width_divisor) : "",
-        model.embed_dim, model.graph_order,
-        graph_polynomial_name(model.polynomial), model.encoder_sections,
+        model.embed_dim, model.graph_order, graph_polynomial_name(model.polynomial), model.encoder_sections,
         model.spatial_attention ? ", sparsemax attention" : ", no attention",
         model.distillation_enabled ? ", distillation" : ", no distillation", model.bypass_dim, model.batch, model.lr,
         model.lr_decay_per_epoch, model.epochs, model.early_stopping_patience);

@@ -7,6 +7,7 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "trainers/bop_pose/stpose.h"
+#include "trainers/cli/option_checks.h"
 #include "trainers/cli/validation_options.h"
 #include "trainers/tools/sweep.h"
 
@@ -26,28 +27,38 @@ struct STPoseFlags {
     cmd->add_option("--data", o.data, "BOP dataset root")->required();
     cmd->add_flag("--paper-size", paper_size,
                   "PoET/STPose size: 640x480, hidden 256, FFN 1024, 8 heads, 6 + 6 layers (default: the demo size)");
-    cmd->add_option("--epochs", epochs, "Epochs (default: the config's)");
-    cmd->add_option("--steps-per-epoch", o.steps_per_epoch, "Steps per epoch (default: one pass)");
-    cmd->add_option("--batch", batch, "Images per step (default: the config's)");
-    cmd->add_option("--image-size", image_size, "Square input side, a multiple of 32 (default: the config's)");
-    cmd->add_option("--encoder-layers", encoder_layers, "Encoder layers (default: the config's)");
-    cmd->add_option("--decoder-layers", decoder_layers, "Decoder layers (default: the config's)");
+    cmd->add_option("--epochs", epochs, "Epochs (default: the config's)")->check(CLI::PositiveNumber);
+    cmd->add_option("--steps-per-epoch", o.steps_per_epoch, "Steps per epoch (default: one pass)")
+        ->check(CLI::NonNegativeNumber);
+    cmd->add_option("--batch", batch, "Images per step (default: the config's)")->check(CLI::PositiveNumber);
+    cmd->add_option("--image-size", image_size, "Square input side, a multiple of 32 (default: the config's)")
+        ->check(CLI::PositiveNumber);
+    cmd->add_option("--encoder-layers", encoder_layers, "Encoder layers (default: the config's)")
+        ->check(CLI::PositiveNumber);
+    cmd->add_option("--decoder-layers", decoder_layers, "Decoder layers (default: the config's)")
+        ->check(CLI::PositiveNumber);
     cmd->add_option("--backbone-width-divisor", width_divisor,
                     "ResNet50 with every width divided by this (default: the config's; 1 is PoET's)")
         ->check(CLI::IsMember({1, 2, 4, 8, 16}));
-    cmd->add_option("--lr", lr, "AdamW learning rate (default: 2e-4)");
-    cmd->add_option("--keep-ratio", keep_ratio, "TAS: the share k of tokens each encoder layer updates (default 0.1)");
+    cmd->add_option("--lr", lr, "AdamW learning rate (default: 2e-4)")->check(CLI::PositiveNumber);
+    cmd->add_option("--keep-ratio", keep_ratio, "TAS: the share k of tokens each encoder layer updates (default 0.1)")
+        ->check(CLI::Range(1e-6, 1.0));
     cmd->add_option("--translation", translation,
                     "Translation target: metres (PoET's) or box (the code relative to the query box, as PoseLecTr's "
                     "crops; default: the config's)")
         ->check(CLI::IsMember({"metres", "box"}));
     cmd->add_option("--boxes", boxes, "Query boxes: gt | jitter (training; gt at evaluation) | detector")
         ->capture_default_str();
-    cmd->add_option("--jitter", o.jitter, "Box jitter, a fraction of the box size")->capture_default_str();
-    cmd->add_option("--detector-boxes", o.detector_boxes, "CSV scene_id,im_id,obj_id,x,y,w,h[,score] for --boxes detector");
+    cmd->add_option("--jitter", o.jitter, "Box jitter, a fraction of the box size")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 0.9));
+    cmd->add_option("--detector-boxes", o.detector_boxes,
+                    "CSV scene_id,im_id,obj_id,x,y,w,h[,score] for --boxes detector");
     add_bop_split_options(*cmd, "images", o.max_train_images, o.max_val_images, o.max_test_images, o.train_split,
                           o.test_split, o.validation);
-    cmd->add_option("--seed", o.seed, "Seed for initialization and order")->capture_default_str();
+    cmd->add_option("--seed", o.seed, "Seed for initialization and order")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
     cmd->add_option("--device", device_selector, "Device index or name substring");
   }
 
@@ -63,23 +74,28 @@ struct STPoseFlags {
     if (keep_ratio > 0) m.keep_ratio = keep_ratio;
     if (!translation.empty())
       m.translation = translation == "box" ? STPoseTranslation::BoxCode : STPoseTranslation::Metres;
-    if (boxes == "gt") o.boxes = STPoseBoxSource::GroundTruth;
-    else if (boxes == "jitter") o.boxes = STPoseBoxSource::Jittered;
-    else if (boxes == "detector") o.boxes = STPoseBoxSource::Detector;
-    else fail("stpose: --boxes '{}' is not gt, jitter or detector", boxes);
+    if (boxes == "gt")
+      o.boxes = STPoseBoxSource::GroundTruth;
+    else if (boxes == "jitter")
+      o.boxes = STPoseBoxSource::Jittered;
+    else if (boxes == "detector")
+      o.boxes = STPoseBoxSource::Detector;
+    else
+      fail("stpose: --boxes '{}' is not gt, jitter or detector", boxes);
     return m;
   }
 };
 
 std::string describe(const STPoseConfig& m) {
   return fmt::format(
-      "{}x{} input, ResNet50{}, hidden {}, FFN {}, {} heads, {} levels, {} points, {} + {} layers, DCN {}, TAS {} (k {:g}), ECN "
+      "{}x{} input, ResNet50{}, hidden {}, FFN {}, {} heads, {} levels, {} points, {} + {} layers, DCN {}, TAS {} (k "
+      "{:g}), ECN "
       "{}, {} heads, translation target {}, batch {}, AdamW lr {:g} wd {:g}, clip {:g}, {} epochs",
       m.image_width, m.image_height,
-      m.backbone_width_divisor > 1 ? fmt::format(" (widths / {})", m.backbone_width_divisor) : "", m.hidden, m.ffn, m.heads, m.levels, m.points, m.encoder_layers, m.decoder_layers,
-      m.dcn ? "on" : "off", m.tas ? "on" : "off", m.keep_ratio, m.ecn ? "on" : "off",
-      m.class_specific ? "class-specific" : "class-agnostic", stpose_translation_name(m.translation), m.batch, m.lr, m.weight_decay, m.clip_grad_norm,
-      m.epochs);
+      m.backbone_width_divisor > 1 ? fmt::format(" (widths / {})", m.backbone_width_divisor) : "", m.hidden, m.ffn,
+      m.heads, m.levels, m.points, m.encoder_layers, m.decoder_layers, m.dcn ? "on" : "off", m.tas ? "on" : "off",
+      m.keep_ratio, m.ecn ? "on" : "off", m.class_specific ? "class-specific" : "class-agnostic",
+      stpose_translation_name(m.translation), m.batch, m.lr, m.weight_decay, m.clip_grad_norm, m.epochs);
 }
 
 }  // namespace
@@ -95,8 +111,10 @@ void register_train_stpose(CLI::App& train) {
   cmd->add_flag("--no-ecn", no_ecn, "Plain encoder chaining");
   cmd->add_flag("--class-agnostic", agnostic, "One translation and rotation head for all objects");
   cmd->add_option("--out", f.o.out_dir,
-                  "Write stpose_results.csv, mean_pose_results.csv and report.json here, for `vkpose eval bop`");
-  cmd->add_option("--metrics", metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)");
+                  "Write stpose_results.csv, mean_pose_results.csv and report.json here, for `vkpose eval bop`")
+      ->check(output_dir());
+  cmd->add_option("--metrics", metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)")
+      ->check(output_file());
   cmd->callback([] {
     STPoseConfig m = f.apply();
     m.dcn = !no_dcn, m.tas = !no_tas, m.ecn = !no_ecn, m.class_specific = !agnostic;
@@ -111,7 +129,8 @@ void register_train_stpose(CLI::App& train) {
 }
 
 void register_ablate_stpose(CLI::App& ablate) {
-  auto* cmd = ablate.add_subcommand("stpose", "Train the paper's table 2 variants (a)-(d) at the demo size and compare");
+  auto* cmd =
+      ablate.add_subcommand("stpose", "Train the paper's table 2 variants (a)-(d) at the demo size and compare");
   static STPoseFlags f;
   f.epochs = 4;
   f.add(cmd);

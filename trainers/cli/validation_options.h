@@ -25,17 +25,23 @@ inline void add_bop_validation_options(CLI::App& cmd, BopValidation& v) {
   add_validation_carve_options(cmd, v.carve, "images");
   cmd.add_option("--val-scenes", v.scenes,
                  "Validate on these whole scenes of the training split instead (not trained on)")
-      ->delimiter(',');
+      ->delimiter(',')
+      ->check(CLI::NonNegativeNumber);
 }
 
 // The split options of the BOP trainers: --max-train / --max-val / --max-test (of `items`, "crops" or "images"),
 // the training and test splits, and the validation split's options.
 inline void add_bop_split_options(CLI::App& cmd, const std::string& items, int& max_train, int& max_val, int& max_test,
                                   std::string& train_split, std::string& test_split, BopValidation& v) {
-  cmd.add_option("--max-train", max_train, "At most this many training " + items + " (0: all)")->capture_default_str();
+  cmd.add_option("--max-train", max_train, "At most this many training " + items + " (0: all)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd.add_option("--max-val", max_val, "At most this many validation " + items + ", evenly spread (0: all)")
-      ->capture_default_str();
-  cmd.add_option("--max-test", max_test, "At most this many test " + items + " (0: all)")->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd.add_option("--max-test", max_test, "At most this many test " + items + " (0: all)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd.add_option("--train-split", train_split, "Training split (the validation images are carved out of it)")
       ->capture_default_str();
   cmd.add_option("--test-split", test_split,

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <cmath>
 #include <nlohmann/json.hpp>
 #include <set>
 
@@ -138,6 +139,20 @@ void diff_json(const json& saved, const json& current, const std::string& where,
   }
 }
 
+// A tensor's values for a parameter or optimizer state: floating point only (an integer tensor under a parameter's
+// name is a wrong file, not a number to convert), every value finite. Checked before anything is written, so a bad
+// file leaves the store as it was. `source` names the file.
+std::vector<float> checked_values(const SafeTensor& t, const std::string& name, const std::string& source) {
+  static const std::set<std::string> kFloating = {"F64", "F32", "F16", "BF16", "F8_E4M3", "F8_E5M2"};
+  if (!kFloating.count(t.dtype))
+    fail("{}: tensor '{}' is {}; parameters and optimizer state are floating point", source, name, t.dtype);
+  std::vector<float> values = t.to_f32();
+  for (size_t i = 0; i < values.size(); ++i)
+    if (!std::isfinite(values[i]))
+      fail("{}: tensor '{}' holds {} at element {}", source, name, std::isnan(values[i]) ? "NaN" : "an infinity", i);
+  return values;
+}
+
 }  // namespace
 
 std::string LoadReport::problems() const {
@@ -159,8 +174,11 @@ LoadReport load_parameters(ParameterStore& store, const SafeTensorsFile& file, c
   if (options.strict && !m.report.complete())
     fail("load_parameters from {}: the file does not match the model's parameters{}: {}", source_name(file),
          prefix_note(options.prefix), m.report.problems());
-  for (const auto& [index, tensor] : m.tensors) {
-    store.write_values(index, tensor->to_f32());
+  std::vector<std::pair<int, std::vector<float>>> values;
+  for (const auto& [index, tensor] : m.tensors)
+    values.emplace_back(index, checked_values(*tensor, store.entry(index).name, source_name(file)));
+  for (auto& [index, v] : values) {
+    store.write_values(index, v);
     m.report.loaded.push_back(store.entry(index).name);
   }
   return m.report;
@@ -253,9 +271,16 @@ CheckpointInfo load_checkpoint(const std::string& path, ParameterStore& store, O
     states = match_states(path, store, file);
   }
 
-  for (const auto& [index, tensor] : params.tensors) store.write_values(index, tensor->to_f32());
+  const std::string source = "checkpoint '" + path + "'";
+  std::vector<std::pair<int, std::vector<float>>> values;
+  for (const auto& [index, tensor] : params.tensors)
+    values.emplace_back(index, checked_values(*tensor, store.entry(index).name, source));
+  std::vector<std::vector<float>> state_values;
+  for (const StateSlice& slice : states)
+    state_values.push_back(checked_values(*slice.tensor, store.entry(slice.parameter).name + " state", source));
+  for (auto& [index, v] : values) store.write_values(index, v);
   if (optimizer) {
-    for (const StateSlice& slice : states) store.write_state(slice.state, slice.parameter, slice.tensor->to_f32());
+    for (size_t i = 0; i < states.size(); ++i) store.write_state(states[i].state, states[i].parameter, state_values[i]);
     optimizer->set_steps(optimizer_steps);
     for (size_t g = 0; g < lrs.size(); ++g) optimizer->set_group_lr(g, lrs[g]);
   }

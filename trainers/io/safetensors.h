@@ -29,8 +29,8 @@ class SafeTensorsFile {
  public:
   // Validates the whole header before reading data; every problem is an Error naming the file and what is wrong.
   static SafeTensorsFile read(const std::string& path);
-  // Writes "<path>.tmp.<pid>", then renames it over `path`: readers never see a partly written file, and an
-  // existing file is replaced only when the new one is complete.
+  // Writes a temporary beside `path` and renames it over `path` (runtime/atomic_file.h): readers never see a
+  // partly written file, and an existing file is replaced only when the new one is complete.
   void write(const std::string& path) const;
 
   std::map<std::string, SafeTensor> tensors;

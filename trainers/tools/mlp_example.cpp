@@ -1,5 +1,6 @@
 #include "trainers/tools/mlp_example.h"
 
+#include <algorithm>
 #include <charconv>
 #include <chrono>
 #include <cmath>
@@ -121,6 +122,15 @@ MlpResult train_mlp(std::shared_ptr<Device> device, const MlpConfig& c,
                     const std::function<void(int, float, double)>& progress) {
   if (c.batch <= 0 || c.batch > c.samples) fail("mlp: batch {} must be in [1, samples = {}]", c.batch, c.samples);
   if (c.checkpoint_every < 0) fail("mlp: checkpoint_every {} is negative", c.checkpoint_every);
+  // Sizes against the device before the host generates any data: the widest activation of a batch is one buffer.
+  const uint64_t widest = uint64_t(std::max({c.inputs, c.hidden, c.outputs}));
+  const uint64_t batch_bytes = uint64_t(c.batch) * widest * sizeof(float);
+  if (batch_bytes > device->profile().max_storage_buffer_range)
+    fail("mlp: batch {} x width {} is {} MiB per activation, over the device's {} MiB storage-buffer range", c.batch,
+         widest, batch_bytes >> 20, device->profile().max_storage_buffer_range >> 20);
+  if (uint64_t(c.samples) * uint64_t(c.inputs + c.outputs) * sizeof(float) > (uint64_t(1) << 32))
+    fail("mlp: {} samples of {} + {} values exceed the 4 GiB the example holds in host memory", c.samples, c.inputs,
+         c.outputs);
   TeacherData data = make_teacher_data(c);
 
   Graph g(device, Graph::Mode::Capture, std::make_shared<ParameterStore>(c.seed));
