@@ -11,6 +11,8 @@ endif()
 add_compile_options(-Wall -Wextra -Wno-missing-field-initializers)
 
 option(VKPOSE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+# The file readers' fuzz targets (tests/fuzz: clang, libFuzzer, ASan and UBSan), run by the test fuzz.readers.
+option(VKPOSE_FUZZ "Build and run the reader fuzz targets as the test fuzz.readers" ON)
 if(VKPOSE_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)

@@ -12,6 +12,7 @@ add_library(vkpose_runtime STATIC
   parameters.cpp
   planner.cpp
   recorder.cpp
-  step.cpp)
+  step.cpp
+  tensor.cpp)
 vkpose_include_root(vkpose_runtime runtime)
 target_link_libraries(vkpose_runtime PUBLIC Vulkan::Vulkan fmt::fmt PRIVATE vkpose_shaders)

@@ -10,6 +10,7 @@ packages=(
   libopencv-dev libopencv-contrib-dev libassimp-dev libnanoflann-dev  # contrib: ArUco (vkpose label)
   libceres-dev                                                           # pose graph + bundle adjustment (vkpose label)
   libgtest-dev libgmock-dev
+  clang libclang-rt-14-dev                                               # the readers' fuzz targets (tests/fuzz)
   libopenblas-dev libopenblas0-pthread                                   # the CPU yardstick of bench gemm
   python3-numpy python3-torch python3-torchvision                        # PyTorch agreement test, bench resnet50
 )

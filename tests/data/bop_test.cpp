@@ -13,12 +13,9 @@
 namespace vkp {
 namespace {
 
-namespace fs = std::filesystem;
+using test::write_text;
 
-void write_text(const std::string& path, const std::string& text) {
-  fs::create_directories(fs::path(path).parent_path());
-  std::ofstream(path, std::ios::binary) << text;
-}
+namespace fs = std::filesystem;
 
 // As the BOP toolkit writes them: one top-level key per line.
 const char* kSceneGt =

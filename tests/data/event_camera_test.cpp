@@ -13,9 +13,9 @@
 namespace vkp {
 namespace {
 
-namespace ec = event_camera;
+using test::write_text;
 
-void write_text(const std::string& path, const std::string& text) { std::ofstream(path, std::ios::binary) << text; }
+namespace ec = event_camera;
 
 // Lines in the layout of shapes_6dof (values made up).
 const char* kEvents =

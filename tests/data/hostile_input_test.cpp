@@ -20,17 +20,10 @@
 namespace vkp {
 namespace {
 
+using test::read_text;
+using test::write_text;
+
 namespace fs = std::filesystem;
-
-void write_text(const std::string& path, const std::string& text) {
-  fs::create_directories(fs::path(path).parent_path());
-  std::ofstream(path, std::ios::binary) << text;
-}
-
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
 
 std::string gt_with(const std::string& R, const std::string& obj_id) {
   return "{\n  \"0\": [{\"cam_R_m2c\": [" + R + "], \"cam_t_m2c\": [0, 0, 500], \"obj_id\": " + obj_id + "}]\n}\n";
@@ -89,8 +82,7 @@ TEST_F(HostileInputTest, RotationsAreCheckedWhereTheyEnter) {
 }
 
 TEST_F(HostileInputTest, CameraMatricesAndDiametersAreChecked) {
-  write_text(path("camera.json"),
-             "{\n  \"0\": {\"cam_K\": [0, 0, 0, 0, 0, 0, 0, 0, 0], \"depth_scale\": 1.0}\n}\n");
+  write_text(path("camera.json"), "{\n  \"0\": {\"cam_K\": [0, 0, 0, 0, 0, 0, 0, 0, 0], \"depth_scale\": 1.0}\n}\n");
   test::expect_error([&] { bop::read_scene_camera(path("camera.json")); },
                      {"camera.json", "/0/cam_K", "not a camera matrix"});
   write_text(path("camera.json"),
@@ -98,8 +90,9 @@ TEST_F(HostileInputTest, CameraMatricesAndDiametersAreChecked) {
                  std::string("3, 0, 0, 0, 1, 0, 0, 0, 1") + "], \"cam_t_w2c\": [0, 0, 0]}\n}\n");
   test::expect_error([&] { bop::read_scene_camera(path("camera.json")); },
                      {"camera.json", "/0/cam_R_w2c", "not a rotation"});
-  const std::string info = "{\n  \"1\": {\"diameter\": D, \"min_x\": -1, \"min_y\": -1, \"min_z\": -1, \"size_x\": 2, "
-                           "\"size_y\": 2, \"size_z\": 2}\n}\n";
+  const std::string info =
+      "{\n  \"1\": {\"diameter\": D, \"min_x\": -1, \"min_y\": -1, \"min_z\": -1, \"size_x\": 2, "
+      "\"size_y\": 2, \"size_z\": 2}\n}\n";
   for (const std::string& d : {std::string("1e308"), std::string("0"), std::string("-5")}) {
     write_text(path("models_info.json"), std::regex_replace(info, std::regex("D"), d));
     test::expect_error([&] { bop::read_models_info(path("models_info.json")); },

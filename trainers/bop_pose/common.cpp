@@ -147,6 +147,15 @@ void BopPoseTrainResult::take(BopEpochLoopResult&& loop) {
   seconds_per_step = loop.seconds_per_step;
 }
 
+std::string validation_baselines_line(const std::string& who, const BopPoseSplitScores& v,
+                                      const std::string& box_prior) {
+  return fmt::format(
+      "{}: validation baselines: mean pose {:.1f}% ADD(-S) < 0.1 d (median {:.3f} d), box prior{} {:.1f}% (median "
+      "{:.3f} d)",
+      who, 100 * v.mean_pose.add_accuracy, v.mean_pose.add_error_median_d, box_prior, 100 * v.box_prior.add_accuracy,
+      v.box_prior.add_error_median_d);
+}
+
 void print_bop_pose_run(const std::string& model_name, const BopPoseTrainResult& r, const std::string& test_split) {
   print_validation_and_test(model_name, r.best_epoch, r.validation, r.test,
                             r.test_split ? "split " + test_split : "training-split images carved out");

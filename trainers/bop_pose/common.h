@@ -224,6 +224,11 @@ struct BopPoseTrainResult {
   void take(BopEpochLoopResult&& loop);
 };
 
+// The line a trainer says before training: the validation split's mean-pose baseline and box prior (`box_prior`
+// says what the prior puts in the box), ADD(-S) accuracy and median.
+std::string validation_baselines_line(const std::string& who, const BopPoseSplitScores& validation,
+                                      const std::string& box_prior);
+
 // What `vkpose train poselectr|stpose` prints after training: print_validation_and_test (the test images from
 // `test_split` or carved out of the training split), then the steps, the loss and the time.
 void print_bop_pose_run(const std::string& model_name, const BopPoseTrainResult& result, const std::string& test_split);

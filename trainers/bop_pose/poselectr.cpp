@@ -298,11 +298,7 @@ class PoseLecTrRun {
         splits_.test_split ? "split " + o_.test_split + ", read after training"
                            : fmt::format("{} training-split images carved out in chunks", splits_.test.size()),
         seconds_since(run_start_)));
-    say(
-        fmt::format("poselectr: validation baselines: mean pose {:.1f}% ADD(-S) < 0.1 d (median {:.3f} d), box prior "
-                    "{:.1f}% (median {:.3f} d)",
-                    100 * result_.validation.mean_pose.add_accuracy, result_.validation.mean_pose.add_error_median_d,
-                    100 * result_.validation.box_prior.add_accuracy, result_.validation.box_prior.add_error_median_d));
+    say(validation_baselines_line("poselectr", result_.validation, ""));
   }
 
   // The mean pose (its estimates to `estimates` when given) and the box prior, what the model gives if it uses its

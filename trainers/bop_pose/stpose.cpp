@@ -379,11 +379,8 @@ class STPoseRun {
         splits_.test_split ? "split " + o_.test_split + ", read after training"
                            : fmt::format("{} training-split images carved out in chunks", splits_.test.size()),
         seconds_since(run_start_)));
-    say(
-        fmt::format("stpose: validation baselines: mean pose {:.1f}% ADD(-S) < 0.1 d (median {:.3f} d), box prior "
-                    "(mean rotation and box translation code in each query's box) {:.1f}% (median {:.3f} d)",
-                    100 * result_.validation.mean_pose.add_accuracy, result_.validation.mean_pose.add_error_median_d,
-                    100 * result_.validation.box_prior.add_accuracy, result_.validation.box_prior.add_error_median_d));
+    say(validation_baselines_line("stpose", result_.validation,
+                                  " (mean rotation and box translation code in each query's box)"));
   }
 
   // The two baselines on `queries`' instances; the box prior's translation code is taken in each query's square.
