@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <array>
 #include <assimp/Importer.hpp>
+#include <cctype>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -13,7 +14,9 @@
 #include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 
+#include "render/ply_check.h"
 #include "runtime/error.h"
 #include "runtime/random.h"
 
@@ -103,6 +106,71 @@ Texture load_texture(const aiScene* scene, const aiString& ref, const std::strin
   return texture_from_image(image);
 }
 
+bool has_ply_extension(const std::string& path) {
+  std::string ext = fs::path(path).extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+  return ext == ".ply";
+}
+
+std::string read_head(const std::string& path, size_t n) {
+  std::ifstream in(path, std::ios::binary);
+  std::string head(n, '\0');
+  in.read(head.data(), std::streamsize(n));
+  head.resize(size_t(std::max<std::streamsize>(in.gcount(), 0)));
+  return head;
+}
+
+std::string read_bytes(const std::string& path) {
+  std::error_code ec;
+  const uintmax_t size = fs::file_size(path, ec);
+  std::ifstream in(path, std::ios::binary);
+  if (ec || !in) fail("mesh '{}': cannot open the file", path);
+  std::string bytes(size, '\0');
+  in.read(bytes.data(), std::streamsize(size));
+  if (in.gcount() != std::streamsize(size)) fail("mesh '{}': reading the file failed", path);
+  return bytes;
+}
+
+bool finite(const aiVector3D& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
+
+// Not every assimp importer checks what it makes: an index past its mesh's vertices or a NaN would reach the
+// renderer. Checked per assimp mesh, before they are merged, after which a bad index of one could point into the
+// next one's vertices.
+void check_imported(const std::string& path, unsigned m, const aiMesh* in) {
+  const unsigned n = in->mNumVertices;
+  if ((n > 0 && !in->mVertices) || (in->mNumFaces > 0 && !in->mFaces))
+    fail("mesh '{}': assimp's mesh {} lacks its vertex or face arrays", path, m);
+  for (unsigned i = 0; i < n; ++i) {
+    const aiVector3D& p = in->mVertices[i];
+    if (!finite(p)) fail("mesh '{}': vertex {} of part {} is not finite ({} {} {})", path, i, m, p.x, p.y, p.z);
+    if (in->mNormals && !finite(in->mNormals[i]))
+      fail("mesh '{}': vertex {} of part {} has a non-finite normal", path, i, m);
+    const aiColor4D* c = in->mColors[0] ? &in->mColors[0][i] : nullptr;
+    if (c && !(std::isfinite(c->r) && std::isfinite(c->g) && std::isfinite(c->b)))
+      fail("mesh '{}': vertex {} of part {} has a non-finite colour", path, i, m);
+    const aiVector3D* uv = in->mTextureCoords[0] ? &in->mTextureCoords[0][i] : nullptr;
+    if (uv && !(std::isfinite(uv->x) && std::isfinite(uv->y)))
+      fail("mesh '{}': vertex {} of part {} has a non-finite texture coordinate", path, i, m);
+  }
+  for (unsigned f = 0; f < in->mNumFaces; ++f) {
+    const aiFace& face = in->mFaces[f];
+    if (face.mNumIndices > 0 && !face.mIndices) fail("mesh '{}': face {} of part {} lacks its indices", path, f, m);
+    for (unsigned k = 0; k < face.mNumIndices; ++k)
+      if (face.mIndices[k] >= n)
+        fail("mesh '{}': face {} of part {} index {} out of range [0, {})", path, f, m, face.mIndices[k], n);
+  }
+}
+
+// assimp triangulates a face of n corners into n - 2 triangles and joining vertices only merges them, so other
+// counts mean it read the file otherwise than the checker did.
+void check_against_ply(const std::string& path, const Mesh& mesh, const PlySummary& ply) {
+  if (mesh.triangle_count() != ply.triangle_count)
+    fail("mesh '{}': assimp made {} triangles of the file's {} faces, which triangulate to {}", path,
+         mesh.triangle_count(), ply.face_count, ply.triangle_count);
+  if (mesh.vertex_count() > ply.vertex_count)
+    fail("mesh '{}': assimp made {} vertices of the file's {}", path, mesh.vertex_count(), ply.vertex_count);
+}
+
 }  // namespace
 
 Mesh load_mesh(const std::string& path) {
@@ -110,9 +178,30 @@ Mesh load_mesh(const std::string& path) {
   if (!fs::is_regular_file(path, ec)) fail("mesh '{}': no such file", path);
   if (fs::file_size(path, ec) == 0) fail("mesh '{}': the file is empty", path);
   Assimp::Importer importer;
-  const aiScene* scene =
-      importer.ReadFile(path, aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_PreTransformVertices);
+  const aiScene* scene = nullptr;
+  // assimp picks its PLY reader by the name or by the first bytes, and that reader trusts the file (ply_check.h):
+  // such a file is checked in full, then read by assimp from memory, so that it reads exactly the checked bytes.
+  std::optional<PlySummary> ply;
+  std::string bytes;
+  if (has_ply_extension(path) || looks_like_ply(read_head(path, 3))) {
+    bytes = read_bytes(path);
+    ply = check_ply(path, bytes);
+    // Without a final line end assimp takes the rest of the last line from the line before it; and it skips a
+    // "\n" that begins a binary body, so such a body gets one more to skip.
+    if (!ply->binary && bytes.back() != '\n') bytes += '\n';
+    if (ply->binary && bytes.size() > ply->body_offset && bytes[ply->body_offset] == '\n')
+      bytes.insert(ply->body_offset, 1, '\n');
+    scene = importer.ReadFileFromMemory(bytes.data(), bytes.size(), 0, "ply");
+  } else {
+    scene = importer.ReadFile(path, 0);
+  }
   if (!scene || !scene->mRootNode) fail("mesh '{}' cannot be read: {}", path, importer.GetErrorString());
+  // Checked before the post-processing too: triangulation would follow a bad index, and joining identical
+  // vertices would merge a NaN vertex into another one unseen.
+  for (unsigned m = 0; m < scene->mNumMeshes; ++m) check_imported(path, m, scene->mMeshes[m]);
+  scene = importer.ApplyPostProcessing(aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
+                                       aiProcess_PreTransformVertices);
+  if (!scene || !scene->mRootNode) fail("mesh '{}' cannot be processed: {}", path, importer.GetErrorString());
 
   Mesh mesh;
   mesh.name = path;
@@ -138,6 +227,7 @@ Mesh load_mesh(const std::string& path) {
   for (unsigned m = 0; m < scene->mNumMeshes; ++m) {
     const aiMesh* in = scene->mMeshes[m];
     if (!(in->mPrimitiveTypes & aiPrimitiveType_TRIANGLE)) continue;
+    check_imported(path, m, in);  // again, as the post-processing left it
     uint32_t base = uint32_t(mesh.vertex_count());
     for (unsigned i = 0; i < in->mNumVertices; ++i) {
       mesh.positions.insert(mesh.positions.end(), {in->mVertices[i].x, in->mVertices[i].y, in->mVertices[i].z});
@@ -156,6 +246,7 @@ Mesh load_mesh(const std::string& path) {
     }
   }
   if (mesh.indices.empty()) fail("mesh '{}' has no faces (a point cloud?); the renderer needs triangles", path);
+  if (ply) check_against_ply(path, mesh, *ply);
   if (mesh.uvs.empty()) mesh.texture = {};
   mesh.validate();
   return mesh;

@@ -36,7 +36,9 @@ struct Mesh {
 
 // Reads a mesh with assimp (PLY ascii or binary, OBJ + MTL + texture, and whatever else assimp reads). All meshes
 // of the file are merged. Fails with an Error naming the file when it is missing, empty, has no triangles, or its
-// texture cannot be read.
+// texture cannot be read. A PLY file (by its name or its first bytes) is checked in full before assimp reads it
+// (render/ply_check.h), and every import is checked after: vertex values finite, face indices in range, and for a
+// PLY the triangle count its faces promise. A malformed file is an Error saying what is wrong, never a crash.
 Mesh load_mesh(const std::string& path);
 
 // Writes a PLY in BOP's layout (x y z nx ny nz red green blue [texture_u texture_v], vertex_indices).
