@@ -1,5 +1,6 @@
 #include "data/bop.h"
 
+#include <cmath>
 #include <filesystem>
 
 #include "data/json_doc.h"
@@ -40,6 +41,10 @@ json array4(const std::array<int, 4>& b) { return json::array({b[0], b[1], b[2],
 
 std::array<int, 4> box(const JsonDoc& doc, const json& object, const std::string& pointer, const std::string& key) {
   const std::vector<double> v = doc.numbers(object, pointer, key, 4);
+  // Pixels, -1 for "none" (BOP's empty box): anything beyond an int is a broken file, not a box.
+  for (double x : v)
+    if (!(std::abs(x) <= 1e9))
+      doc.fail(pointer + "/" + key, fmt::format("\"{}\" holds {}, not a box in pixels", key, x));
   return {int(v[0]), int(v[1]), int(v[2]), int(v[3])};
 }
 

@@ -5,6 +5,7 @@ add_library(vkpose_render STATIC
   graphics_raster.cpp
   image_io.cpp
   mesh.cpp
+  ply_check.cpp
   renderer.cpp
   renderer_api.cpp)
 vkpose_include_root(vkpose_render runtime layers render)

@@ -27,6 +27,7 @@ add_library(vkpose_readers STATIC
   ${VKPOSE_SOURCE_DIR}/data/ply.cpp
   ${VKPOSE_SOURCE_DIR}/data/rotation_check.cpp
   ${VKPOSE_SOURCE_DIR}/data/text_io.cpp
+  ${VKPOSE_SOURCE_DIR}/render/ply_check.cpp
   ${VKPOSE_SOURCE_DIR}/trainers/io/safetensors.cpp)
 target_include_directories(vkpose_readers PUBLIC ${VKPOSE_SOURCE_DIR})
 target_compile_options(vkpose_readers PUBLIC -g -O1 ${sanitize})
