@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Builds the reader fuzz targets (tests/fuzz/CMakeLists.txt, clang + libFuzzer + ASan + UBSan) into BUILD_DIR,
-# replays every input under regressions/<target>/ (the crashes found so far, kept so they stay fixed), then fuzzes
+# Builds the reader fuzz targets (tests/fuzz/CMakeLists.txt, clang + libFuzzer + ASan + UBSan) and the reader and
+# writer unit tests under ASan + UBSan into BUILD_DIR, runs those tests, replays every input under regressions/<target>/ (the crashes found so far, kept so they stay fixed), then fuzzes
 # each target for SECONDS seconds from corpus/<target>/ (the seeds: small valid files). Exit status 1 on any
 # crash, leak, sanitizer report or hang; libFuzzer's "crash-<hash>" file then sits in BUILD_DIR/findings/<target>/
 # and belongs in regressions/<target>/ once fixed.
@@ -16,6 +16,11 @@ cmake --build "$build" -j "${VKPOSE_FUZZ_JOBS:-1}" > "$build/build.log" || { tai
 export TMPDIR="$build/tmp"
 mkdir -p "$TMPDIR"
 failed=0
+if "$build/reader_tests" --gtest_brief=1 > "$build/reader_tests.log" 2>&1; then
+  echo "reader tests under ASan + UBSan: $(grep -o '[0-9]* tests\? from [0-9]* test suites\? ran' "$build/reader_tests.log"), all passed"
+else
+  echo "reader tests under ASan + UBSan: FAILED"; tail -40 "$build/reader_tests.log"; failed=1
+fi
 for target in bop_json results_csv safetensors events ply; do
   exe="$build/fuzz_$target"
   if compgen -G "$here/regressions/$target/*" > /dev/null; then

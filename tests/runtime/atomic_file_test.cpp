@@ -3,10 +3,12 @@
 #include "runtime/atomic_file.h"
 
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -68,6 +70,24 @@ TEST_F(AtomicFileTest, ErrorsNameTheFile) {
   f.commit();
   expect_error([&] { f.write("late"); }, {path("b.txt"), "after commit"});
   EXPECT_EQ(contents("b.txt"), "");
+}
+
+// A full disk, simulated by a file-size limit (the write then fails with EFBIG where a full disk gives ENOSPC):
+// the error names the file, the old file stays whole and no temporary is left.
+TEST_F(AtomicFileTest, AWriteThatRunsOutOfSpaceLeavesTheOldFile) {
+  write_file_atomically(path("metrics.json"), "old");
+  rlimit old_limit{};
+  ASSERT_EQ(::getrlimit(RLIMIT_FSIZE, &old_limit), 0);
+  const auto old_handler = std::signal(SIGXFSZ, SIG_IGN);
+  rlimit small = old_limit;
+  small.rlim_cur = 4096;
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &small), 0);
+  expect_error([&] { write_file_atomically(path("metrics.json"), std::string(100000, 'x')); },
+               {path("metrics.json"), "writing"});
+  ::setrlimit(RLIMIT_FSIZE, &old_limit);
+  std::signal(SIGXFSZ, old_handler);
+  EXPECT_EQ(contents("metrics.json"), "old");
+  EXPECT_EQ(files(), std::vector<std::string>{"metrics.json"});
 }
 
 // A run killed mid-write leaves its temporary (`.tmp<pid>.<name>`); the next durable write of the same file removes
