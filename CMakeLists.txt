@@ -30,6 +30,19 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d aruco 
 # Pose-graph optimization and bundle adjustment of `vkpose label` (label/); Ceres stays inside label/*.cpp.
 find_package(Ceres REQUIRED)
 find_program(GLSLANG glslangValidator REQUIRED)
+# Data-parallel training across processes (`mpirun -np N vkpose train ...`): Open MPI from Debian (openmpi-bin,
+# libopenmpi-dev). A build without it trains in one process.
+option(VKPOSE_MPI "Build with MPI for data-parallel training (when found)" ON)
+set(VKPOSE_WITH_MPI OFF)
+if(VKPOSE_MPI)
+  enable_language(C)  # FindMPI probes MPI's C interface, the one vkpose calls
+  find_package(MPI COMPONENTS C)
+  if(MPI_C_FOUND)
+    set(VKPOSE_WITH_MPI ON)
+  else()
+    message(STATUS "MPI not found: data-parallel training off (apt-get install libopenmpi-dev openmpi-bin)")
+  endif()
+endif()
 
 # Every shaders/<family>/<name>.comp becomes the kernel "<family>/<name>", embedded in vkpose_runtime.
 include(cmake/shaders.cmake)

@@ -293,6 +293,7 @@ void Optimizer::build(Graph& g, bool fresh) {
   if (g.eager()) fail("{}: optimizers update a compiled step's parameters; use a captured graph", name);
   ParameterStore& store = g.parameters();
   if (!store.materialized()) fail("{}: call backward(loss) on the graph before appending the optimizer", name);
+  g.mark_gradients_complete();  // a data-parallel step averages the gradients here
   if (!fresh && s.store != &store)
     fail("{}: an optimizer can be shared only between graphs over the same ParameterStore", name);
   s.store = &store;

@@ -2,6 +2,7 @@
 #include <algorithm>
 
 #include "runtime/device.h"
+#include "runtime/distributed.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
 
@@ -33,6 +34,33 @@ void Graph::record(const std::string& op, const std::vector<Tensor>& inputs, con
 Tensor Graph::grad(Tensor t) const {
   int g = grads_.at(size_t(t.id()));
   return g < 0 ? Tensor() : Tensor(const_cast<Graph*>(this), g);
+}
+
+void Graph::mark_gradients_complete() {
+  if (gradients_complete_at_ < 0) gradients_complete_at_ = int64_t(nodes_.size());
+}
+
+void Graph::average_across_ranks(const std::vector<Tensor>& tensors) {
+  World& world = World::get();
+  std::vector<int> ids;
+  for (const Tensor& t : tensors) {
+    if (!t.valid() || &t.graph() != this) fail("average_across_ranks: a tensor is not of this graph");
+    if (info(t).dtype != DType::F32) fail("average_across_ranks: '{}' is not float32", info(t).name);
+    ids.push_back(t.id());
+  }
+  if (!eager()) {
+    rank_averages_.push_back({nodes_.size(), std::move(ids)});
+    return;
+  }
+  if (!world.distributed()) return;
+  for (int id : ids) {
+    const Slice s = resolve_slice(*this, id);
+    std::vector<float> v(s.bytes / 4);
+    s.buffer->read(s.offset, v.data(), s.bytes);
+    world.sum(v.data(), v.size(), "averaging '" + info(id).name + "' across the ranks");
+    for (float& x : v) x /= float(world.size());
+    s.buffer->write(s.offset, v.data(), s.bytes);
+  }
 }
 
 void Graph::accumulate_grad(int id, Tensor g) {

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <iostream>
 
+#include "runtime/distributed.h"
 #include "runtime/error.h"
 #include "runtime/kernels.h"
 
@@ -375,7 +376,12 @@ uint32_t select_device(const std::vector<DeviceProfile>& profiles, std::string s
     uint32_t best = 0;
     for (uint32_t i = 1; i < profiles.size(); ++i)
       if (type_rank(profiles[i].type) < type_rank(profiles[best].type)) best = i;
-    return best;
+    // In a data-parallel job the ranks of one node take the devices of that kind in turn: node-local rank l
+    // gets the l-th (modulo their count).
+    std::vector<uint32_t> same_kind;
+    for (uint32_t i = 0; i < profiles.size(); ++i)
+      if (type_rank(profiles[i].type) == type_rank(profiles[best].type)) same_kind.push_back(i);
+    return same_kind[size_t(World::get().local_rank()) % same_kind.size()];
   }
   bool numeric = std::all_of(selector.begin(), selector.end(), [](char c) { return c >= '0' && c <= '9'; });
   if (numeric) {
@@ -567,6 +573,29 @@ void Device::end_once(VkCommandBuffer cmd) {
   check_vk(vkEndCommandBuffer(cmd), "vkEndCommandBuffer");
   submit_and_wait(cmd, "one-shot command buffer");
   free_command_buffer(cmd);
+}
+
+void Device::submit(VkCommandBuffer cmd, VkFence fence, const char* what) {
+  VkSubmitInfo submit{VK_STRUCTURE_TYPE_SUBMIT_INFO};
+  submit.commandBufferCount = 1;
+  submit.pCommandBuffers = &cmd;
+  check_vk(vkResetFences(device_, 1, &fence), "vkResetFences");
+  VkResult result = vkQueueSubmit(queue_, 1, &submit, fence);
+  if (result != VK_SUCCESS) fail("Vulkan: submitting {} on '{}' failed: {}", what, profile_.name, vk_result_name(result));
+}
+
+bool Device::wait(VkFence fence, uint64_t timeout_ns, const char* what) {
+  VkResult result = vkWaitForFences(device_, 1, &fence, VK_TRUE, timeout_ns);
+  if (result == VK_TIMEOUT) return false;
+  if (result != VK_SUCCESS) fail("Vulkan: waiting for {} on '{}' failed: {}", what, profile_.name, vk_result_name(result));
+  return true;
+}
+
+VkFence Device::create_fence() {
+  VkFenceCreateInfo info{VK_STRUCTURE_TYPE_FENCE_CREATE_INFO};
+  VkFence fence = VK_NULL_HANDLE;
+  check_vk(vkCreateFence(device_, &info, nullptr, &fence), "vkCreateFence");
+  return fence;
 }
 
 void Device::submit_and_wait(VkCommandBuffer cmd, const char* what) {

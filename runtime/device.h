@@ -111,6 +111,11 @@ class Device {
   VkCommandBuffer allocate_command_buffer();
   void free_command_buffer(VkCommandBuffer cmd);
   void submit_and_wait(VkCommandBuffer cmd, const char* what);
+  // Submits without waiting; `fence` (unsignaled) is signaled when the command buffer has run.
+  void submit(VkCommandBuffer cmd, VkFence fence, const char* what);
+  // Waits up to `timeout_ns` for `fence`: true when signaled, false on timeout.
+  bool wait(VkFence fence, uint64_t timeout_ns, const char* what);
+  VkFence create_fence();
 
   // Validation messages of severity error since start; tests fail when this grows.
   static std::atomic<int>& validation_error_count();

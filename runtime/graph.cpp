@@ -4,6 +4,7 @@
 #include <numeric>
 
 #include "runtime/device.h"
+#include "runtime/distributed.h"
 #include "runtime/error.h"
 #include "runtime/kernels.h"
 #include "runtime/memory.h"
@@ -37,6 +38,7 @@ Graph::Graph(std::shared_ptr<Device> device, Mode mode, std::shared_ptr<Paramete
       mode_(mode),
       parameters_(parameters ? std::move(parameters) : std::make_shared<ParameterStore>()) {
   persistent_ = std::make_unique<Arena>(*device_, "graph persistent", 16ull << 20);
+  sync_batch_norm = World::get().gradient_sync.sync_batch_norm;  // --sync-bn
 }
 
 Graph::~Graph() = default;

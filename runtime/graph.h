@@ -99,6 +99,13 @@ class Graph {
   bool training = true;
   // Seed for the graph's random ops (dropout); the step index is mixed in at every replay.
   uint64_t seed = 0;
+  // In a data-parallel job (runtime/distributed.h) a compiled step averages the parameter gradients across the ranks
+  // between the backward pass and the optimizer; false keeps this graph's gradients to this rank.
+  bool sync_gradients = true;
+  // In a data-parallel job, BatchNorm in Train mode uses the statistics of the whole global batch, averaged across
+  // the ranks inside the step (SyncBatchNorm), instead of each rank's own; nothing changes on one rank. Set from
+  // World::get().gradient_sync.sync_batch_norm (--sync-bn) when the graph is made.
+  bool sync_batch_norm = false;
 
   // --- tensors ---
   Tensor input(const std::string& name, const Shape& shape, DType dtype = DType::F32);
@@ -138,6 +145,19 @@ class Graph {
   void backward(Tensor loss);
   // The same from any output, seeded with `grad_output` (its shape): d sum(output * grad_output).
   void backward_from(Tensor output, Tensor grad_output);
+  // Called by an optimizer before it appends its nodes: the nodes so far compute the gradients, those after use
+  // them, and that is where a compiled step all-reduces them. The first call counts.
+  void mark_gradients_complete();
+  // In a data-parallel job: before the next node runs, replace each of `tensors` by its mean over the ranks (on the
+  // host, in place; the ranks hold equal shares of the batch). A compiled step splits its command buffer there;
+  // eager graphs average at once; in a world of one nothing happens. SyncBatchNorm's statistics use it.
+  void average_across_ranks(const std::vector<Tensor>& tensors);
+  struct RankAverage {
+    size_t before_node = 0;
+    std::vector<int> tensors;
+  };
+  const std::vector<RankAverage>& rank_averages() const { return rank_averages_; }
+  int64_t gradients_complete_at() const { return gradients_complete_at_; }  // a node index; -1 when never marked
   Tensor grad(Tensor t) const;  // invalid when t got no gradient
   void retain(Tensor t);        // keep readable after a compiled run
 
@@ -173,6 +193,8 @@ class Graph {
   std::vector<int> grads_;  // tensor id -> gradient tensor id or -1
   std::unique_ptr<Arena> persistent_;  // inputs, constants, and in eager mode everything
   int step_counter_ = -1;
+  int64_t gradients_complete_at_ = -1;
+  std::vector<RankAverage> rank_averages_;
   uint32_t eager_step_ = 0;
   bool compiled_ = false;
 };

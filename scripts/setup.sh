@@ -11,6 +11,7 @@ packages=(
   libceres-dev                                                           # pose graph + bundle adjustment (vkpose label)
   libgtest-dev libgmock-dev
   clang libclang-rt-14-dev                                               # the readers' fuzz targets (tests/fuzz)
+  openmpi-bin libopenmpi-dev                                             # data-parallel training (mpirun -np N)
   libopenblas-dev libopenblas0-pthread                                   # the CPU yardstick of bench gemm
   python3-numpy python3-torch python3-torchvision                        # PyTorch agreement test, bench resnet50
 )

@@ -21,6 +21,32 @@ vkpose_variant_test(variant.subgroup4 "Ops/*" "LP_NATIVE_VECTOR_WIDTH=128")
 vkpose_variant_test(variant.gpu_kernels_subgroup4 "Ops/*" "LP_NATIVE_VECTOR_WIDTH=128;VKPOSE_KERNEL_PROFILE=gpu")
 vkpose_variant_test(variant.staging_and_descriptor_sets "CompiledStep*:Graph*:Mlp*:Optim*:Checkpoint*"
                     "VKPOSE_FORCE_STAGING=1;VKPOSE_NO_PUSH_DESCRIPTORS=1")
+# Data-parallel training under `mpirun -np 2` (tests/distributed): two ranks on one node, oversubscribed on a
+# 2-core machine, as root in CI (Open MPI refuses root without its two allow-root variables).
+if(VKPOSE_WITH_MPI)
+  add_executable(vkpose_ddp_tests distributed/ddp_ranks.cpp)
+  target_include_directories(vkpose_ddp_tests PRIVATE ${CMAKE_SOURCE_DIR})
+  target_link_libraries(vkpose_ddp_tests PRIVATE vkpose_trainers GTest::gtest)
+  set(VKPOSE_MPI_ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_rmaps_base_oversubscribe=1")
+  add_test(NAME ddp.ranks COMMAND ${MPIEXEC_EXECUTABLE} -np 2 $<TARGET_FILE:vkpose_ddp_tests>)
+  set_tests_properties(ddp.ranks PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;${VKPOSE_MPI_ENVIRONMENT}" PROCESSORS 2
+                                            TIMEOUT 600)
+  # The same with staging copies instead of mapped memory (the path of discrete GPUs without resizable BAR).
+  add_test(NAME ddp.ranks_staging COMMAND ${MPIEXEC_EXECUTABLE} -np 2 $<TARGET_FILE:vkpose_ddp_tests>)
+  set_tests_properties(ddp.ranks_staging PROPERTIES
+                       ENVIRONMENT "VKPOSE_VALIDATION=1;VKPOSE_FORCE_STAGING=1;${VKPOSE_MPI_ENVIRONMENT}" PROCESSORS 2
+                       TIMEOUT 600)
+  # The command line under mpirun: each rank's device, one output stream, a killed rank, a hung one.
+  add_test(NAME ddp.cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/distributed/cli_ranks.sh $<TARGET_FILE:vkpose_cli>
+                                ${MPIEXEC_EXECUTABLE} ddp_cli)
+  set_tests_properties(ddp.cli PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;${VKPOSE_MPI_ENVIRONMENT}" PROCESSORS 2
+                                          TIMEOUT 600)
+  # RMTrack (the renderer in each rank's step) on two ranks with --sync-bn against one rank at the same global batch.
+  add_test(NAME ddp.rmtrack COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/distributed/rmtrack_ranks.sh
+                                    $<TARGET_FILE:vkpose_cli> ${MPIEXEC_EXECUTABLE} ddp_rmtrack)
+  set_tests_properties(ddp.rmtrack PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;${VKPOSE_MPI_ENVIRONMENT}"
+                                              PROCESSORS 2 TIMEOUT 600)
+endif()
 # vkpose against PyTorch/torchvision on resnet50 and vgg19 (forward, one training step's gradients), through `vkpose
 # run` and scripts/export_torchvision_weights.py. Fails, never skips, without python3-torch (scripts/setup.sh).
 # Debian's interpreter first: that is where python3-torch installs (a pyenv python3 may shadow it on PATH).

@@ -1,6 +1,7 @@
 # vkpose_trainers: everything above the models, by purpose:
 #   io/              weight files (safetensors) and checkpoints
-#   common/          learning-rate schedules, the validation split carved from the training data
+#   common/          learning-rate schedules, the validation split carved from the training data, the epoch order
+#                    and each rank's share of it
 #   rmtrack/         RMTrack's data, its recorded training step, training, leave-one-out evaluation
 #   tracking/        the tracking loop and render-and-compare alignment
 #   bop_pose/        BOP pose training shared by PoseLecTr and STPose
@@ -9,6 +10,7 @@
 add_library(vkpose_trainers STATIC
   io/checkpoint.cpp
   io/safetensors.cpp
+  common/epoch_order.cpp
   common/schedules.cpp
   common/validation_split.cpp
   rmtrack/data.cpp
@@ -48,6 +50,7 @@ add_executable(vkpose_cli
   cli/train_poselectr_command.cpp
   cli/train_rmtrack_command.cpp
   cli/train_stpose_command.cpp
+  bench/allreduce.cpp
   bench/bench.cpp
   bench/deform.cpp
   bench/gemm.cpp

@@ -6,6 +6,7 @@
 #include <utility>
 
 #include "layers/ops/op_support.h"
+#include "runtime/distributed.h"
 
 namespace vkp {
 
@@ -27,6 +28,10 @@ struct ElementPush {
   uint32_t count, c, hw;
   float eps;
 };
+struct SyncPush {
+  uint32_t c;
+  float eps, momentum, count;
+};
 
 // What the backward reads: the input and the statistics it was normalized with, either the batch's (mean and
 // 1/sqrt(var + eps)) or the running ones (mean and var; the kernels add eps themselves). With a fused ReLU and
@@ -37,6 +42,7 @@ struct Saved {
   int64_t n = 0, c = 0, hw = 0;
   float eps = 0;
   Tensor relu_out;
+  bool sync = false;  // SyncBatchNorm: the statistics and the backward's sums averaged across the ranks
 };
 
 void check_per_channel(const char* what, const Tensor& t, const Tensor& x) {
@@ -87,6 +93,28 @@ Tensor input_grad(const Saved& s, Tensor dy, Tensor sum_dy_xhat, Tensor sum_dy) 
   n.set_push(ElementPush{uint32_t(s.x.numel()), uint32_t(s.c), uint32_t(s.hw), s.eps});
   g.dispatch(std::move(n));
   return dx;
+}
+
+// This rank's statistics (saved.mean, saved.stat) become the global batch's, averaged across the ranks in two steps
+// (see shaders/batch_norm/sync_stats.comp), and the running statistics are updated from those.
+void sync_statistics(const Saved& s, Tensor running_mean, Tensor running_var, float momentum) {
+  Graph& g = s.x.graph();
+  Tensor global_mean = g.temporary("batch_norm2d.global_mean", {s.c});
+  Tensor var = g.temporary("batch_norm2d.var", {s.c});
+  const float count = float(s.n * s.hw) * float(World::get().size());
+  auto phase = [&](uint32_t p) {
+    Node n = make_node(kOp, "batch_norm/sync_stats",
+                       {inout(s.mean), inout(s.stat), inout(global_mean), inout(var), inout(running_mean),
+                        inout(running_var)},
+                       grid_1d(s.c, 64), {p});
+    n.set_push(SyncPush{uint32_t(s.c), s.eps, momentum, count});
+    g.dispatch(std::move(n));
+  };
+  phase(0);
+  g.average_across_ranks({global_mean});
+  phase(1);
+  g.average_across_ranks({var});
+  phase(2);
 }
 
 }  // namespace
@@ -140,6 +168,7 @@ Tensor batch_norm2d(Tensor x, Tensor gamma, Tensor beta, Tensor running_mean, Te
     fail("{}: training needs more than one value per channel; input '{}' has shape {}", kOp, x.name(), shape_str(s));
 
   Saved saved{x, gamma, running_mean, running_var, train, n, c, hw, eps};
+  saved.sync = train && g.sync_batch_norm && World::get().distributed();
   if (train) {
     saved.mean = g.temporary("batch_norm2d.mean", {c});
     saved.stat = g.temporary("batch_norm2d.rstd", {c});
@@ -147,8 +176,10 @@ Tensor batch_norm2d(Tensor x, Tensor gamma, Tensor beta, Tensor running_mean, Te
     Node stats = gpu_profile(g) ? make_node("batch_norm2d", "batch_norm/stats_subgroup", std::move(b), grid_1d(c, 1),
                                             {row_workgroup_size(n * hw)})
                                 : make_node("batch_norm2d", "batch_norm/stats", std::move(b), grid_1d(c, 8));
-    stats.set_push(StatsPush{uint32_t(n), uint32_t(c), uint32_t(hw), eps, momentum});
+    // SyncBatchNorm updates the running statistics once, from the global batch's (below).
+    stats.set_push(StatsPush{uint32_t(n), uint32_t(c), uint32_t(hw), eps, saved.sync ? 0.0f : momentum});
     g.dispatch(std::move(stats));
+    if (saved.sync) sync_statistics(saved, running_mean, running_var, momentum);
   }
 
   Tensor y = g.temporary(kOp, s);
@@ -189,6 +220,10 @@ Tensor batch_norm2d(Tensor x, Tensor gamma, Tensor beta, Tensor running_mean, Te
     Tensor sum_dy_xhat, sum_dy;
     if (want_gamma || want_beta || (want_x && saved.batch_stats))
       std::tie(sum_dy_xhat, sum_dy) = channel_grad_sums(saved, dz);
+    // SyncBatchNorm: the input gradient needs the sums over the global batch. Their mean over the ranks divided by
+    // this rank's count is the global sum over the global count, and as gamma's and beta's gradients the means are
+    // what the gradient all-reduce would make of the ranks' own sums anyway.
+    if (saved.sync && sum_dy.valid()) saved.x.graph().average_across_ranks({sum_dy_xhat, sum_dy});
     if (want_x) grads[0] = input_grad(saved, dz, sum_dy_xhat, sum_dy);
     if (want_gamma) grads[1] = sum_dy_xhat;
     if (want_beta) grads[2] = sum_dy;

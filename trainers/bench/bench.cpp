@@ -12,6 +12,8 @@ void register_bench_deform(CLI::App& bench);
 void register_bench_stpose_encoder(CLI::App& bench);
 void register_bench_graph(CLI::App& bench);
 void register_bench_rmtrack(CLI::App& bench);
+void register_bench_allreduce(CLI::App& bench);
+void register_bench_ddp(CLI::App& bench);
 
 void register_bench(CLI::App& app) {
   auto* bench = app.add_subcommand("bench", "Benchmarks (warm-up, repeats, medians)");
@@ -24,6 +26,8 @@ void register_bench(CLI::App& app) {
   register_bench_stpose_encoder(*bench);
   register_bench_graph(*bench);
   register_bench_rmtrack(*bench);
+  register_bench_allreduce(*bench);
+  register_bench_ddp(*bench);
 }
 
 }  // namespace vkp::cli

@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -19,11 +20,13 @@
 #include "render/mesh.h"
 #include "render/renderer.h"
 #include "runtime/device.h"
+#include "runtime/distributed.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
 #include "trainers/bench/support.h"
+#include "trainers/cli/distributed_options.h"
 #include "trainers/rmtrack/pipeline.h"
 
 namespace vkp::cli {
@@ -268,7 +271,73 @@ void run_bench_rmtrack(const Options& o) {
   fmt::print("load average at end: {:.2f}\n", load_average());
 }
 
+// `vkpose bench ddp` (under mpirun): RMTrack's training step with the global batch split among the ranks, with the
+// all-reduce overlapped with the backward pass and after it: the slowest rank's median step, samples/s, and how long
+// the step waited on the all-reduce once its backward pass had ended.
+void run_bench_ddp(const Options& o) {
+  World& world = World::get();
+  if (o.batch % world.size() != 0)
+    fail("bench ddp: --batch {} (the global batch) does not divide among {} ranks", o.batch, world.size());
+  const RmtrackConfig model = o.model == "paper" ? RmtrackConfig::paper() : RmtrackConfig::demo();
+  std::shared_ptr<Device> dev = Device::open();
+  const char* threads = std::getenv("LP_NUM_THREADS");
+  fmt::print("device: {}; {} rank(s), LP_NUM_THREADS {}; load average {:.2f}\n", dev->profile().name, world.size(),
+             threads ? threads : "unset", load_average());
+  fmt::print("model: {} (ViT depth {} width {}), global batch {} = {} per rank, {} repeats\n", o.model,
+             model.vit.depth, model.vit.width, o.batch, o.batch / world.size(), o.repeats);
+  MeshLibrary meshes;
+  meshes.add(make_bumpy_sphere(5, 50.0, 0.1, 1));
+  const double diameter_m = 2 * meshes.mesh(0).bounding_radius() * 1e-3;
+  Rng rng(3, "bench_rmtrack");
+  auto frame = std::make_shared<std::vector<float>>(size_t(3 * o.frame_width * o.frame_height));
+  for (float& v : *frame) v = float(rng.uniform());
+  const std::vector<RmtrackItem> all = make_items(o.batch, o, frame, diameter_m, rng);
+  std::vector<RmtrackItem> mine;
+  for (size_t b = size_t(world.rank()); b < all.size(); b += size_t(world.size())) mine.push_back(all[b]);
+  RmtrackPipelineOptions po;
+  po.batch = int(mine.size());
+  po.frame_width = o.frame_width;
+  po.frame_height = o.frame_height;
+  po.training = true;
+  po.optimizer.lr = 1e-4;
+  for (bool overlap : {true, false}) {
+    world.gradient_sync.overlap = overlap;
+    RmtrackPipeline train(dev, std::make_shared<ParameterStore>(7), meshes, model, po);
+    std::vector<double> exposed;
+    const double step_ms = bench::slowest_rank(median_ms(o.repeats, [&] {
+      train.run(mine);
+      exposed.push_back(train.step().exposed_allreduce_ms());
+    }));
+    const double wait_ms = bench::slowest_rank(median(exposed));
+    if (overlap)
+      fmt::print("parameters: {:.2f} M ({:.1f} MiB of gradients)\n", train.step().stats().gradient_floats / 1e6,
+                 train.step().stats().gradient_floats * 4.0 / (1 << 20));
+    fmt::print(
+        "{:<28} step {:8.1f} ms  {:7.2f} samples/s  waiting on the all-reduce {:6.1f} ms ({:4.1f}%)  {} command "
+        "buffer(s), {} bucket(s); first run {:.0f} ms\n",
+        overlap ? "all-reduce overlapped:" : "all-reduce after backward:", step_ms, 1000.0 * o.batch / step_ms,
+        wait_ms, 100.0 * wait_ms / step_ms, train.step().stats().command_buffers,
+        train.step().stats().gradient_buckets, bench::first_run_ms());
+  }
+}
+
 }  // namespace
+
+void register_bench_ddp(CLI::App& bench) {
+  auto* cmd = bench.add_subcommand(
+      "ddp", "RMTrack's data-parallel training step under mpirun: step time, samples/s, all-reduce wait");
+  static Options options;
+  options.model = "demo";
+  cmd->add_option("--repeats", options.repeats, "Timed runs (after one warm-up); the median is shown")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--batch", options.batch, "Global batch size")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--model", options.model, "paper (112x112, 14 x 384) or demo (64x64, 2 x 128)")
+      ->check(CLI::IsMember({"paper", "demo"}))
+      ->capture_default_str();
+  add_distributed_options(*cmd);
+  cmd->callback([] { run_bench_ddp(options); });
+}
 
 void register_bench_rmtrack(CLI::App& bench) {
   auto* cmd = bench.add_subcommand("rmtrack", "RMTrack: render, network forward, full training step, tracking fps");

@@ -10,6 +10,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "runtime/distributed.h"
 #include "runtime/error.h"
 #include "runtime/random.h"
 
@@ -18,6 +19,15 @@ namespace vkp::bench {
 double& first_run_ms() {
   static thread_local double ms = 0;
   return ms;
+}
+
+double slowest_rank(double ms) {
+  World& world = World::get();
+  if (!world.distributed()) return ms;
+  std::vector<double> all(size_t(world.size()), 0.0);
+  all[size_t(world.rank())] = ms;
+  world.sum(all.data(), all.size(), "collecting the timings");
+  return *std::max_element(all.begin(), all.end());
 }
 
 double median(std::vector<double> v) {

@@ -35,6 +35,9 @@ double median_ms(int repeats, Fn&& fn) {
 // Uniform in [lo, hi), from the project's seeded generator.
 std::vector<float> random_data(int64_t count, uint64_t seed, double lo = -1.0, double hi = 1.0);
 
+// Under mpirun: the largest of every rank's `ms` (a collective ends for all when the slowest rank finishes).
+double slowest_rank(double ms);
+
 double load_average();    // the 1-minute figure of /proc/loadavg, -1 where unreadable
 double process_cpu_ms();  // user + system time of the whole process, lavapipe's worker threads included
 

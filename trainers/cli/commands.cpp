@@ -3,6 +3,7 @@
 #include <CLI/CLI.hpp>
 
 #include "runtime/device.h"
+#include "runtime/distributed.h"
 #include "runtime/error.h"
 
 namespace vkp::cli {
@@ -55,6 +56,13 @@ void register_devices(CLI::App& app) {
     for (const auto& p : profiles) {
       fmt::print("{} [{}] {}\n{}\n", p.index == selected ? '*' : ' ', p.index, p.name, p.describe());
     }
+    // Under mpirun: which device each rank takes (node-local rank l takes the l-th of the best kind by default).
+    World& world = World::get();
+    if (!world.distributed()) return;
+    std::string mine = fmt::format("rank {} (node-local rank {} of {}): [{}] {}", world.rank(), world.local_rank(),
+                                   world.local_size(), selected, profiles[selected].name);
+    std::vector<std::string> lines = world.gather(mine, "listing each rank's device");
+    for (const std::string& line : lines) fmt::print("{}\n", line);
   });
 }
 

@@ -3,6 +3,8 @@
 
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "runtime/distributed.h"
+#include "trainers/cli/distributed_options.h"
 #include "trainers/cli/option_checks.h"
 #include "trainers/tools/mlp_example.h"
 #include "trainers/tools/sweep.h"
@@ -14,7 +16,7 @@ void register_train_mlp(CLI::App& train) {
   static MlpConfig config;
   static std::string device_selector, metrics;
   cmd->add_option("--steps", config.steps, "Training steps")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--batch", config.batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--batch", config.batch, "Batch size (under mpirun the global batch, split among the ranks)")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--hidden", config.hidden, "Hidden width")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--layers", config.hidden_layers, "Hidden layers")
       ->capture_default_str()
@@ -33,9 +35,11 @@ void register_train_mlp(CLI::App& train) {
   cmd->add_option("--checkpoint-every", config.checkpoint_every, "Also write the checkpoint every N steps")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--resume", config.resume, "Continue from this checkpoint up to --steps in total");
+  add_distributed_options(*cmd);
   cmd->callback([] {
     auto device = Device::open({.selector = device_selector});
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
+    print_data_parallel(config.batch);
     fmt::print("mlp: {} inputs, {} x {} hidden (ReLU), {} outputs, batch {}, {} steps, Adam lr {}\n", config.inputs,
                config.hidden_layers, config.hidden, config.outputs, config.batch, config.steps, config.lr);
     if (!config.resume.empty()) fmt::print("resuming from {}\n", config.resume);
@@ -56,7 +60,7 @@ void register_train_mlp(CLI::App& train) {
       fmt::print(", {:.3f} ms on the device (timestamps), {:.3f} ms host overhead\n\n{}", r.device_ms_per_step,
                  r.wall_ms_per_step - r.device_ms_per_step, r.profile_table);
     fmt::print("\n");
-    if (!metrics.empty())
+    if (!metrics.empty() && World::get().root())
       write_run_metrics(metrics, {{"final_loss", last}, {"first_loss", first}, {"ms_per_step", r.wall_ms_per_step}});
   });
 }

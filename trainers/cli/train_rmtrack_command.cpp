@@ -5,6 +5,7 @@
 
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "trainers/cli/distributed_options.h"
 #include "trainers/cli/option_checks.h"
 #include "trainers/cli/rmtrack_options.h"
 #include "trainers/cli/validation_options.h"
@@ -179,10 +180,12 @@ void register_train_rmtrack(CLI::App& train) {
   cmd->add_option("--checkpoint-every", config.checkpoint_every, "Checkpoint every N steps")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--resume", config.resume, "Continue from this checkpoint up to --steps in total");
+  add_distributed_options(*cmd);
   cmd->callback([] {
     options.resolve_model();
     auto device = Device::open({.selector = device_selector});
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
+    print_data_parallel(config.batch);
     print_rmtrack_train_setup(config);
     if (!config.val_scenes.empty() && !config.val_split.empty() && config.val_split != config.split)
       fmt::print(
@@ -238,7 +241,7 @@ void register_train_rmtrack(CLI::App& train) {
     if (config.profile)
       fmt::print(", {:.1f} ms on the device (timestamps)\n\n{}", r.device_ms_per_step, r.profile_table);
     fmt::print("\n");
-    if (!metrics.empty()) {
+    if (!metrics.empty() && World::get().root()) {
       std::map<std::string, double> m = {{"loss_tail_mean", tail_mean},
                                          {"zero_prediction_loss", r.zero_prediction_loss}};
       if (!r.validations.empty()) {

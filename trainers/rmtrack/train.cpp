@@ -13,7 +13,9 @@
 
 #include "render/image_io.h"
 #include "runtime/device.h"
+#include "runtime/distributed.h"
 #include "runtime/error.h"
+#include "runtime/gradient_sync.h"
 #include "runtime/parameters.h"
 #include "runtime/random.h"
 #include "trainers/io/checkpoint.h"
@@ -283,9 +285,10 @@ RmtrackSamples split_samples(const RmtrackTrainConfig& c) {
 }
 
 // The training step's options for frames of `data`.
+// Data-parallel (under mpirun): each rank's step takes its share of the global batch, c.batch / ranks items.
 RmtrackPipelineOptions training_pipeline_options(const RmtrackTrainConfig& c, const RmtrackDataset& data) {
   RmtrackPipelineOptions po;
-  po.batch = c.batch;
+  po.batch = c.batch / World::get().size();
   po.frame_width = data.width();
   po.frame_height = data.height();
   po.training = true;
@@ -319,6 +322,11 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
                                  const RmtrackTrainCallbacks& callbacks) {
   RmtrackTrainConfig c = config;
   check_train_config(c);
+  // Data-parallel: every rank draws the same global batch (the same RNG) and trains on the items at its positions
+  // (rank, rank + ranks, ...); the step averages the gradients, the losses printed are the ranks' mean.
+  World& world = World::get();
+  const int ranks = world.size();
+  if (c.batch % ranks != 0) fail("rmtrack: batch {} (the global batch) does not divide among {} ranks", c.batch, ranks);
   RmtrackSamples samples = split_samples(c);
   RmtrackDataset& data = *samples.data;
   RmtrackDataset& vdata = samples.validation_data();
@@ -359,6 +367,7 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
   }
   double excluded_ms = 0;  // checkpoints and validation, kept out of the per-step time
   auto save = [&](int steps_done) {
+    if (!world.root()) return;  // every rank holds the same parameters
     auto begin = Clock::now();
     save_checkpoint(c.checkpoint, *store, pipeline.optimizer(),
                     {.step = uint64_t(steps_done),
@@ -376,6 +385,7 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
   };
 
   std::ofstream exported;
+  if (!c.export_samples.empty() && ranks > 1) fail("rmtrack: --export-samples runs on one rank only");
   if (!c.export_samples.empty()) {
     exported.open(c.export_samples, std::ios::binary | (result.first_step > 0 ? std::ios::app : std::ios::trunc));
     if (!exported) fail("rmtrack: cannot write the exported samples '{}'", c.export_samples);
@@ -383,23 +393,32 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
   double device_ms = 0;
   const auto start = Clock::now();
   auto last_report = start;
-  std::vector<RmtrackItem> items(size_t(c.batch));
+  std::vector<RmtrackItem> global_items(size_t(c.batch)), items;
+  auto mean_over_ranks = [&](double value, const char* what, int step) {
+    return ranks > 1 ? world.average(value, fmt::format("the mean {} of step {}", what, step + 1)) : value;
+  };
   for (int s = result.first_step; s < c.steps; ++s) {
-    draw_items(data, train, c, rng, items);
-    const double zero_loss = pipeline.zero_prediction_loss(items);
+    draw_items(data, train, c, rng, global_items);
+    items.clear();
+    for (size_t b = size_t(world.rank()); b < global_items.size(); b += size_t(ranks)) items.push_back(global_items[b]);
+    const double zero_loss = mean_over_ranks(pipeline.zero_prediction_loss(items), "zero-prediction loss", s);
     result.zero_prediction_losses.push_back(float(zero_loss));
     result.zero_prediction_loss += zero_loss / double(c.steps - result.first_step);
     pipeline.optimizer()->set_lr(rmtrack_learning_rate(c, s));
-    const float loss = pipeline.run(items);
-    if (!std::isfinite(loss)) fail("rmtrack: loss became {} at step {}", loss, s);
+    const float rank_loss = pipeline.run(items);
+    if (!std::isfinite(rank_loss)) fail("rmtrack: loss became {} at step {}", rank_loss, s);
+    const float loss = float(mean_over_ranks(rank_loss, "loss", s));
     result.losses.push_back(loss);
     if (c.flow_loss_weight > 0) {
-      result.flow_losses.push_back(pipeline.flow_loss());
-      result.zero_flow_loss += pipeline.zero_flow_loss() / double(c.steps - result.first_step);
+      result.flow_losses.push_back(float(mean_over_ranks(pipeline.flow_loss(), "flow loss", s)));
+      result.zero_flow_loss += mean_over_ranks(pipeline.zero_flow_loss(), "zero-flow loss", s) /
+                               double(c.steps - result.first_step);
     }
-    if (s == result.first_step && !c.dump_inputs_dir.empty()) dump_inputs(pipeline, c.dump_inputs_dir);
+    if (s == result.first_step && !c.dump_inputs_dir.empty() && world.root()) dump_inputs(pipeline, c.dump_inputs_dir);
     if (exported.is_open()) export_step(pipeline, items, exported, c.export_samples);
     if (c.profile) device_ms += pipeline.step().device_ms();
+    if (const int every = World::get().gradient_sync.check_sync_every; every > 0 && (s + 1) % every == 0)
+      check_parameters_in_sync(*store, fmt::format("after step {}", s + 1));
     const auto now = Clock::now();
     if (callbacks.progress && (s + 1 == c.steps || std::chrono::duration<double>(now - last_report).count() > 1.0)) {
       const double elapsed_s = (ms_since(start) - excluded_ms) / 1e3;

@@ -1,7 +1,6 @@
 #include "trainers/tools/mlp_example.h"
 
 #include <algorithm>
-#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <map>
@@ -12,10 +11,13 @@
 #include "layers/ops/loss.h"
 #include "layers/optimizers.h"
 #include "runtime/device.h"
+#include "runtime/distributed.h"
 #include "runtime/error.h"
+#include "runtime/gradient_sync.h"
 #include "runtime/graph.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
+#include "trainers/common/epoch_order.h"
 #include "trainers/io/checkpoint.h"
 
 namespace vkp {
@@ -54,61 +56,6 @@ TeacherData make_teacher_data(const MlpConfig& c) {
   return d;
 }
 
-// Sample indices in a freshly shuffled order each epoch. Its whole state is the RNG's state before the current
-// epoch's shuffle, the epoch count and the position in the epoch: three numbers in a checkpoint.
-class EpochOrder {
- public:
-  EpochOrder(int samples, uint64_t seed) : rng_(seed, "mlp.order"), order_(size_t(samples)), cursor_(order_.size()) {}
-
-  int next() {
-    if (cursor_ == order_.size()) start_epoch();
-    return order_[cursor_++];
-  }
-  uint64_t epochs_started() const { return epochs_; }
-
-  std::map<std::string, std::string> state() const {
-    return {{"mlp.order.rng", std::to_string(epoch_rng_state_)},
-            {"mlp.order.epoch", std::to_string(epochs_)},
-            {"mlp.order.cursor", std::to_string(cursor_)}};
-  }
-  void restore(const std::map<std::string, std::string>& state, const std::string& path) {
-    auto number = [&](const std::string& key) {
-      auto it = state.find(key);
-      if (it == state.end()) fail("mlp: checkpoint '{}' has no '{}' (data order state)", path, key);
-      uint64_t value = 0;
-      const std::string& text = it->second;
-      auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
-      if (ec != std::errc() || end != text.data() + text.size())
-        fail("mlp: checkpoint '{}': '{}' is '{}', not a non-negative integer", path, key, text);
-      return value;
-    };
-    const uint64_t rng_state = number("mlp.order.rng"), epochs = number("mlp.order.epoch"),
-                   cursor = number("mlp.order.cursor");
-    if (epochs == 0) return;  // saved before the first sample was drawn
-    if (cursor > order_.size())
-      fail("mlp: checkpoint '{}': data cursor {} beyond the {} samples", path, cursor, order_.size());
-    rng_.set_state(rng_state);
-    start_epoch();  // redraws the saved epoch's order, leaving the RNG where it was
-    epochs_ = epochs;
-    cursor_ = size_t(cursor);
-  }
-
- private:
-  void start_epoch() {
-    epoch_rng_state_ = rng_.state();
-    std::iota(order_.begin(), order_.end(), 0);
-    for (size_t i = order_.size(); i-- > 1;) std::swap(order_[i], order_[rng_.below(i + 1)]);
-    cursor_ = 0;
-    ++epochs_;
-  }
-
-  Rng rng_;
-  std::vector<int> order_;
-  size_t cursor_;
-  uint64_t epochs_ = 0;
-  uint64_t epoch_rng_state_ = 0;
-};
-
 }  // namespace
 
 std::string mlp_config_json(const MlpConfig& c) {
@@ -131,11 +78,19 @@ MlpResult train_mlp(std::shared_ptr<Device> device, const MlpConfig& c,
   if (uint64_t(c.samples) * uint64_t(c.inputs + c.outputs) * sizeof(float) > (uint64_t(1) << 32))
     fail("mlp: {} samples of {} + {} values exceed the 4 GiB the example holds in host memory", c.samples, c.inputs,
          c.outputs);
+  // Data-parallel: every rank draws the same global batches and takes every ranks-th sample of each (a disjoint
+  // share; together the global batch), and the step averages the gradients, so N ranks train as one would.
+  World& world = World::get();
+  const int ranks = c.data_parallel ? world.size() : 1, rank = c.data_parallel ? world.rank() : 0;
+  if (c.batch % ranks != 0)
+    fail("mlp: batch {} (the global batch) does not divide among {} ranks", c.batch, ranks);
+  const int local_batch = c.batch / ranks;
   TeacherData data = make_teacher_data(c);
 
   Graph g(device, Graph::Mode::Capture, std::make_shared<ParameterStore>(c.seed));
-  Tensor x = g.input("x", {c.batch, c.inputs});
-  Tensor target = g.input("target", {c.batch, c.outputs});
+  g.sync_gradients = c.data_parallel;
+  Tensor x = g.input("x", {local_batch, c.inputs});
+  Tensor target = g.input("target", {local_batch, c.outputs});
   Tensor h = x;
   int64_t width = c.inputs;
   for (int l = 0; l < c.hidden_layers; ++l) {
@@ -155,7 +110,7 @@ MlpResult train_mlp(std::shared_ptr<Device> device, const MlpConfig& c,
   result.unplanned_bytes = step.stats().unplanned_bytes;
 
   // Batches in a shuffled order per epoch, fixed by the seed.
-  EpochOrder order(c.samples, c.seed);
+  EpochOrder order(c.samples, c.seed, "mlp.order");
   const std::string config_json = mlp_config_json(c);
   if (!c.resume.empty()) {
     CheckpointInfo info = load_checkpoint(c.resume, g.parameters(), &adam, config_json);
@@ -168,6 +123,7 @@ MlpResult train_mlp(std::shared_ptr<Device> device, const MlpConfig& c,
   }
   double checkpoint_ms = 0;  // kept out of the per-step time
   auto save = [&](int steps_done) {
+    if (rank != 0) return;  // rank 0 writes; every rank holds the same parameters
     auto begin = std::chrono::steady_clock::now();
     save_checkpoint(c.checkpoint, g.parameters(), &adam,
                     {.step = uint64_t(steps_done),
@@ -177,13 +133,14 @@ MlpResult train_mlp(std::shared_ptr<Device> device, const MlpConfig& c,
     checkpoint_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - begin).count();
   };
 
-  std::vector<float> bx(size_t(c.batch * c.inputs)), by(size_t(c.batch * c.outputs));
+  std::vector<float> bx(size_t(local_batch * c.inputs)), by(size_t(local_batch * c.outputs));
   double device_ms = 0;
   auto start = std::chrono::steady_clock::now();
   auto last_report = start;
   for (int s = result.first_step; s < c.steps; ++s) {
-    for (int b = 0; b < c.batch; ++b) {
-      int sample = order.next();
+    const std::vector<int> shard = order.next_shard(c.batch, rank, ranks);
+    for (int b = 0; b < local_batch; ++b) {
+      const int sample = shard[size_t(b)];
       std::copy_n(&data.x[size_t(sample * c.inputs)], c.inputs, &bx[size_t(b * c.inputs)]);
       std::copy_n(&data.y[size_t(sample * c.outputs)], c.outputs, &by[size_t(b * c.outputs)]);
     }
@@ -192,8 +149,11 @@ MlpResult train_mlp(std::shared_ptr<Device> device, const MlpConfig& c,
     step.run();
     float value = step.read_scalar(loss);
     if (!std::isfinite(value)) fail("mlp: loss became {} at step {}", value, s);
+    if (ranks > 1) value = float(world.average(value, fmt::format("the mean loss of step {}", s + 1)));
     result.losses.push_back(value);
     if (c.profile) device_ms += step.device_ms();
+    if (const int every = World::get().gradient_sync.check_sync_every; every > 0 && (s + 1) % every == 0)
+      check_parameters_in_sync(g.parameters(), fmt::format("after step {}", s + 1));
     auto now = std::chrono::steady_clock::now();
     if (progress && (s + 1 == c.steps || std::chrono::duration<double>(now - last_report).count() > 1.0)) {
       double elapsed = std::chrono::duration<double>(now - start).count();
@@ -206,6 +166,7 @@ MlpResult train_mlp(std::shared_ptr<Device> device, const MlpConfig& c,
   const int trained = c.steps - result.first_step;
   double total_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   result.wall_ms_per_step = (total_ms - checkpoint_ms) / trained;
+  result.final_parameters = g.parameters().snapshot();
   if (c.profile) {
     result.device_ms_per_step = device_ms / trained;
     result.profile_table = CompiledStep::format_profile(step.profile());

@@ -1,0 +1,82 @@
+#!/usr/bin/env bash
+# `mpirun -np 2 vkpose ...` end to end (test ddp.cli): each rank's device, one output stream, a killed rank, a hung
+# rank. Arguments: the vkpose executable, mpirun, an output folder.
+set -euo pipefail
+vkpose=$1
+mpirun=$2
+out=$3
+rm -rf "$out"
+mkdir -p "$out"
+
+# The pid of the vkpose process that is rank $1 of the job (Open MPI puts the rank in each process's environment).
+rank_pid() {
+  for pid in $(pgrep -f "$vkpose train mlp"); do
+    if tr '\0' '\n' < "/proc/$pid/environ" 2> /dev/null | grep -qx "OMPI_COMM_WORLD_RANK=$1"; then
+      echo "$pid"
+      return 0
+    fi
+  done
+  return 1
+}
+
+wait_for_file() {
+  for _ in $(seq 1 600); do
+    [ -s "$1" ] && return 0
+    sleep 0.2
+  done
+  echo "cli_ranks: $1 did not appear within 120 s" >&2
+  return 1
+}
+
+# Each rank's device, printed once by rank 0.
+"$mpirun" -np 2 "$vkpose" devices > "$out/devices.txt"
+grep -q '^rank 0 (node-local rank 0 of 2): \[' "$out/devices.txt"
+grep -q '^rank 1 (node-local rank 1 of 2): \[' "$out/devices.txt"
+
+# One progress stream and one result, from rank 0; the checkpoint written once.
+"$mpirun" -np 2 "$vkpose" train mlp --steps 60 --batch 32 --checkpoint "$out/two.safetensors" > "$out/two.txt"
+test "$(grep -c '^device: ' "$out/two.txt")" -eq 1
+test "$(grep -c '^loss: ' "$out/two.txt")" -eq 1
+grep -q '^data-parallel: 2 ranks, 16 samples each per step' "$out/two.txt"
+test -s "$out/two.safetensors"
+# A global batch that does not divide among the ranks is refused, naming both.
+if "$mpirun" -np 2 "$vkpose" train mlp --steps 2 --batch 33 > /dev/null 2> "$out/odd.err"; then
+  echo "cli_ranks: --batch 33 on 2 ranks was accepted" >&2
+  exit 1
+fi
+grep -q 'batch 33 (the global batch) does not divide among 2 ranks' "$out/odd.err"
+
+# A command that does not run data-parallel is refused under mpirun, not run once per rank.
+if "$mpirun" -np 2 "$vkpose" train stpose --help > /dev/null 2> "$out/stpose.err"; then
+  echo "cli_ranks: train stpose ran under mpirun" >&2
+  exit 1
+fi
+grep -q "'vkpose train stpose' does not run data-parallel" "$out/stpose.err"
+
+# A killed rank ends the job (mpirun names it); the last checkpoint stays intact and one rank resumes from it.
+"$mpirun" -np 2 "$vkpose" train mlp --steps 20000 --checkpoint-every 100 --checkpoint "$out/kill.safetensors" \
+  > "$out/kill.txt" 2> "$out/kill.err" &
+job=$!
+wait_for_file "$out/kill.safetensors"
+kill -9 "$(rank_pid 1)"
+if wait "$job"; then
+  echo "cli_ranks: the job went on after rank 1 was killed" >&2
+  exit 1
+fi
+grep -q 'rank 1' "$out/kill.err"
+"$vkpose" train mlp --steps 20000 --resume "$out/kill.safetensors" > "$out/resume.txt"
+grep -q '^resuming from ' "$out/resume.txt"
+grep -q '^loss: step [1-9][0-9]*01 ' "$out/resume.txt"
+
+# A rank that hangs (stopped): the other fails after VKPOSE_MPI_TIMEOUT naming itself and the wait, and the job ends.
+VKPOSE_MPI_TIMEOUT=3 "$mpirun" -np 2 "$vkpose" train mlp --steps 20000 --checkpoint-every 100 \
+  --checkpoint "$out/hang.safetensors" > "$out/hang.txt" 2> "$out/hang.err" &
+job=$!
+wait_for_file "$out/hang.safetensors"
+kill -STOP "$(rank_pid 1)"
+if wait "$job"; then
+  echo "cli_ranks: the job went on while rank 1 hung" >&2
+  exit 1
+fi
+grep -q 'rank 0 of 2: .*did not answer within 3 s' "$out/hang.err"
+echo "cli_ranks: all checks passed"
