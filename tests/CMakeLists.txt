@@ -46,6 +46,12 @@ if(VKPOSE_WITH_MPI)
                                     $<TARGET_FILE:vkpose_cli> ${MPIEXEC_EXECUTABLE} ddp_rmtrack)
   set_tests_properties(ddp.rmtrack PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;${VKPOSE_MPI_ENVIRONMENT}"
                                               PROCESSORS 2 TIMEOUT 600)
+  # PoseLecTr, STPose and the event-pose transformer (ResNet50 with BatchNorm) on two ranks with --sync-bn against
+  # one rank at the same global batch.
+  add_test(NAME ddp.trainers COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/distributed/trainers_ranks.sh
+                                     $<TARGET_FILE:vkpose_cli> ${MPIEXEC_EXECUTABLE} ddp_trainers)
+  set_tests_properties(ddp.trainers PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;${VKPOSE_MPI_ENVIRONMENT}"
+                                                PROCESSORS 2 TIMEOUT 900)
 endif()
 # vkpose against PyTorch/torchvision on resnet50 and vgg19 (forward, one training step's gradients), through `vkpose
 # run` and scripts/export_torchvision_weights.py. Fails, never skips, without python3-torch (scripts/setup.sh).

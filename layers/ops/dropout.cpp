@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "layers/ops/op_support.h"
+#include "runtime/distributed.h"
 
 namespace vkp {
 
@@ -47,8 +48,10 @@ Tensor dropout(Tensor x, float p) {
                                          [](const Node& n) { return n.op == "dropout"; }));
   DropoutPush push;
   push.count = uint32_t(x.numel());
-  push.seed_lo = uint32_t(g.seed);
-  push.seed_hi = uint32_t(g.seed >> 32);
+  // Each rank of a data-parallel job draws its own masks, as it draws its own samples (rank 0 the single process's).
+  const uint64_t seed = g.seed ^ (uint64_t(World::get().rank()) * 0x9e3779b97f4a7c15ull);
+  push.seed_lo = uint32_t(seed);
+  push.seed_hi = uint32_t(seed >> 32);
   push.salt = salt;
   push.threshold = uint32_t(std::min(std::ldexp(double(p), 32), 4294967295.0));
   push.scale = float(1.0 / (1.0 - double(p)));

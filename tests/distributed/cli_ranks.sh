@@ -47,11 +47,11 @@ fi
 grep -q 'batch 33 (the global batch) does not divide among 2 ranks' "$out/odd.err"
 
 # A command that does not run data-parallel is refused under mpirun, not run once per rank.
-if "$mpirun" -np 2 "$vkpose" train stpose --help > /dev/null 2> "$out/stpose.err"; then
-  echo "cli_ranks: train stpose ran under mpirun" >&2
+if "$mpirun" -np 2 "$vkpose" track --help > /dev/null 2> "$out/track.err"; then
+  echo "cli_ranks: track ran under mpirun" >&2
   exit 1
 fi
-grep -q "'vkpose train stpose' does not run data-parallel" "$out/stpose.err"
+grep -q "'vkpose track' does not run data-parallel" "$out/track.err"
 
 # A killed rank ends the job (mpirun names it); the last checkpoint stays intact and one rank resumes from it.
 "$mpirun" -np 2 "$vkpose" train mlp --steps 20000 --checkpoint-every 100 --checkpoint "$out/kill.safetensors" \

@@ -13,6 +13,7 @@
 
 #include "data/image.h"
 #include "runtime/clock.h"
+#include "runtime/distributed.h"
 #include "runtime/error.h"
 #include "trainers/common/schedules.h"
 #include "trainers/rmtrack/data.h"
@@ -400,7 +401,9 @@ BopEpochLoopResult run_bop_epochs(const BopEpochLoop& loop, ParameterStore& stor
     report.lr = loop.begin_epoch(epoch);
     double loss_sum = 0;
     for (int s = 0; s < loop.steps_per_epoch; ++s) {
-      const float loss = loop.train_step(epoch, s);
+      float loss = loop.train_step(epoch, s);
+      if (World::get().distributed())  // data-parallel: the mean of the ranks' losses, the global batch's
+        loss = float(World::get().average(loss, fmt::format("the loss of epoch {} step {}", epoch + 1, s + 1)));
       if (!std::isfinite(loss)) fail("{}: loss became {} at epoch {} step {}", loop.who, loss, epoch + 1, s + 1);
       result.losses.push_back(loss);
       loss_sum += loss;

@@ -16,6 +16,7 @@
 #include "layers/optimizers.h"
 #include "runtime/clock.h"
 #include "runtime/device.h"
+#include "runtime/distributed.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
 #include "runtime/parameters.h"
@@ -268,6 +269,8 @@ class PoseLecTrRun {
     val_ = evenly_spread(load_items(o_, o_.train_split, splits_.val, models_info_), size_t(o_.max_val_items));
     if (train_.empty()) fail("poselectr: no usable instances in '{}/{}'", o_.data, o_.train_split);
     if (val_.empty()) fail("poselectr: no validation instances in '{}/{}'", o_.data, o_.train_split);
+    if (batch_ % World::get().size() != 0)
+      fail("poselectr: batch {} (the global batch) does not divide among {} ranks", batch_, World::get().size());
     if (int(train_.size()) < batch_)
       fail("poselectr: {} training instances, fewer than the batch {}", train_.size(), batch_);
     std::set<int> obj_ids;
@@ -324,7 +327,10 @@ class PoseLecTrRun {
     store_ = std::make_shared<ParameterStore>(o_.seed);
     say("poselectr: building and compiling the training and evaluation steps");
     const auto compile_start = Clock::now();
-    trainer_ = std::make_unique<PoseLecTrPipeline>(device_, store_, o_.model, true);
+    // Data-parallel: each rank's training step takes its share of the global batch; every rank evaluates all.
+    PoseLecTrConfig per_rank = o_.model;
+    per_rank.batch = batch_ / World::get().size();
+    trainer_ = std::make_unique<PoseLecTrPipeline>(device_, store_, per_rank, true);
     evaluator_ = std::make_unique<PoseLecTrPipeline>(device_, store_, o_.model, false);
     say(fmt::format("poselectr: {} nodes per training step, compiled in {:.1f} s", trainer_->nodes(),
                     seconds_since(compile_start)));
@@ -357,17 +363,19 @@ class PoseLecTrRun {
     ShuffledOrder order(train_.size(), o_.seed, "poselectr.order");
     Rng jitter_rng(o_.seed, "poselectr.crop_jitter");
     std::vector<PoseLecTrExample> jittered(size_t(o_.crop_jitter > 0 ? batch_ : 0));
-    // A training batch: the next crops in the shuffled order, each re-cropped with jitter when asked.
+    // A training batch: the next crops in the shuffled order, each re-cropped with jitter when asked. Every rank
+    // draws the whole global batch (the same order and jitter) and keeps the crops at its positions.
+    const World& world = World::get();
     auto next_batch = [&] {
       std::vector<const PoseLecTrExample*> b;
       for (int i = 0; i < batch_; ++i) {
         const PoseLecTrItem& item = train_[order.next()];
-        if (jittered.empty()) {
-          b.push_back(&item.example);
-        } else {
+        const PoseLecTrExample* example = &item.example;
+        if (!jittered.empty()) {
           jittered[size_t(i)] = jittered_example(item, o_.crop_jitter, o_.model.image_width, targets_, jitter_rng);
-          b.push_back(&jittered[size_t(i)]);
+          example = &jittered[size_t(i)];
         }
+        if (i % world.size() == world.rank()) b.push_back(example);
       }
       return b;
     };
@@ -386,7 +394,7 @@ class PoseLecTrRun {
          .validate = [&](BopPoseEpochReport& report) { return evaluate(val_, objects_, report, nullptr); },
          .on_best =
              [&](int epoch, int steps_done) {
-               if (o_.checkpoint.empty()) return;
+               if (o_.checkpoint.empty() || !world.root()) return;
                save_checkpoint(
                    o_.checkpoint, *store_, trainer_->optimizer(),
                    {.step = uint64_t(steps_done), .epoch = uint64_t(epoch + 1), .config_json = "{}", .extra = {}});
@@ -410,7 +418,7 @@ class PoseLecTrRun {
     score_baselines(test, test_objects, result_.test, &baseline_estimates);
     result_.test.model_report = evaluate(test, test_objects, result_.test.model, &result_.estimates);
     result_.test.model.epoch = result_.best_epoch;
-    if (!o_.out_dir.empty())
+    if (!o_.out_dir.empty() && World::get().root())
       say(write_bop_pose_outputs(o_.out_dir, "poselectr", result_.estimates, baseline_estimates,
                                  result_.test.model_report) +
           (splits_.test_split ? "" : " (the test crops come from the training split)"));

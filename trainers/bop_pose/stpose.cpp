@@ -21,6 +21,7 @@
 #include "layers/position_embedding.h"
 #include "runtime/clock.h"
 #include "runtime/device.h"
+#include "runtime/distributed.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
 #include "runtime/parameters.h"
@@ -111,8 +112,17 @@ float STPosePipeline::run(const std::vector<STPoseQueries>& batch) {
       }
     }
   }
-  if (real == 0) fail("stpose: a batch without a single object query");
-  for (size_t k = 0; k < b * q; ++k) weight[k] = mask[k] / float(real);
+  // The loss is the mean over the batch's queries. Data-parallel, over the global batch's: each rank weighs its
+  // queries by ranks / (all ranks' queries), so the mean of the ranks' losses (and gradients) is the global batch's
+  // even when the ranks' images hold different numbers of objects.
+  double weight_sum = double(real);
+  World& world = World::get();
+  if (training_ && world.distributed()) {
+    world.sum(&weight_sum, 1, "counting the global batch's queries");
+    weight_sum /= double(world.size());
+  }
+  if (weight_sum == 0) fail("stpose: a batch without a single object query");
+  for (size_t k = 0; k < b * q; ++k) weight[k] = float(double(mask[k]) / weight_sum);
   step_->upload(inputs_.image, image);
   step_->upload(inputs_.boxes, boxes);
   step_->upload(inputs_.box_embedding, sine_box_embedding(boxes, int64_t(h) / 2));
@@ -310,6 +320,8 @@ class STPoseRun {
       train_keys.resize(size_t(o_.max_train_images));
     train_ = load_images(o_, o_.train_split, train_keys, max_q);
     val_ = load_images(o_, o_.train_split, evenly_spread(splits_.val, size_t(o_.max_val_images)), max_q);
+    if (batch_ % World::get().size() != 0)
+      fail("stpose: batch {} (the global batch) does not divide among {} ranks", batch_, World::get().size());
     if (int(train_.size()) < batch_) fail("stpose: {} training images, fewer than the batch {}", train_.size(), batch_);
     // Object classes: the ids of the training split's instances, ascending.
     std::set<int> obj_ids;
@@ -409,7 +421,10 @@ class STPoseRun {
     store_ = std::make_shared<ParameterStore>(o_.seed);
     say("stpose: building and compiling the training and evaluation steps");
     const auto compile_start = Clock::now();
-    trainer_ = std::make_unique<STPosePipeline>(device_, store_, model_, true);
+    // Data-parallel: each rank's training step takes its share of the global batch; every rank evaluates all.
+    STPoseConfig per_rank = model_;
+    per_rank.batch = batch_ / World::get().size();
+    trainer_ = std::make_unique<STPosePipeline>(device_, store_, per_rank, true);
     evaluator_ = std::make_unique<STPosePipeline>(device_, store_, model_, false);
     result_.tokens = trainer_->outputs().tokens;
     result_.kept_tokens = trainer_->outputs().kept_tokens;
@@ -442,7 +457,9 @@ class STPoseRun {
   }
 
   // A training batch: the next images in the shuffled order, one query per instance box, jittered as PoET trains.
+  // Every rank draws the whole global batch (the same order and jitter) and keeps the images at its positions.
   std::vector<STPoseQueries> next_batch(ShuffledOrder& order, Rng& rng) const {
+    const World& world = World::get();
     std::vector<STPoseQueries> b;
     for (int i = 0; i < batch_; ++i) {
       const STPoseImage& im = train_[order.next()];
@@ -458,7 +475,7 @@ class STPoseRun {
         }
         q.boxes.push_back(normalized_box(box, im));
       }
-      b.push_back(std::move(q));
+      if (i % world.size() == world.rank()) b.push_back(std::move(q));
     }
     return b;
   }
@@ -499,7 +516,7 @@ class STPoseRun {
     score_baselines(test_queries, test_objects, result_.test, &baseline_estimates);
     result_.test.model_report = evaluate(test_queries, test_objects, result_.test.model, &result_.estimates);
     result_.test.model.epoch = result_.best_epoch;
-    if (!o_.out_dir.empty())
+    if (!o_.out_dir.empty() && World::get().root())
       say(write_bop_pose_outputs(o_.out_dir, "stpose", result_.estimates, baseline_estimates,
                                  result_.test.model_report));
   }

@@ -55,10 +55,11 @@ void check_runs_under_mpi(int argc, char** argv) {
   std::string words;
   for (int i = 1, taken = 0; i < argc && taken < 2; ++i)
     if (argv[i][0] != '-') words += (taken++ ? " " : "") + std::string(argv[i]);
-  for (const char* allowed : {"devices", "train mlp", "train rmtrack", "bench allreduce", "bench ddp"})
+  for (const char* allowed : {"devices", "train mlp", "train rmtrack", "train poselectr", "train stpose",
+                              "train event-pose", "train camera-pose", "bench allreduce", "bench ddp"})
     if (words == allowed || (words.rfind(allowed, 0) == 0 && std::string(allowed) == "devices")) return;
-  vkp::fail("'vkpose {}' does not run data-parallel; under mpirun only train mlp, train rmtrack, bench allreduce, "
-            "bench ddp and devices do (run it without mpirun)",
+  vkp::fail("'vkpose {}' does not run data-parallel; under mpirun only the train commands, bench allreduce, bench "
+            "ddp and devices do (run it without mpirun)",
             words);
 }
 

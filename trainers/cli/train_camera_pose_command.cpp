@@ -11,6 +11,7 @@
 #include "data/cambridge.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "trainers/cli/distributed_options.h"
 #include "trainers/cli/option_checks.h"
 #include "trainers/cli/validation_options.h"
 #include "trainers/relocalization/camera_pose.h"
@@ -74,6 +75,7 @@ void run(const CameraPoseOptions& o) {
 
   auto device = Device::open({.selector = o.device});
   fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
+  print_data_parallel(c.batch);
   fmt::print(
       "camera-pose ({} config): {} train / {} validation images ({:g}% of dataset_train.txt in chunks of {} "
       "consecutive images of a sequence, never trained on) at {}x{}, VGG19 widths /{} classifier {}{}\n",
@@ -147,6 +149,7 @@ void run(const CameraPoseOptions& o) {
   fmt::print("the last epoch's weights (no epoch is selected), test scored once:\n");
   metrics.merge(
       report_relocalization("test", "camera-pose CNN", labels_of(test_frames), r.predictions, train_labels, "test_"));
+  if (!World::get().root()) return;  // rank 0 writes
   if (!o.metrics.empty()) write_run_metrics(o.metrics, metrics);
   if (!o.predictions.empty()) {
     std::vector<cambridge::Frame> out = test_frames;
@@ -203,6 +206,7 @@ void register_train_camera_pose(CLI::App& train) {
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--device", o.device, "Device index or name substring");
+  add_distributed_options(*cmd);
   cmd->callback([] { run(o); });
 }
 

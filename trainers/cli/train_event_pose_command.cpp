@@ -6,6 +6,7 @@
 #include "data/event_image.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
+#include "trainers/cli/distributed_options.h"
 #include "trainers/cli/option_checks.h"
 #include "trainers/cli/validation_options.h"
 #include "trainers/relocalization/event_pose.h"
@@ -50,6 +51,7 @@ void run(const EventPoseOptions& o) {
 
   auto device = Device::open({.selector = o.device});
   fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
+  print_data_parallel(c.batch);
   fmt::print(
       "event-pose ({} config): {} event images {}x{}, {} split: {} train / {} test; backbone to {}{}, d_model {}, "
       "{} encoder layer(s), {} head\n",
@@ -89,6 +91,7 @@ void run(const EventPoseOptions& o) {
                                       train_labels, "test_"));
   metrics["val_loss"] = selected_val_loss;
   metrics["best_epoch"] = double(r.best_epoch);
+  if (!World::get().root()) return;  // rank 0 writes
   if (!o.metrics.empty()) write_run_metrics(o.metrics, metrics);
   if (!o.predictions.empty()) {
     std::vector<event_camera::StampedPose> out;
@@ -126,6 +129,7 @@ void register_train_event_pose(CLI::App& train) {
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--device", o.device, "Device index or name substring");
+  add_distributed_options(*cmd);
   cmd->callback([] { run(o); });
 }
 

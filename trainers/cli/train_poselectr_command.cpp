@@ -7,6 +7,7 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "trainers/bop_pose/poselectr.h"
+#include "trainers/cli/distributed_options.h"
 #include "trainers/cli/option_checks.h"
 #include "trainers/cli/validation_options.h"
 #include "trainers/tools/sweep.h"
@@ -60,6 +61,7 @@ void register_train_poselectr(CLI::App& train) {
   cmd->add_option("--device", device_selector, "Device index or name substring");
   cmd->add_option("--metrics", metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)")
       ->check(output_file());
+  add_distributed_options(*cmd);
   cmd->callback([] {
     auto parsed = parse_poselectr_variant(variant);
     if (!parsed)
@@ -76,6 +78,7 @@ void register_train_poselectr(CLI::App& train) {
     o.allocentric = allocentric_rotation;
     auto device = Device::open({.selector = device_selector});
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
+    print_data_parallel(model.batch);
     fmt::print(
         "poselectr ({}): {}x{} input, ResNet50{} to layer3, d {}, K {} ({}), {} sections{}{}, d_sk {}, batch {}, "
         "Adam lr {:g} x {:g} per epoch, {} epochs (early stopping, patience {})\n",
@@ -91,7 +94,7 @@ void register_train_poselectr(CLI::App& train) {
     PoseLecTrCallbacks cb = printing_callbacks();
     PoseLecTrTrainResult r = train_poselectr(device, o, cb);
     print_bop_pose_run(poselectr_paper_name(*parsed), r, o.test_split);
-    if (!metrics.empty()) write_run_metrics(metrics, bop_pose_metrics(r));
+    if (!metrics.empty() && World::get().root()) write_run_metrics(metrics, bop_pose_metrics(r));
   });
 }
 

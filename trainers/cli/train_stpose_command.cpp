@@ -7,6 +7,7 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "trainers/bop_pose/stpose.h"
+#include "trainers/cli/distributed_options.h"
 #include "trainers/cli/option_checks.h"
 #include "trainers/cli/validation_options.h"
 #include "trainers/tools/sweep.h"
@@ -115,16 +116,18 @@ void register_train_stpose(CLI::App& train) {
       ->check(output_dir());
   cmd->add_option("--metrics", metrics, "Write the final figures here as JSON (what `vkpose sweep` ranks)")
       ->check(output_file());
+  add_distributed_options(*cmd);
   cmd->callback([] {
     STPoseConfig m = f.apply();
     m.dcn = !no_dcn, m.tas = !no_tas, m.ecn = !no_ecn, m.class_specific = !agnostic;
     f.o.model = m;
     auto device = Device::open({.selector = f.device_selector});
     fmt::print("device: {} ({})\n", device->profile().name, device->profile().type_name());
+    print_data_parallel(m.batch);
     fmt::print("stpose: {}; boxes {}\n", describe(m), stpose_box_source_name(f.o.boxes));
     STPoseTrainResult r = train_stpose(device, f.o, printing_callbacks());
     print_bop_pose_run("STPose", r, f.o.test_split);
-    if (!metrics.empty()) write_run_metrics(metrics, bop_pose_metrics(r));
+    if (!metrics.empty() && World::get().root()) write_run_metrics(metrics, bop_pose_metrics(r));
   });
 }
 

@@ -20,6 +20,7 @@
 #include "layers/ops/matmul.h"
 #include "runtime/clock.h"
 #include "runtime/device.h"
+#include "runtime/distributed.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
 #include "runtime/random.h"
@@ -153,11 +154,17 @@ std::shared_ptr<ParameterStore> prepare_vgg19(const std::shared_ptr<Device>& dev
     fail("camera-pose: VGG19 fine-tuning batch {} and lr {} must be positive", f.batch, f.lr);
   const int64_t batch = std::min<int64_t>(f.batch, n);  // drop_last
   const PoseTargets targets = pose_targets(train_labels);
+  // Data-parallel: each rank trains on the images at its positions of every global batch.
+  const World& world = World::get();
+  if (batch % world.size() != 0)
+    fail("camera-pose: VGG19 fine-tuning batch {} (the global batch) does not divide among {} ranks", batch,
+         world.size());
+  const int64_t rank_batch = batch / world.size();
 
   Graph g(device, Graph::Mode::Capture, store);
   g.seed = c.seed;
-  Tensor image = g.input("image", {batch, 3, size, size});
-  Tensor target = g.input("pose_target", {batch, 7});
+  Tensor image = g.input("image", {rank_batch, 3, size, size});
+  Tensor target = g.input("pose_target", {rank_batch, 7});
   Tensor fc7 = build_vgg19(g, image, vc).fc7;
   Tensor head_w = g.parameter("pose_head.weight", {7, fc7.dim(1)}, Init::normal(0.0, 0.01));
   Tensor head_b = g.parameter("pose_head.bias", {7}, Init::zeros());
@@ -172,7 +179,7 @@ std::shared_ptr<ParameterStore> prepare_vgg19(const std::shared_ptr<Device>& dev
   images.reserve(size_t(n));
   for (const auto& path : train_image_paths) images.push_back(read_resized(path, int(size)));
   const size_t pixels = size_t(3 * size * size);
-  std::vector<float> input(size_t(batch) * pixels), y(size_t(batch * 7));
+  std::vector<float> input(size_t(rank_batch) * pixels), y(size_t(rank_batch * 7));
   Rng rng(c.seed, "camera_pose.vgg_finetune");
   std::vector<int64_t> order(static_cast<size_t>(n));
   std::iota(order.begin(), order.end(), 0);
@@ -182,17 +189,18 @@ std::shared_ptr<ParameterStore> prepare_vgg19(const std::shared_ptr<Device>& dev
     for (size_t i = order.size(); i-- > 1;) std::swap(order[i], order[rng.below(i + 1)]);
     double sum = 0;
     for (int64_t s = 0; s < steps; ++s) {
-      for (int64_t b = 0; b < batch; ++b) {
-        const size_t i = size_t(order[size_t(s * batch + b)]);
-        normalize_into(images[i], input.data() + size_t(b) * pixels);
-        std::copy_n(targets.translation.begin() + std::ptrdiff_t(i * 3), 3, y.begin() + b * 7);
-        std::copy_n(targets.rotation.begin() + std::ptrdiff_t(i * 4), 4, y.begin() + b * 7 + 3);
+      for (int64_t slot = 0; slot < rank_batch; ++slot) {
+        const size_t i = size_t(order[size_t(s * batch + slot * world.size() + world.rank())]);
+        normalize_into(images[i], input.data() + size_t(slot) * pixels);
+        std::copy_n(targets.translation.begin() + std::ptrdiff_t(i * 3), 3, y.begin() + slot * 7);
+        std::copy_n(targets.rotation.begin() + std::ptrdiff_t(i * 4), 4, y.begin() + slot * 7 + 3);
       }
       step.upload(image, input);
       step.upload(target, y);
       step.run();
-      const float value = step.read_scalar(loss);
+      float value = step.read_scalar(loss);
       if (!std::isfinite(value)) fail("camera-pose: VGG19 fine-tuning loss became {} in epoch {}", value, epoch);
+      if (world.distributed()) value = float(World::get().average(value, "the VGG19 fine-tuning loss"));
       sum += value;
     }
     if (progress) progress({epoch, sum / double(steps), seconds_since(start)});
@@ -343,11 +351,16 @@ CameraPoseTrainResult train_camera_pose(
   rot_config.outputs = 4;
   trans_config.outputs = 3;
 
+  // Data-parallel: each rank trains on the samples at its positions of every global batch; every rank evaluates all.
+  World& world = World::get();
+  if (batch % world.size() != 0)
+    fail("camera-pose: batch {} (the global batch) does not divide among {} ranks", batch, world.size());
+  const int64_t rank_batch = batch / world.size();
   Graph g(device, Graph::Mode::Capture, store);
   g.seed = c.seed;
-  Tensor x = g.input("lsa", {batch, k});
-  Tensor rot_target = g.input("rotation_target", {batch, 4});
-  Tensor trans_target = g.input("translation_target", {batch, 3});
+  Tensor x = g.input("lsa", {rank_batch, k});
+  Tensor rot_target = g.input("rotation_target", {rank_batch, 4});
+  Tensor trans_target = g.input("translation_target", {rank_batch, 3});
   // Two independent models: disjoint parameters, so one step on the summed loss trains each on its own MSE.
   Tensor rot_loss = mse_loss(build_pose_cnn(g, x, rot_config), rot_target);
   Tensor trans_loss = mse_loss(build_pose_cnn(g, x, trans_config), trans_target);
@@ -366,7 +379,8 @@ CameraPoseTrainResult train_camera_pose(
   eval.retain(trans_out);
   CompiledStep eval_step = eval.compile();
 
-  std::vector<float> bx(size_t(batch * k)), br(size_t(batch * 4)), bt(size_t(batch * 3));
+  std::vector<float> bx(size_t(batch * k)), br(size_t(rank_batch * 4)), bt(size_t(rank_batch * 3));
+  std::vector<float> rank_x(size_t(rank_batch * k));
   // The raw outputs (quaternion, standardized translation) for the `rows` rows of LSA features `pz`.
   auto run_eval = [&](const std::vector<float>& pz, int64_t rows, std::vector<float>& rot, std::vector<float>& trans) {
     rot.clear();
@@ -392,19 +406,23 @@ CameraPoseTrainResult train_camera_pose(
     for (size_t i = order.size(); i-- > 1;) std::swap(order[i], order[rng.below(i + 1)]);
     double rot_sum = 0, trans_sum = 0;
     for (int s = 0; s < result.steps_per_epoch; ++s) {
-      for (int64_t b = 0; b < batch; ++b) {
-        const int64_t i = order[size_t(s * batch + b)];
-        std::copy_n(z.begin() + i * k, k, bx.begin() + b * k);
-        std::copy_n(rot_targets.begin() + i * 4, 4, br.begin() + b * 4);
-        std::copy_n(trans_targets.begin() + i * 3, 3, bt.begin() + b * 3);
+      for (int64_t slot = 0; slot < rank_batch; ++slot) {
+        const int64_t i = order[size_t(s * batch + slot * world.size() + world.rank())];
+        std::copy_n(z.begin() + i * k, k, rank_x.begin() + slot * k);
+        std::copy_n(rot_targets.begin() + i * 4, 4, br.begin() + slot * 4);
+        std::copy_n(trans_targets.begin() + i * 3, 3, bt.begin() + slot * 3);
       }
-      step.upload(x, bx);
+      step.upload(x, rank_x);
       step.upload(rot_target, br);
       step.upload(trans_target, bt);
       step.run();
-      const float lr_value = step.read_scalar(rot_loss), lt_value = step.read_scalar(trans_loss);
+      double lr_value = step.read_scalar(rot_loss), lt_value = step.read_scalar(trans_loss);
       if (!std::isfinite(lr_value) || !std::isfinite(lt_value))
         fail("camera-pose: loss became {} (rotation) / {} (translation) in epoch {}", lr_value, lt_value, epoch);
+      if (world.distributed()) {
+        lr_value = world.average(lr_value, "the rotation loss");
+        lt_value = world.average(lt_value, "the translation loss");
+      }
       rot_sum += lr_value;
       trans_sum += lt_value;
     }
@@ -431,7 +449,7 @@ CameraPoseTrainResult train_camera_pose(
   run_eval(result.lsa.transform(predict_features, rows), rows, test_rot, test_trans);
   result.predictions = poses_of(test_rot, test_trans, result);
 
-  if (!model_path.empty()) write_camera_pose_model(model_path, c, dim, result, *store, feature_extractor);
+  if (!model_path.empty() && world.root()) write_camera_pose_model(model_path, c, dim, result, *store, feature_extractor);
   return result;
 }
 

@@ -12,6 +12,7 @@
 #include "layers/optimizers.h"
 #include "runtime/clock.h"
 #include "runtime/device.h"
+#include "runtime/distributed.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
 #include "runtime/parameters.h"
@@ -221,11 +222,17 @@ EventPoseTrainResult train_event_pose(const std::shared_ptr<Device>& device, con
   const EventPoseTargets targets = EventPoseTargets::fit(samples, train, c.rotation);
   const EventPoseBatches batches{samples, targets, batch, c.pose_outputs()};
 
+  // Data-parallel: each rank trains on the samples at its positions of every global batch; every rank evaluates all.
+  World& world = World::get();
+  if (batch % world.size() != 0)
+    fail("event-pose: batch {} (the global batch) does not divide among {} ranks", batch, world.size());
+  const EventPoseBatches rank_batches{samples, targets, batch / world.size(), c.pose_outputs()};
+
   auto store = std::make_shared<ParameterStore>(c.seed);
   Graph g(device, Graph::Mode::Capture, store);
   g.seed = c.seed;
-  Tensor image = g.input("event_image", {batch, 3, samples.size, samples.size});
-  Tensor target = g.input("pose_target", {batch, batches.outputs});
+  Tensor image = g.input("event_image", {rank_batches.batch, 3, samples.size, samples.size});
+  Tensor target = g.input("pose_target", {rank_batches.batch, batches.outputs});
   Tensor loss = mse_loss(build_event_pose_transformer(g, image, c).pose, target);
   g.backward(loss);
   Adam adam(g, {.lr = c.lr});
@@ -234,7 +241,9 @@ EventPoseTrainResult train_event_pose(const std::shared_ptr<Device>& device, con
 
   ReduceLROnPlateau plateau(c.lr, {.factor = 0.1, .patience = c.plateau_patience});
   Rng rng(c.seed, "event_pose.order");
-  std::vector<float> images(size_t(batch) * 3 * batches.pixels()), encoded(size_t(batch * batches.outputs));
+  std::vector<float> images(size_t(rank_batches.batch) * 3 * batches.pixels()),
+      encoded(size_t(rank_batches.batch * batches.outputs));
+  std::vector<size_t> mine;
   auto start = Clock::now();
   EarlyStopping best(c.epochs);    // tracks the lowest validation loss; never stops the run
   std::vector<float> best_values;  // the parameters after that epoch
@@ -242,12 +251,15 @@ EventPoseTrainResult train_event_pose(const std::shared_ptr<Device>& device, con
     for (size_t i = train.size(); i-- > 1;) std::swap(train[i], train[rng.below(i + 1)]);
     double sum = 0;
     for (int s = 0; s < result.steps_per_epoch; ++s) {
-      batches.fill(train, size_t(s) * size_t(batch), images, &encoded);
+      mine.clear();
+      for (int64_t b = world.rank(); b < batch; b += world.size()) mine.push_back(train[size_t(s * batch + b)]);
+      rank_batches.fill(mine, 0, images, &encoded);
       step.upload(image, images);
       step.upload(target, encoded);
       step.run();
-      const float value = step.read_scalar(loss);
+      float value = step.read_scalar(loss);
       if (!std::isfinite(value)) fail("event-pose: loss became {} in epoch {}", value, epoch);
+      if (world.distributed()) value = float(world.average(value, fmt::format("the loss of epoch {}", epoch)));
       sum += value;
     }
     const double val_loss = predictor.loss(val);

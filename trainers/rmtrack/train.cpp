@@ -118,24 +118,32 @@ uint64_t parse_u64(const std::map<std::string, std::string>& extra, const std::s
 }
 
 // One refinement iteration from perturbed ground truth over the validation samples (the same perturbations at
-// every validation: their RNG restarts from the seed).
+// every validation: their RNG restarts from the seed). Data-parallel, each rank scores every ranks-th batch and the
+// sums are added up across the ranks, so every rank returns the figures of the whole validation set.
 RmtrackValidation validate(RmtrackPipeline& pipeline, RmtrackDataset& data, const std::vector<size_t>& samples,
                            const RmtrackTrainConfig& c, int step) {
   RmtrackValidation v;
   v.step = step;
+  World& world = World::get();
   Rng rng(c.seed, "rmtrack.validation");
   const size_t B = size_t(pipeline.options().batch);
-  double add_initial = 0, add_refined = 0;
-  size_t correct_initial = 0, correct_refined = 0;
+  double add_initial = 0, add_refined = 0, correct_initial = 0, correct_refined = 0;
   const bool flow = pipeline.model_config().flow_head;
   if (flow)
     for (rmtrack::PoseSolver solver : {rmtrack::PoseSolver::Flow, rmtrack::PoseSolver::FlowPnp})
       v.flow_solvers.push_back({.solver = solver});
-  for (size_t first = 0; first < samples.size(); first += B) {
+  std::vector<double> unsolved(v.flow_solvers.size(), 0.0);
+  for (size_t first = 0, batch = 0; first < samples.size(); first += B, ++batch) {
+    std::vector<rmtrack::Pose> starts;  // drawn on every rank, so each batch's perturbations are the same
+    for (size_t b = 0; b < B; ++b)
+      starts.push_back(
+          rmtrack::perturb_pose(data.samples()[samples[std::min(first + b, samples.size() - 1)]].gt, c.perturbation,
+                                rng));
+    if (batch % size_t(world.size()) != size_t(world.rank())) continue;
     std::vector<RmtrackItem> items;
     for (size_t b = 0; b < B; ++b) {
       const RmtrackSample& s = data.samples()[samples[std::min(first + b, samples.size() - 1)]];
-      items.push_back(make_item(data, s, rmtrack::perturb_pose(s.gt, c.perturbation, rng), s.gt, false));
+      items.push_back(make_item(data, s, starts[b], s.gt, false));
     }
     pipeline.run(items);
     const std::vector<rmtrack::Pose> refined = pipeline.refined(items);
@@ -147,14 +155,15 @@ RmtrackValidation validate(RmtrackPipeline& pipeline, RmtrackDataset& data, cons
       auto error = [&](const rmtrack::Pose& est) {
         return obj.symmetric ? obj.points->adds_m(s.gt, est) : metrics::add_m(obj.points->points(), s.gt, est);
       };
-      for (RmtrackValidation::SolverScore& f : v.flow_solvers) {
+      for (size_t k = 0; k < v.flow_solvers.size(); ++k) {
+        RmtrackValidation::SolverScore& f = v.flow_solvers[k];
         const rmtrack::Pose est = rmtrack::solved_pose(f.solver, refined[b], fits[b]);
         const double e = error(est);
         f.accuracy += e < 0.1 * obj.diameter_m;
         f.mean_add_m += e;
         f.mean_rotation_deg += metrics::rotation_error_deg(est.R, s.gt.R);
         f.mean_translation_m += (est.t_m - s.gt.t_m).norm();
-        f.unsolved += !fits[b].solved;
+        unsolved[k] += !fits[b].solved;
       }
       const double e0 = error(items[b].source), e1 = error(refined[b]);
       v.mean_rotation_initial_deg += metrics::rotation_error_deg(items[b].source.R, s.gt.R);
@@ -167,10 +176,29 @@ RmtrackValidation validate(RmtrackPipeline& pipeline, RmtrackDataset& data, cons
       correct_refined += e1 < 0.1 * obj.diameter_m;
     }
   }
+  std::vector<double*> sums = {&add_initial,
+                               &add_refined,
+                               &correct_initial,
+                               &correct_refined,
+                               &v.mean_rotation_initial_deg,
+                               &v.mean_rotation_refined_deg,
+                               &v.mean_translation_initial_m,
+                               &v.mean_translation_refined_m};
+  for (size_t k = 0; k < v.flow_solvers.size(); ++k) {
+    RmtrackValidation::SolverScore& f = v.flow_solvers[k];
+    sums.insert(sums.end(), {&f.accuracy, &f.mean_add_m, &f.mean_rotation_deg, &f.mean_translation_m, &unsolved[k]});
+  }
+  if (world.distributed()) {
+    std::vector<double> packed;
+    for (double* p : sums) packed.push_back(*p);
+    world.sum(packed.data(), packed.size(), fmt::format("the validation sums at step {}", step));
+    for (size_t i = 0; i < sums.size(); ++i) *sums[i] = packed[i];
+  }
+  for (size_t k = 0; k < v.flow_solvers.size(); ++k) v.flow_solvers[k].unsolved = size_t(unsolved[k]);
   v.frames = samples.size();
   if (v.frames) {
-    v.accuracy_initial = double(correct_initial) / double(v.frames);
-    v.accuracy_refined = double(correct_refined) / double(v.frames);
+    v.accuracy_initial = correct_initial / double(v.frames);
+    v.accuracy_refined = correct_refined / double(v.frames);
     v.mean_add_initial_m = add_initial / double(v.frames);
     v.mean_add_refined_m = add_refined / double(v.frames);
     for (double* m : {&v.mean_rotation_initial_deg, &v.mean_rotation_refined_deg, &v.mean_translation_initial_m,
