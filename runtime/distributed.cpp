@@ -120,10 +120,11 @@ void World::progress() {
 
 void World::finish(const std::string& what) {
   if (!mpi_) return;
-  // Polls instead of blocking in MPI_Waitall, to keep a deadline; sleeps between polls so that lavapipe's
-  // threads and the other ranks on an oversubscribed node keep the cores.
+  // Polls instead of blocking in MPI_Waitall, to keep a deadline. Every poll moves the transfers on (Open MPI sends
+  // a large message in fragments, each needing a call), so it polls without pause; yielding the core between polls
+  // lets lavapipe's threads and the other ranks of an oversubscribed node run. (Sleeping 50 us between polls
+  // instead held a 2-rank all-reduce to 0.33 GB/s.)
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_seconds_);
-  int polls = 0;
   while (!mpi_->pending.empty()) {
     int done = 0;
     check_mpi(MPI_Testall(int(mpi_->pending.size()), mpi_->pending.data(), &done, MPI_STATUSES_IGNORE),
@@ -135,7 +136,7 @@ void World::finish(const std::string& what) {
     if (std::chrono::steady_clock::now() > deadline)
       fail("{}: {}: the other ranks did not answer within {:g} s (VKPOSE_MPI_TIMEOUT); one of them died or hangs",
            label(), what, timeout_seconds_);
-    if (++polls > 100) std::this_thread::sleep_for(std::chrono::microseconds(50));
+    std::this_thread::yield();
   }
 }
 

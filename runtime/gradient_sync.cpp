@@ -44,8 +44,10 @@ GradientSyncPlan plan_gradient_sync(const Graph& graph, uint64_t bucket_bytes) {
         if (e->offset + uint64_t(e->numel) > begin) last_write[size_t(e - entries.begin())] = int64_t(i);
     }
 
-  // Buckets in reverse declaration order; a parameter without a gradient ends the bucket, so that every bucket is
-  // one contiguous range of written gradients (the alignment padding between two parameters included).
+  // Buckets in reverse declaration order, each one contiguous range of the gradient buffer. A parameter without a
+  // gradient between two with one (BatchNorm's running statistics, between its weight and bias and the next layer's)
+  // stays inside the range: nothing reads its gradient bytes, and a bucket per gap would cut a ResNet's gradients
+  // into a hundred small all-reduces.
   const uint64_t bucket_floats = std::max<uint64_t>(1, bucket_bytes / 4);
   GradientBucket open;
   auto close = [&] {
@@ -54,10 +56,7 @@ GradientSyncPlan plan_gradient_sync(const Graph& graph, uint64_t bucket_bytes) {
     open = {};
   };
   for (size_t k = entries.size(); k-- > 0;) {
-    if (last_write[k] < 0) {
-      close();
-      continue;
-    }
+    if (last_write[k] < 0) continue;
     const auto& e = entries[k];
     if (open.parameters.empty()) {
       open.first_float = e.offset;

@@ -15,7 +15,7 @@ class Graph;
 class ParameterStore;
 
 struct GradientBucket {
-  uint64_t first_float = 0;  // in the gradient buffer
+  uint64_t first_float = 0;  // in the gradient buffer (the range may hold parameters without a gradient)
   uint64_t floats = 0;
   size_t ready_after = 0;        // the last node that writes into the bucket
   std::vector<int> parameters;   // ParameterStore indices, last-declared first

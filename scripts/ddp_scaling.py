@@ -10,7 +10,7 @@ exposed is the part of T_comm longer than the backward pass, and at least the la
 Without overlap the whole T_comm is exposed. Weak scaling: every rank keeps its per-rank batch.
 
     python3 scripts/ddp_scaling.py                          # the table of docs/distributed.md
-    python3 scripts/ddp_scaling.py --model vit:20.7e6:25 --ranks 8,64 --links 100
+    python3 scripts/ddp_scaling.py --model rmtrack:21.55e6:25 --ranks 8,64 --links 100
 """
 import argparse
 import math
@@ -18,13 +18,12 @@ import math
 # name: (parameters, compute ms of one training step per rank). The compute times are assumptions, not
 # measurements: the training FLOPs of one step at batch 32 per rank (3x the forward's) at 33 TFLOP/s, half an
 # H100's float32 peak without tensor cores (vkpose uses no cooperative matrices yet). ResNet50 4.1 GFLOP and VGG19
-# 19.6 GFLOP per 224x224 image forward; the ViT (14 blocks x 384, 197 tokens) about 8.6 GFLOP; STPose's encoder
-# about a ResNet50.
+# 19.6 GFLOP per 224x224 image forward; RMTrack's paper model (ViT 14 blocks x 384 on 196 tokens, 21.55 M
+# parameters as `vkpose bench ddp --model paper` counts them) about 8.6 GFLOP per 112x112 pair.
 DEFAULT_MODELS = [
     ("resnet50", 25.557e6, 3 * 4.1e9 * 32 / 33e12 * 1e3),
     ("vgg19", 143.667e6, 3 * 19.6e9 * 32 / 33e12 * 1e3),
-    ("vit-14x384", 20.7e6, 3 * 8.6e9 * 32 / 33e12 * 1e3),
-    ("stpose", 30.0e6, 3 * 5.0e9 * 32 / 33e12 * 1e3),
+    ("rmtrack-paper", 21.55e6, 3 * 8.6e9 * 32 / 33e12 * 1e3),
 ]
 
 

@@ -302,7 +302,8 @@ void run_bench_ddp(const Options& o) {
   po.optimizer.lr = 1e-4;
   for (bool overlap : {true, false}) {
     world.gradient_sync.overlap = overlap;
-    RmtrackPipeline train(dev, std::make_shared<ParameterStore>(7), meshes, model, po);
+    auto store = std::make_shared<ParameterStore>(7);
+    RmtrackPipeline train(dev, store, meshes, model, po);
     std::vector<double> exposed;
     const double step_ms = bench::slowest_rank(median_ms(o.repeats, [&] {
       train.run(mine);
@@ -310,8 +311,8 @@ void run_bench_ddp(const Options& o) {
     }));
     const double wait_ms = bench::slowest_rank(median(exposed));
     if (overlap)
-      fmt::print("parameters: {:.2f} M ({:.1f} MiB of gradients)\n", train.step().stats().gradient_floats / 1e6,
-                 train.step().stats().gradient_floats * 4.0 / (1 << 20));
+      fmt::print("parameters: {:.2f} M ({:.1f} MiB of gradients)\n", double(store->total_floats()) / 1e6,
+                 double(store->total_floats()) * 4.0 / (1 << 20));
     fmt::print(
         "{:<28} step {:8.1f} ms  {:7.2f} samples/s  waiting on the all-reduce {:6.1f} ms ({:4.1f}%)  {} command "
         "buffer(s), {} bucket(s); first run {:.0f} ms\n",
