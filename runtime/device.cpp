@@ -599,14 +599,8 @@ VkFence Device::create_fence() {
 }
 
 void Device::submit_and_wait(VkCommandBuffer cmd, const char* what) {
-  VkSubmitInfo submit{VK_STRUCTURE_TYPE_SUBMIT_INFO};
-  submit.commandBufferCount = 1;
-  submit.pCommandBuffers = &cmd;
-  check_vk(vkResetFences(device_, 1, &fence_), "vkResetFences");
-  VkResult result = vkQueueSubmit(queue_, 1, &submit, fence_);
-  if (result != VK_SUCCESS) fail("Vulkan: submitting {} on '{}' failed: {}", what, profile_.name, vk_result_name(result));
-  result = vkWaitForFences(device_, 1, &fence_, VK_TRUE, UINT64_MAX);
-  if (result != VK_SUCCESS) fail("Vulkan: waiting for {} on '{}' failed: {}", what, profile_.name, vk_result_name(result));
+  submit(cmd, fence_, what);
+  wait(fence_, UINT64_MAX, what);
 }
 
 }  // namespace vkp

@@ -200,6 +200,31 @@ std::vector<std::string> World::gather(const std::string& mine, const std::strin
   return out;
 }
 
+std::vector<float> World::all_gather(const std::vector<float>& mine, const std::string& what) {
+  if (!mpi_ || size_ == 1) return mine;
+  if (mine.size() > kMaxCount) fail("{}: {}: {} values are more than one all-gather takes", label(), what, mine.size());
+  std::vector<int> counts(static_cast<size_t>(size_)), offsets(static_cast<size_t>(size_), 0);
+  int count = int(mine.size());
+  MPI_Request request;
+  check_mpi(MPI_Iallgather(&count, 1, MPI_INT, counts.data(), 1, MPI_INT, MPI_COMM_WORLD, &request), "MPI_Iallgather",
+            label() + ": " + what);
+  mpi_->pending.push_back(request);
+  finish(what);
+  size_t total = size_t(counts[0]);
+  for (size_t r = 1; r < counts.size(); ++r) {
+    offsets[r] = offsets[r - 1] + counts[r - 1];
+    total += size_t(counts[r]);
+  }
+  if (total > kMaxCount) fail("{}: {}: {} values are more than one all-gather takes", label(), what, total);
+  std::vector<float> all(total);
+  check_mpi(MPI_Iallgatherv(mine.data(), count, MPI_FLOAT, all.data(), counts.data(), offsets.data(), MPI_FLOAT,
+                            MPI_COMM_WORLD, &request),
+            "MPI_Iallgatherv", label() + ": " + what);
+  mpi_->pending.push_back(request);
+  finish(what);
+  return all;
+}
+
 int64_t World::first_difference(const std::vector<uint64_t>& values, const std::string& what) {
   if (!mpi_ || size_ == 1) return -1;
   std::vector<uint64_t> low(values), high(values);
@@ -242,6 +267,7 @@ void World::sum(double*, size_t, const std::string&) {}
 void World::broadcast(void*, size_t, const std::string&) {}
 void World::barrier(const std::string&) {}
 std::vector<std::string> World::gather(const std::string& mine, const std::string&) { return {mine}; }
+std::vector<float> World::all_gather(const std::vector<float>& mine, const std::string&) { return mine; }
 int64_t World::first_difference(const std::vector<uint64_t>&, const std::string&) { return -1; }
 
 #endif

@@ -61,6 +61,8 @@ class World {
   void sum(double* data, size_t count, const std::string& what);
   double average(double value, const std::string& what);
   void broadcast(void* data, size_t bytes, const std::string& what);  // from rank 0
+  // Every rank's values, concatenated in rank order, on every rank (the counts may differ).
+  std::vector<float> all_gather(const std::vector<float>& mine, const std::string& what);
   // At rank 0 every rank's string in rank order; elsewhere empty.
   std::vector<std::string> gather(const std::string& mine, const std::string& what);
   void barrier(const std::string& what);

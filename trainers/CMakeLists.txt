@@ -12,6 +12,7 @@ add_library(vkpose_trainers STATIC
   io/safetensors.cpp
   common/epoch_order.cpp
   common/schedules.cpp
+  common/sharded_eval.cpp
   common/validation_split.cpp
   rmtrack/data.cpp
   rmtrack/leave_one_out.cpp

@@ -1,12 +1,7 @@
 #!/usr/bin/env bash
 # `mpirun -np 2 vkpose ...` end to end (test ddp.cli): each rank's device, one output stream, a killed rank, a hung
 # rank. Arguments: the vkpose executable, mpirun, an output folder.
-set -euo pipefail
-vkpose=$1
-mpirun=$2
-out=$3
-rm -rf "$out"
-mkdir -p "$out"
+source "$(dirname "$0")/ranks_common.sh" "$@"
 
 # The pid of the vkpose process that is rank $1 of the job (Open MPI puts the rank in each process's environment).
 rank_pid() {

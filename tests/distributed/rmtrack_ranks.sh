@@ -3,14 +3,9 @@
 # split 2 + 2, BatchNorm on the global batch (--sync-bn): one output stream, one checkpoint, and the losses of a
 # one-process run at the same global batch, and so do the validation's figures (each rank scores a share of the
 # held-out frames and the sums are added up). Arguments: the vkpose executable, mpirun, an output folder.
-set -euo pipefail
-vkpose=$1
-mpirun=$2
-out=$3
-rm -rf "$out"
-mkdir -p "$out"
-"$vkpose" synth sequence --out "$out/data" --split train --objects 6 --frames 8 --size 160x120 > /dev/null
-train=(train rmtrack --dataset "$out/data" --depth 1 --width 64 --input-size 32 --steps 6 --batch 4 --val-fraction 0.2
+source "$(dirname "$0")/ranks_common.sh" "$@"
+"$vkpose" synth sequence --out "$out/data" --split train --objects 6 --frames 20 --size 160x120 > /dev/null
+train=(train rmtrack --dataset "$out/data" --depth 1 --width 64 --input-size 32 --steps 6 --batch 4 --val-fraction 0.5
        --val-frames 7 --sync-bn)
 "$vkpose" "${train[@]}" --checkpoint "$out/one.ckpt" > "$out/one.txt"
 "$mpirun" -np 2 "$vkpose" "${train[@]}" --checkpoint "$out/two.ckpt" > "$out/two.txt"

@@ -3,12 +3,7 @@
 # on two ranks (then camera-pose's run), the global batch of 4 split 2 + 2 with BatchNorm on the global batch, against one rank at the same batch:
 # every epoch's mean loss and validation figures, and one checkpoint and one results folder written (by rank 0).
 # Arguments: the vkpose executable, mpirun, an output folder.
-set -euo pipefail
-vkpose=$1
-mpirun=$2
-out=$3
-rm -rf "$out"
-mkdir -p "$out"
+source "$(dirname "$0")/ranks_common.sh" "$@"
 "$vkpose" synth bop --out "$out/bop" --objects 1 6 --images 12 --objects-per-image 2 --size 160x120 > /dev/null
 # One epoch of two steps: Adam's first steps move each weight by about the learning rate in the direction of its
 # gradient's sign, so the round-off of a near-zero gradient changes later steps by more than round-off; one update

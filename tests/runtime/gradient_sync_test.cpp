@@ -133,7 +133,9 @@ TEST(GradientSyncPlan, BucketsTakeTheLastLayersFirstAndCoverEveryGradient) {
     EXPECT_EQ(each.buckets[b].first_float, e.offset);
     EXPECT_EQ(each.buckets[b].floats, uint64_t(e.numel));
     EXPECT_LT(each.buckets[b].ready_after, each.sync_node);
-    if (b > 0) EXPECT_GE(each.buckets[b].ready_after, each.buckets[b - 1].ready_after);
+    if (b > 0) {
+      EXPECT_GE(each.buckets[b].ready_after, each.buckets[b - 1].ready_after);
+    }
   }
   auto bucket_of = [&](const std::string& name) {
     int index = store.find(name);

@@ -70,6 +70,23 @@ std::vector<RmtrackItem> make_items(int batch, const Options& o, std::shared_ptr
   return items;
 }
 
+// The benchmarks' scene: a 20,480-triangle bumpy sphere in front of a noise frame, `o.batch` items at random poses.
+struct BenchScene {
+  MeshLibrary meshes;
+  std::vector<RmtrackItem> items;
+};
+
+BenchScene make_scene(const Options& o) {
+  BenchScene scene;
+  scene.meshes.add(make_bumpy_sphere(5, 50.0, 0.1, 1));
+  const double diameter_m = 2 * scene.meshes.mesh(0).bounding_radius() * 1e-3;
+  Rng rng(3, "bench_rmtrack");
+  auto frame = std::make_shared<std::vector<float>>(size_t(3 * o.frame_width * o.frame_height));
+  for (float& v : *frame) v = float(rng.uniform());
+  scene.items = make_items(o.batch, o, frame, diameter_m, rng);
+  return scene;
+}
+
 struct Split {
   double render = 0, crop = 0, attention = 0, gemm = 0, conv = 0, optimizer = 0, other = 0;
   double total() const { return render + crop + attention + gemm + conv + optimizer + other; }
@@ -237,13 +254,9 @@ void run_bench_rmtrack(const Options& o) {
              model.vit.heads, o.batch, o.frame_width, o.frame_height, o.repeats);
   fmt::print("load average at start: {:.2f}\n", load_average());
 
-  MeshLibrary meshes;
-  meshes.add(make_bumpy_sphere(5, 50.0, 0.1, 1));
-  const double diameter_m = 2 * meshes.mesh(0).bounding_radius() * 1e-3;
-  Rng rng(3, "bench_rmtrack");
-  auto frame = std::make_shared<std::vector<float>>(size_t(3 * o.frame_width * o.frame_height));
-  for (float& v : *frame) v = float(rng.uniform());
-  const std::vector<RmtrackItem> items = make_items(o.batch, o, frame, diameter_m, rng);
+  const BenchScene scene = make_scene(o);
+  const MeshLibrary& meshes = scene.meshes;
+  const std::vector<RmtrackItem>& items = scene.items;
   const int64_t S = model.input_size;
 
   double step_ms = 0;
@@ -285,15 +298,10 @@ void run_bench_ddp(const Options& o) {
              threads ? threads : "unset", load_average());
   fmt::print("model: {} (ViT depth {} width {}), global batch {} = {} per rank, {} repeats\n", o.model,
              model.vit.depth, model.vit.width, o.batch, o.batch / world.size(), o.repeats);
-  MeshLibrary meshes;
-  meshes.add(make_bumpy_sphere(5, 50.0, 0.1, 1));
-  const double diameter_m = 2 * meshes.mesh(0).bounding_radius() * 1e-3;
-  Rng rng(3, "bench_rmtrack");
-  auto frame = std::make_shared<std::vector<float>>(size_t(3 * o.frame_width * o.frame_height));
-  for (float& v : *frame) v = float(rng.uniform());
-  const std::vector<RmtrackItem> all = make_items(o.batch, o, frame, diameter_m, rng);
-  std::vector<RmtrackItem> mine;
-  for (size_t b = size_t(world.rank()); b < all.size(); b += size_t(world.size())) mine.push_back(all[b]);
+  const BenchScene scene = make_scene(o);
+  const MeshLibrary& meshes = scene.meshes;
+  std::vector<RmtrackItem> mine;  // this rank's share of the global batch
+  for (size_t b = size_t(world.rank()); b < scene.items.size(); b += size_t(world.size())) mine.push_back(scene.items[b]);
   RmtrackPipelineOptions po;
   po.batch = int(mine.size());
   po.frame_width = o.frame_width;

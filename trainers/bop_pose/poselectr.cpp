@@ -24,6 +24,7 @@
 #include "runtime/step.h"
 #include "trainers/bop_pose/common.h"
 #include "trainers/common/schedules.h"
+#include "trainers/common/sharded_eval.h"
 #include "trainers/io/checkpoint.h"
 #include "trainers/rmtrack/data.h"
 
@@ -327,7 +328,7 @@ class PoseLecTrRun {
     store_ = std::make_shared<ParameterStore>(o_.seed);
     say("poselectr: building and compiling the training and evaluation steps");
     const auto compile_start = Clock::now();
-    // Data-parallel: each rank's training step takes its share of the global batch; every rank evaluates all.
+    // Data-parallel: each rank's training step takes its share of the global batch.
     PoseLecTrConfig per_rank = o_.model;
     per_rank.batch = batch_ / World::get().size();
     trainer_ = std::make_unique<PoseLecTrPipeline>(device_, store_, per_rank, true);
@@ -340,12 +341,17 @@ class PoseLecTrRun {
   metrics::PoseReport evaluate(const std::vector<PoseLecTrItem>& items, const PoseObjects& known,
                                BopPoseEpochReport& report, std::vector<bop::PoseEstimate>* estimates) {
     metrics::PoseEvaluator scoring(known.models, known.config);
-    for (size_t first = 0; first < items.size(); first += size_t(batch_)) {
+    const size_t B = size_t(batch_), batches = (items.size() + B - 1) / B;
+    // Data-parallel: each rank predicts every ranks-th batch; every rank scores them all.
+    const std::vector<std::vector<float>> predictions = sharded_batches(batches, "poselectr predictions", [&](size_t k) {
       std::vector<const PoseLecTrExample*> b;  // the last batch repeats its last crop
-      for (size_t i = 0; i < size_t(batch_); ++i) b.push_back(&items[std::min(first + i, items.size() - 1)].example);
+      for (size_t i = 0; i < B; ++i) b.push_back(&items[std::min(k * B + i, items.size() - 1)].example);
       evaluator_->run(b);
-      std::vector<float> pred = evaluator_->predictions();
-      for (size_t i = 0; i < size_t(batch_) && first + i < items.size(); ++i) {
+      return evaluator_->predictions();
+    });
+    for (size_t first = 0, k = 0; first < items.size(); first += B, ++k) {
+      const std::vector<float>& pred = predictions[k];
+      for (size_t i = 0; i < B && first + i < items.size(); ++i) {
         const PoseLecTrItem& it = items[first + i];
         const metrics::Pose est = targets_.decode(&pred[9 * i], it, it.box());
         scoring.add(it.obj_id, it.gt, est, it.K);

@@ -28,6 +28,7 @@
 #include "runtime/random.h"
 #include "runtime/step.h"
 #include "trainers/common/schedules.h"
+#include "trainers/common/sharded_eval.h"
 #include "trainers/rmtrack/data.h"
 
 namespace vkp {
@@ -421,7 +422,7 @@ class STPoseRun {
     store_ = std::make_shared<ParameterStore>(o_.seed);
     say("stpose: building and compiling the training and evaluation steps");
     const auto compile_start = Clock::now();
-    // Data-parallel: each rank's training step takes its share of the global batch; every rank evaluates all.
+    // Data-parallel: each rank's training step takes its share of the global batch.
     STPoseConfig per_rank = model_;
     per_rank.batch = batch_ / World::get().size();
     trainer_ = std::make_unique<STPosePipeline>(device_, store_, per_rank, true);
@@ -438,13 +439,36 @@ class STPoseRun {
   metrics::PoseReport evaluate(const std::vector<STPoseQueries>& queries, const PoseObjects& known,
                                BopPoseEpochReport& report, std::vector<bop::PoseEstimate>* estimates) {
     metrics::PoseEvaluator scoring(known.models, known.config);
-    for (size_t first = 0; first < queries.size(); first += size_t(batch_)) {
+    const size_t B = size_t(batch_), batches = (queries.size() + B - 1) / B;
+    // Data-parallel: each rank estimates every ranks-th batch, as per image its pose count then R and t (12 floats
+    // each); every rank scores them all.
+    const std::vector<std::vector<float>> estimated = sharded_batches(batches, "stpose poses", [&](size_t k) {
       std::vector<STPoseQueries> b;  // the last batch repeats its last image
-      for (size_t i = 0; i < size_t(batch_); ++i) b.push_back(queries[std::min(first + i, queries.size() - 1)]);
+      for (size_t i = 0; i < B; ++i) b.push_back(queries[std::min(k * B + i, queries.size() - 1)]);
       evaluator_->run(b);
-      const auto poses = evaluator_->poses();
-      for (size_t i = 0; i < size_t(batch_) && first + i < queries.size(); ++i) {
-        const STPoseImage& im = *b[i].image;
+      std::vector<float> packed;
+      for (const std::vector<metrics::Pose>& image : evaluator_->poses()) {
+        packed.push_back(float(image.size()));
+        for (const metrics::Pose& p : image) {
+          for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) packed.push_back(float(p.R(r, c)));
+          for (int r = 0; r < 3; ++r) packed.push_back(float(p.t_m[r]));
+        }
+      }
+      return packed;
+    });
+    for (size_t first = 0, k = 0; first < queries.size(); first += B, ++k) {
+      std::vector<std::vector<metrics::Pose>> poses;
+      for (size_t at = 0; at < estimated[k].size();) {
+        poses.emplace_back(size_t(estimated[k][at++]));
+        for (metrics::Pose& p : poses.back()) {
+          for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) p.R(r, c) = estimated[k][at++];
+          for (int r = 0; r < 3; ++r) p.t_m[r] = estimated[k][at++];
+        }
+      }
+      for (size_t i = 0; i < B && first + i < queries.size(); ++i) {
+        const STPoseImage& im = *queries[first + i].image;
         for (size_t j = 0; j < im.instances.size(); ++j) {
           const STPoseInstance& inst = im.instances[j];
           scoring.add(inst.obj_id, inst.gt, poses[i][j], im.K);

@@ -25,6 +25,7 @@
 #include "runtime/graph.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
+#include "trainers/common/sharded_eval.h"
 #include "trainers/io/checkpoint.h"
 #include "trainers/io/safetensors.h"
 
@@ -225,10 +226,13 @@ std::vector<float> extract_vgg19_fc7(const std::shared_ptr<Device>& device, cons
   CompiledStep step = g.compile();
   const int64_t width = fc7.shape()[1];
   const size_t pixels = size_t(3 * size * size);
-  std::vector<float> features(image_paths.size() * size_t(width));
+  std::vector<float> features;
+  features.reserve(image_paths.size() * size_t(width));
   std::vector<float> input(size_t(batch) * pixels);
-  for (size_t first = 0; first < image_paths.size(); first += size_t(batch)) {
-    const size_t count = std::min(size_t(batch), image_paths.size() - first);
+  // Data-parallel: each rank extracts every ranks-th batch; every rank gets all the features.
+  const size_t batches = (image_paths.size() + size_t(batch) - 1) / size_t(batch);
+  const std::vector<std::vector<float>> per_batch = sharded_batches(batches, "VGG19 features", [&](size_t b) {
+    const size_t first = b * size_t(batch), count = std::min(size_t(batch), image_paths.size() - first);
     std::fill(input.begin(), input.end(), 0.0f);  // a short last batch is padded with zeros
     for (size_t i = 0; i < count; ++i) {
       normalize_into(read_resized(image_paths[first + i], int(size)), input.data() + i * pixels);
@@ -236,9 +240,11 @@ std::vector<float> extract_vgg19_fc7(const std::shared_ptr<Device>& device, cons
     step.upload(image, input);
     step.run();
     std::vector<float> out = step.read(fc7);
-    std::copy_n(out.begin(), count * size_t(width), features.begin() + std::ptrdiff_t(first * size_t(width)));
+    out.resize(count * size_t(width));
     if (progress) progress(first + count, image_paths.size());
-  }
+    return out;
+  });
+  for (const std::vector<float>& out : per_batch) features.insert(features.end(), out.begin(), out.end());
   return features;
 }
 
@@ -382,18 +388,26 @@ CameraPoseTrainResult train_camera_pose(
   std::vector<float> bx(size_t(batch * k)), br(size_t(rank_batch * 4)), bt(size_t(rank_batch * 3));
   std::vector<float> rank_x(size_t(rank_batch * k));
   // The raw outputs (quaternion, standardized translation) for the `rows` rows of LSA features `pz`.
+  // Data-parallel: each rank runs every ranks-th batch; every rank gets all the outputs.
   auto run_eval = [&](const std::vector<float>& pz, int64_t rows, std::vector<float>& rot, std::vector<float>& trans) {
     rot.clear();
     trans.clear();
-    for (int64_t first = 0; first < rows; first += batch) {
-      const int64_t count = std::min(batch, rows - first);
-      std::fill(bx.begin(), bx.end(), 0.0f);
-      std::copy_n(pz.begin() + first * k, count * k, bx.begin());
-      eval_step.upload(eval_x, bx);
-      eval_step.run();
-      const std::vector<float> r = eval_step.read(rot_out), t = eval_step.read(trans_out);
-      rot.insert(rot.end(), r.begin(), r.begin() + count * 4);
-      trans.insert(trans.end(), t.begin(), t.begin() + count * 3);
+    const std::vector<std::vector<float>> per_batch =
+        sharded_batches(size_t((rows + batch - 1) / batch), "camera-pose outputs", [&](size_t b) {
+          const int64_t first = int64_t(b) * batch, count = std::min(batch, rows - first);
+          std::fill(bx.begin(), bx.end(), 0.0f);
+          std::copy_n(pz.begin() + first * k, count * k, bx.begin());
+          eval_step.upload(eval_x, bx);
+          eval_step.run();
+          const std::vector<float> r = eval_step.read(rot_out), t = eval_step.read(trans_out);
+          std::vector<float> out(r.begin(), r.begin() + count * 4);  // the rotations, then the translations
+          out.insert(out.end(), t.begin(), t.begin() + count * 3);
+          return out;
+        });
+    for (const std::vector<float>& out : per_batch) {
+      const size_t count = out.size() / 7;
+      rot.insert(rot.end(), out.begin(), out.begin() + std::ptrdiff_t(count * 4));
+      trans.insert(trans.end(), out.begin() + std::ptrdiff_t(count * 4), out.end());
     }
   };
 

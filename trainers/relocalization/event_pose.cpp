@@ -19,6 +19,7 @@
 #include "runtime/random.h"
 #include "runtime/step.h"
 #include "trainers/common/schedules.h"
+#include "trainers/common/sharded_eval.h"
 
 namespace vkp {
 
@@ -142,17 +143,21 @@ class EventPosePredictor {
     step_ = std::make_unique<CompiledStep>(graph_.compile());
   }
 
+  // Data-parallel: each rank runs every ranks-th batch; every rank gets all the outputs.
   std::vector<float> outputs(const std::vector<size_t>& list) {
     const size_t batch = size_t(batches_.batch), width = size_t(batches_.outputs);
     std::vector<float> images(batch * 3 * batches_.pixels()), out;
-    for (size_t first = 0; first < list.size(); first += batch) {
-      batches_.fill(list, first, images, nullptr);
-      step_->upload(image_, images);
-      step_->run();
-      std::vector<float> p = step_->read(pose_);
-      const size_t count = std::min(batch, list.size() - first);
-      out.insert(out.end(), p.begin(), p.begin() + std::ptrdiff_t(count * width));
-    }
+    const std::vector<std::vector<float>> per_batch =
+        sharded_batches((list.size() + batch - 1) / batch, "event-pose outputs", [&](size_t k) {
+          const size_t first = k * batch;
+          batches_.fill(list, first, images, nullptr);
+          step_->upload(image_, images);
+          step_->run();
+          std::vector<float> p = step_->read(pose_);
+          p.resize(std::min(batch, list.size() - first) * width);
+          return p;
+        });
+    for (const std::vector<float>& p : per_batch) out.insert(out.end(), p.begin(), p.end());
     return out;
   }
 
