@@ -1,6 +1,7 @@
 #include "runtime/distributed.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <algorithm>
 #include <chrono>
@@ -63,6 +64,53 @@ void check_mpi(int code, const char* call, const std::string& what) {
 // MPI counts are ints: a larger range is sent as several.
 constexpr size_t kMaxCount = size_t(INT_MAX) / 2;
 
+// A rank whose collective timed out asks every other rank whether it is alive (kRollCall), and each rank that is
+// waiting in MPI itself answers (kAlive), so the message can name the ranks that did not.
+constexpr int kRollCallTag = 7101, kAliveTag = 7102;
+
+// Answers the roll calls of ranks that timed out; called wherever this rank polls MPI.
+void answer_roll_calls(int rank) {
+  int flag = 0;
+  MPI_Status status;
+  while (MPI_Iprobe(MPI_ANY_SOURCE, kRollCallTag, MPI_COMM_WORLD, &flag, &status) == MPI_SUCCESS && flag) {
+    int from = 0;
+    MPI_Recv(&from, 1, MPI_INT, status.MPI_SOURCE, kRollCallTag, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+    MPI_Send(&rank, 1, MPI_INT, status.MPI_SOURCE, kAliveTag, MPI_COMM_WORLD);  // one int: sent eagerly
+  }
+}
+
+// After a timeout: the ranks that do not answer a roll call within `seconds` (those that hang, died, or are busy
+// outside MPI), in order. Ranks that timed out too call the roll themselves, which counts as an answer.
+std::vector<int> silent_ranks(int rank, int size, double seconds) {
+  static std::vector<int> me;  // the send buffers must outlive the sends, which a hung rank never completes
+  static std::vector<MPI_Request> sends;
+  me.assign(size_t(size), rank);
+  sends.assign(size_t(size), MPI_REQUEST_NULL);
+  for (int r = 0; r < size; ++r)
+    if (r != rank) MPI_Isend(&me[size_t(r)], 1, MPI_INT, r, kRollCallTag, MPI_COMM_WORLD, &sends[size_t(r)]);
+  std::vector<bool> heard(size_t(size), false);
+  heard[size_t(rank)] = true;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (std::chrono::steady_clock::now() < deadline &&
+         std::find(heard.begin(), heard.end(), false) != heard.end()) {
+    for (int tag : {kAliveTag, kRollCallTag}) {
+      int flag = 0;
+      MPI_Status status;
+      MPI_Iprobe(MPI_ANY_SOURCE, tag, MPI_COMM_WORLD, &flag, &status);
+      if (!flag) continue;
+      int from = 0;
+      MPI_Recv(&from, 1, MPI_INT, status.MPI_SOURCE, tag, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+      heard[size_t(status.MPI_SOURCE)] = true;
+      if (tag == kRollCallTag) MPI_Send(&rank, 1, MPI_INT, status.MPI_SOURCE, kAliveTag, MPI_COMM_WORLD);
+    }
+    std::this_thread::yield();
+  }
+  std::vector<int> silent;
+  for (int r = 0; r < size; ++r)
+    if (!heard[size_t(r)]) silent.push_back(r);
+  return silent;
+}
+
 }  // namespace
 
 World::World() : timeout_seconds_(timeout_from_environment()) {
@@ -112,7 +160,9 @@ void World::start_sum(float* data, size_t count) {
 }
 
 void World::progress() {
-  if (!mpi_ || mpi_->pending.empty()) return;
+  if (!mpi_) return;
+  answer_roll_calls(rank_);
+  if (mpi_->pending.empty()) return;
   int done = 0;
   MPI_Testall(int(mpi_->pending.size()), mpi_->pending.data(), &done, MPI_STATUSES_IGNORE);
   if (done) mpi_->pending.clear();
@@ -133,9 +183,17 @@ void World::finish(const std::string& what) {
       mpi_->pending.clear();
       break;
     }
-    if (std::chrono::steady_clock::now() > deadline)
-      fail("{}: {}: the other ranks did not answer within {:g} s (VKPOSE_MPI_TIMEOUT); one of them died or hangs",
-           label(), what, timeout_seconds_);
+    if (std::chrono::steady_clock::now() > deadline) {
+      const double roll_call_s = std::min(5.0, timeout_seconds_);
+      const std::vector<int> silent = silent_ranks(rank_, size_, roll_call_s);
+      fail("{}: {}: the other ranks did not answer within {:g} s (VKPOSE_MPI_TIMEOUT); {}", label(), what,
+           timeout_seconds_,
+           silent.empty() ? std::string("every rank answered a roll call, so they wait in different collectives")
+                          : fmt::format("rank {} did not answer a roll call within {:g} s (hung, died, or busy "
+                                        "outside MPI)",
+                                        fmt::join(silent, ", "), roll_call_s));
+    }
+    answer_roll_calls(rank_);
     std::this_thread::yield();
   }
 }

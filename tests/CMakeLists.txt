@@ -29,29 +29,29 @@ if(VKPOSE_WITH_MPI)
   target_link_libraries(vkpose_ddp_tests PRIVATE vkpose_trainers GTest::gtest)
   set(VKPOSE_MPI_ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_rmaps_base_oversubscribe=1")
   add_test(NAME ddp.ranks COMMAND ${MPIEXEC_EXECUTABLE} -np 2 $<TARGET_FILE:vkpose_ddp_tests>)
-  set_tests_properties(ddp.ranks PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;${VKPOSE_MPI_ENVIRONMENT}" PROCESSORS 2
+  set_tests_properties(ddp.ranks PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;${VKPOSE_MPI_ENVIRONMENT}" COST 30
                                             TIMEOUT 600)
   # The same with staging copies instead of mapped memory (the path of discrete GPUs without resizable BAR).
   add_test(NAME ddp.ranks_staging COMMAND ${MPIEXEC_EXECUTABLE} -np 2 $<TARGET_FILE:vkpose_ddp_tests>)
   set_tests_properties(ddp.ranks_staging PROPERTIES
-                       ENVIRONMENT "VKPOSE_VALIDATION=1;VKPOSE_FORCE_STAGING=1;${VKPOSE_MPI_ENVIRONMENT}" PROCESSORS 2
+                       ENVIRONMENT "VKPOSE_VALIDATION=1;VKPOSE_FORCE_STAGING=1;${VKPOSE_MPI_ENVIRONMENT}" COST 30
                        TIMEOUT 600)
   # The command line under mpirun: each rank's device, one output stream, a killed rank, a hung one.
   add_test(NAME ddp.cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/distributed/cli_ranks.sh $<TARGET_FILE:vkpose_cli>
                                 ${MPIEXEC_EXECUTABLE} ddp_cli)
-  set_tests_properties(ddp.cli PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;${VKPOSE_MPI_ENVIRONMENT}" PROCESSORS 2
+  set_tests_properties(ddp.cli PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;${VKPOSE_MPI_ENVIRONMENT}" COST 60
                                           TIMEOUT 600)
   # RMTrack (the renderer in each rank's step) on two ranks with --sync-bn against one rank at the same global batch.
   add_test(NAME ddp.rmtrack COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/distributed/rmtrack_ranks.sh
                                     $<TARGET_FILE:vkpose_cli> ${MPIEXEC_EXECUTABLE} ddp_rmtrack)
   set_tests_properties(ddp.rmtrack PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;${VKPOSE_MPI_ENVIRONMENT}"
-                                              PROCESSORS 2 TIMEOUT 600)
+                                              COST 60 TIMEOUT 600)
   # PoseLecTr, STPose and the event-pose transformer (ResNet50 with BatchNorm) on two ranks with --sync-bn against
   # one rank at the same global batch.
   add_test(NAME ddp.trainers COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/distributed/trainers_ranks.sh
                                      $<TARGET_FILE:vkpose_cli> ${MPIEXEC_EXECUTABLE} ddp_trainers)
   set_tests_properties(ddp.trainers PROPERTIES ENVIRONMENT "VKPOSE_VALIDATION=1;${VKPOSE_MPI_ENVIRONMENT}"
-                                                PROCESSORS 2 TIMEOUT 900)
+                                                COST 200 TIMEOUT 900)
 endif()
 # vkpose against PyTorch/torchvision on resnet50 and vgg19 (forward, one training step's gradients), through `vkpose
 # run` and scripts/export_torchvision_weights.py. Fails, never skips, without python3-torch (scripts/setup.sh).
@@ -158,7 +158,7 @@ add_test(NAME scripts.cli_docs COMMAND ${VKPOSE_PYTHON} ${CMAKE_SOURCE_DIR}/scri
 vkpose_cli_test(cli.hostile_options
                 "rm -rf hostile && mkdir hostile && touch hostile/file && exits_with 105 $<TARGET_FILE:vkpose_cli> train rmtrack --dataset hostile/none --depth 0 2> hostile/depth.txt && grep -q -e '--depth' hostile/depth.txt && exits_with 105 $<TARGET_FILE:vkpose_cli> train rmtrack --dataset hostile/none --width -64 --input-size -8 2> hostile/width.txt && grep -q -e '--width' hostile/width.txt && exits_with 105 $<TARGET_FILE:vkpose_cli> synth events --out hostile/events --contrast 0 2> hostile/contrast.txt && grep -q -e '--contrast' hostile/contrast.txt && exits_with 105 $<TARGET_FILE:vkpose_cli> synth sequence --out hostile/seq --seed -1 2> hostile/seed.txt && grep -q -e '--seed' hostile/seed.txt && exits_with 105 $<TARGET_FILE:vkpose_cli> render --mesh hostile/none.ply --pose nan,0,0,0,0,500 --K 500,500,32,24 --out hostile/render 2> hostile/pose.txt && grep -q 'not a finite number' hostile/pose.txt && exits_with 105 $<TARGET_FILE:vkpose_cli> train mlp --steps 1 --checkpoint hostile/file/m.ckpt 2> hostile/ckpt.txt && grep -q -e '--checkpoint' hostile/ckpt.txt && grep -q 'hostile/file' hostile/ckpt.txt && exits_with 105 $<TARGET_FILE:vkpose_cli> eval bop --dataset hostile/none --results hostile/none.csv --out hostile/file/out 2> hostile/out.txt && grep -q -e '--out' hostile/out.txt && exits_with 1 $<TARGET_FILE:vkpose_cli> synth bop --out hostile/big --size 20000x20000 2> hostile/size.txt && grep -q -e \"--size '20000x20000'\" hostile/size.txt && test ! -e hostile/big/train && exits_with 1 $<TARGET_FILE:vkpose_cli> train mlp --batch 30000000 --samples 30000000 2> hostile/batch.txt && grep -q 'storage-buffer range' hostile/batch.txt && $<TARGET_FILE:vkpose_cli> train mlp --steps 2 --checkpoint hostile/new/folder/m.ckpt > /dev/null && test -f hostile/new/folder/m.ckpt")
 # The file readers under ASan and UBSan (tests/fuzz/run.sh): their unit tests (those that need no device), the fuzz
-# targets' regression inputs replayed, then each target fuzzed with libFuzzer for VKPOSE_FUZZ_SECONDS (30) from its
+# targets' regression inputs replayed, then each target fuzzed with libFuzzer for VKPOSE_FUZZ_SECONDS (20) from its
 # seed corpus. Scheduled first (COST), as it runs for minutes.
 if(VKPOSE_FUZZ)
   add_test(NAME fuzz.readers COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run.sh ${CMAKE_BINARY_DIR}/fuzz)

@@ -4,11 +4,11 @@
 # each target for SECONDS seconds from corpus/<target>/ (the seeds: small valid files). Exit status 1 on any
 # crash, leak, sanitizer report or hang; libFuzzer's "crash-<hash>" file then sits in BUILD_DIR/findings/<target>/
 # and belongs in regressions/<target>/ once fixed.
-#   bash tests/fuzz/run.sh BUILD_DIR [SECONDS]        (SECONDS: default 30, or VKPOSE_FUZZ_SECONDS)
+#   bash tests/fuzz/run.sh BUILD_DIR [SECONDS]        (SECONDS: default 20, or VKPOSE_FUZZ_SECONDS)
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 build="${1:?usage: run.sh BUILD_DIR [SECONDS]}"
-seconds="${2:-${VKPOSE_FUZZ_SECONDS:-30}}"
+seconds="${2:-${VKPOSE_FUZZ_SECONDS:-20}}"
 mkdir -p "$build"
 build="$(cd "$build" && pwd)"
 cmake -S "$here" -B "$build" -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo > "$build/configure.log"

@@ -17,10 +17,10 @@ namespace vkp::cli {
 namespace {
 
 struct Options {
-  // Parameter counts: ResNet50 and VGG19 (torchvision's), RMTrack's paper model (`bench ddp --model paper`), then
-  // plain sizes.
-  std::vector<std::string> sizes = {"resnet50=25557032", "vgg19=143667240", "rmtrack=21550000", "4MiB=1048576",
-                                    "64MiB=16777216"};
+  // Parameter counts: ResNet50 and VGG19 (torchvision's), RMTrack's paper model (`bench ddp --model paper`) and
+  // STPose's (`train stpose --paper-size` prints it), then plain sizes.
+  std::vector<std::string> sizes = {"resnet50=25557032", "vgg19=143667240", "rmtrack=21550000", "stpose=41010000",
+                                    "4MiB=1048576", "64MiB=16777216"};
   double bucket_mb = 25;
   int repeats = 5;
 };

@@ -333,8 +333,8 @@ class PoseLecTrRun {
     per_rank.batch = batch_ / World::get().size();
     trainer_ = std::make_unique<PoseLecTrPipeline>(device_, store_, per_rank, true);
     evaluator_ = std::make_unique<PoseLecTrPipeline>(device_, store_, o_.model, false);
-    say(fmt::format("poselectr: {} nodes per training step, compiled in {:.1f} s", trainer_->nodes(),
-                    seconds_since(compile_start)));
+    say(fmt::format("poselectr: {:.2f} M parameters, {} nodes per training step, compiled in {:.1f} s",
+                    double(store_->total_floats()) / 1e6, trainer_->nodes(), seconds_since(compile_start)));
   }
 
   // Scores the model on `items`; fills `report` and returns the per-object report (estimates when asked).

@@ -430,9 +430,10 @@ class STPoseRun {
     result_.tokens = trainer_->outputs().tokens;
     result_.kept_tokens = trainer_->outputs().kept_tokens;
     say(fmt::format(
-        "stpose: {} tokens per image over 4 levels, {} updated per encoder layer; {} nodes per training step, "
-        "compiled in {:.1f} s",
-        result_.tokens, result_.kept_tokens, trainer_->nodes(), seconds_since(compile_start)));
+        "stpose: {} tokens per image over 4 levels, {} updated per encoder layer; {:.2f} M parameters, {} nodes per "
+        "training step, compiled in {:.1f} s",
+        result_.tokens, result_.kept_tokens, double(store_->total_floats()) / 1e6, trainer_->nodes(),
+        seconds_since(compile_start)));
   }
 
   // Scores the model on `queries`; fills `report` and returns the per-object report (estimates when asked).
