@@ -79,6 +79,7 @@ std::string DeviceProfile::describe() const {
       "  int64 / atomics:      {} / int64 {} , float32 add {}\n"
       "  fp16:                 {}\n"
       "  push descriptors:     {}\n"
+      "  texel buffers:        {} (RGBA32F, up to {}M texels, offset alignment {} B)\n"
       "  timestamps:           {} ({} ns per tick)\n"
       "  kernel profile:       {}\n",
       name, vendor_name(), type_name(), driver, VK_API_VERSION_MAJOR(api_version), VK_API_VERSION_MINOR(api_version),
@@ -86,7 +87,8 @@ std::string DeviceProfile::describe() const {
       max_workgroup_invocations, max_storage_buffer_range >> 20, min_storage_buffer_offset_alignment,
       max_allocation_size >> 20, heaps, yes(host_visible_device_memory), memory_limit / 1073741824.0,
       memory_limit_source, yes(int64), yes(int64_atomics),
-      yes(float32_atomic_add), yes(float16), yes(push_descriptors), yes(timestamps), timestamp_period_ns,
+      yes(float32_atomic_add), yes(float16), yes(push_descriptors), yes(texel_operands),
+      max_texel_buffer_elements >> 20, min_texel_buffer_offset_alignment, yes(timestamps), timestamp_period_ns,
       to_string(kernel_profile));
 }
 
@@ -296,6 +298,11 @@ DeviceProfile read_profile(VkPhysicalDevice physical, uint32_t index) {
   p.max_workgroup_invocations = limits.maxComputeWorkGroupInvocations;
   p.max_storage_buffer_range = limits.maxStorageBufferRange;
   p.min_storage_buffer_offset_alignment = limits.minStorageBufferOffsetAlignment;
+  p.min_texel_buffer_offset_alignment = limits.minTexelBufferOffsetAlignment;
+  p.max_texel_buffer_elements = limits.maxTexelBufferElements;
+  VkFormatProperties rgba32f;
+  vkGetPhysicalDeviceFormatProperties(physical, VK_FORMAT_R32G32B32A32_SFLOAT, &rgba32f);
+  p.texel_operands = (rgba32f.bufferFeatures & VK_FORMAT_FEATURE_UNIFORM_TEXEL_BUFFER_BIT) != 0;
   p.timestamps = limits.timestampComputeAndGraphics;
   p.timestamp_period_ns = limits.timestampPeriod;
   std::copy(std::begin(props.properties.pipelineCacheUUID), std::end(props.properties.pipelineCacheUUID),

@@ -31,6 +31,11 @@ struct DeviceProfile {
   uint32_t max_workgroup_invocations = 0;
   uint64_t max_storage_buffer_range = 0;
   uint64_t min_storage_buffer_offset_alignment = 0;
+  uint64_t min_texel_buffer_offset_alignment = 0;
+  uint64_t max_texel_buffer_elements = 0;
+  // RGBA32F uniform texel buffers (a format feature every Vulkan device must have; checked all the same):
+  // kernels may read operands through them (Binding::texels).
+  bool texel_operands = false;
   uint64_t max_allocation_size = 0;
   std::vector<uint64_t> heap_sizes;
   // What vkpose lets itself allocate: the largest device-local heap, capped by VK_EXT_memory_budget's budget for

@@ -25,6 +25,10 @@ enum class Access : uint8_t { Read, Write, ReadWrite };
 struct Binding {
   int tensor = -1;
   Access access = Access::Read;
+  // Read through a uniform texel buffer of RGBA32F texels (a GLSL samplerBuffer) instead of a storage buffer. On
+  // lavapipe a texel fetch inside a loop costs a fraction of a storage-buffer load (docs/throughput.md). Reads
+  // only; the tensor's bytes must be a multiple of 16.
+  bool texels = false;
 };
 
 // One kernel dispatch.

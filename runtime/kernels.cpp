@@ -42,7 +42,7 @@ std::string uuid_hex(const std::array<uint8_t, VK_UUID_SIZE>& uuid) {
 // Kernels whose every buffer index is clamped or guarded by the kernel itself (and checked by the op harness's odd
 // shapes), so the driver's bounds checks only cost time: on lavapipe each checked load is a per-lane branch.
 bool bounds_proven(const std::string& name) {
-  static const char* const proven[] = {"gemm/regtile", "gemm/tiled", "gemm/pad"};
+  static const char* const proven[] = {"gemm/regtile", "gemm/regtile_texels", "gemm/tiled", "gemm/pad"};
   for (const char* p : proven)
     if (name == p) return true;
   return std::getenv("VKPOSE_ROBUSTNESS_ALL") != nullptr;  // experiments: every kernel unchecked
@@ -109,12 +109,14 @@ void Kernels::save_cache() {
   write_file_atomically(cache_path_, std::string_view(data.data(), size));
 }
 
-const Kernels::Layout& Kernels::layout(uint32_t binding_count) {
-  auto it = layouts_.find(binding_count);
+const Kernels::Layout& Kernels::layout(uint32_t binding_count, uint32_t texel_mask) {
+  auto it = layouts_.find({binding_count, texel_mask});
   if (it != layouts_.end()) return it->second;
   std::vector<VkDescriptorSetLayoutBinding> bindings(binding_count);
-  for (uint32_t i = 0; i < binding_count; ++i)
-    bindings[i] = {i, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 1, VK_SHADER_STAGE_COMPUTE_BIT, nullptr};
+  for (uint32_t i = 0; i < binding_count; ++i) {
+    VkDescriptorType type = texel_mask >> i & 1 ? VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER : VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    bindings[i] = {i, type, 1, VK_SHADER_STAGE_COMPUTE_BIT, nullptr};
+  }
   VkDescriptorSetLayoutCreateInfo set_info{VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO};
   if (device_.use_push_descriptors()) set_info.flags = VK_DESCRIPTOR_SET_LAYOUT_CREATE_PUSH_DESCRIPTOR_BIT_KHR;
   set_info.bindingCount = binding_count;
@@ -129,12 +131,7 @@ const Kernels::Layout& Kernels::layout(uint32_t binding_count) {
   info.pushConstantRangeCount = 1;
   info.pPushConstantRanges = &range;
   check_vk(vkCreatePipelineLayout(device_.handle(), &info, nullptr, &l.pipeline_layout), "vkCreatePipelineLayout");
-  return layouts_.emplace(binding_count, l).first->second;
-}
-
-VkDescriptorSetLayout Kernels::set_layout(uint32_t binding_count) {
-  std::lock_guard lock(mutex_);
-  return layout(binding_count).set_layout;
+  return layouts_.emplace(std::make_pair(binding_count, texel_mask), l).first->second;
 }
 
 VkShaderModule Kernels::module(const std::string& name) {
@@ -150,8 +147,9 @@ VkShaderModule Kernels::module(const std::string& name) {
   return module;
 }
 
-const Pipeline& Kernels::pipeline(const std::string& name, const std::vector<uint32_t>& spec, uint32_t binding_count) {
-  PipelineKey key{name, spec, binding_count};
+const Pipeline& Kernels::pipeline(const std::string& name, const std::vector<uint32_t>& spec, uint32_t binding_count,
+                                  uint32_t texel_mask) {
+  PipelineKey key{name, spec, binding_count, texel_mask};
   VkShaderModule shader;
   Pipeline p;
   {
@@ -159,7 +157,7 @@ const Pipeline& Kernels::pipeline(const std::string& name, const std::vector<uin
     auto it = pipelines_.find(key);
     if (it != pipelines_.end()) return it->second;
     shader = module(name);
-    const Layout& l = layout(binding_count);
+    const Layout& l = layout(binding_count, texel_mask);
     p.layout = l.pipeline_layout;
     p.set_layout = l.set_layout;
   }
@@ -220,7 +218,7 @@ void Kernels::prepare(const std::vector<PipelineKey>& keys, unsigned threads) {
   auto work = [&] {
     for (size_t i = next++; i < missing.size(); i = next++) {
       try {
-        pipeline(missing[i]->name, missing[i]->spec, missing[i]->binding_count);
+        pipeline(missing[i]->name, missing[i]->spec, missing[i]->binding_count, missing[i]->texel_mask);
       } catch (...) {
         std::lock_guard lock(error_mutex);
         if (!first_error) first_error = std::current_exception();

@@ -25,13 +25,15 @@ struct Pipeline {
   VkDescriptorSetLayout set_layout = VK_NULL_HANDLE;
 };
 
-// What a dispatch needs compiled: the kernel, its specialization constants and its binding count.
+// What a dispatch needs compiled: the kernel, its specialization constants, its binding count and which
+// bindings are texel buffers (bit i: binding i) rather than storage buffers.
 struct PipelineKey {
   std::string name;
   std::vector<uint32_t> spec;
   uint32_t binding_count = 0;
+  uint32_t texel_mask = 0;
   bool operator<(const PipelineKey& o) const {
-    return std::tie(name, spec, binding_count) < std::tie(o.name, o.spec, o.binding_count);
+    return std::tie(name, spec, binding_count, texel_mask) < std::tie(o.name, o.spec, o.binding_count, o.texel_mask);
   }
 };
 
@@ -50,8 +52,8 @@ class Kernels {
   Kernels& operator=(const Kernels&) = delete;
 
   // The pipeline for kernel `name` with specialization constants 0..spec.size()-1 set to `spec`.
-  const Pipeline& pipeline(const std::string& name, const std::vector<uint32_t>& spec, uint32_t binding_count);
-  VkDescriptorSetLayout set_layout(uint32_t binding_count);
+  const Pipeline& pipeline(const std::string& name, const std::vector<uint32_t>& spec, uint32_t binding_count,
+                           uint32_t texel_mask = 0);
   // Creates every pipeline of `keys` not yet created, on up to `threads` threads (0: one per core, at most 8).
   // CompiledStep calls it before recording, so a graph's kernels compile in parallel (LLVM on lavapipe takes
   // from milliseconds to seconds per variant). Rethrows the first failure.
@@ -69,7 +71,7 @@ class Kernels {
     VkDescriptorSetLayout set_layout = VK_NULL_HANDLE;
     VkPipelineLayout pipeline_layout = VK_NULL_HANDLE;
   };
-  const Layout& layout(uint32_t binding_count);
+  const Layout& layout(uint32_t binding_count, uint32_t texel_mask);
   VkShaderModule module(const std::string& name);  // with mutex_ held
 
   Device& device_;
@@ -77,7 +79,7 @@ class Kernels {
   std::string cache_path_;
   std::mutex mutex_;
   std::map<std::string, VkShaderModule> modules_;
-  std::map<uint32_t, Layout> layouts_;
+  std::map<std::pair<uint32_t, uint32_t>, Layout> layouts_;  // by (binding count, texel mask)
   std::map<PipelineKey, Pipeline> pipelines_;
   CompileStats stats_;
   bool log_ = false;  // VKPOSE_COMPILE_LOG=1: one line per pipeline created, with its time

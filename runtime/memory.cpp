@@ -9,7 +9,8 @@
 namespace vkp {
 
 uint64_t storage_alignment(const Device& device) {
-  return std::max<uint64_t>(16, device.profile().min_storage_buffer_offset_alignment);
+  const DeviceProfile& p = device.profile();
+  return std::max<uint64_t>({16, p.min_storage_buffer_offset_alignment, p.min_texel_buffer_offset_alignment});
 }
 
 void check_binding_range(const Device& device, uint64_t bytes, const std::string& tensor_name) {
@@ -31,6 +32,7 @@ DeviceBuffer::DeviceBuffer(Device& device, uint64_t bytes, std::string name, boo
   VkBufferCreateInfo info{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
   info.size = size_;
   info.usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_SRC_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
+  if (profile.texel_operands) info.usage |= VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT;
   info.sharingMode = VK_SHARING_MODE_EXCLUSIVE;
   if (VkResult r = vkCreateBuffer(device.handle(), &info, nullptr, &buffer_); r != VK_SUCCESS) {
     device.release_memory(size_);
@@ -59,10 +61,35 @@ DeviceBuffer::DeviceBuffer(Device& device, uint64_t bytes, std::string name, boo
 }
 
 DeviceBuffer::~DeviceBuffer() {
+  for (auto& [range, view] : views_) vkDestroyBufferView(device_.handle(), view, nullptr);
   if (mapped_) vkUnmapMemory(device_.handle(), memory_);
   vkDestroyBuffer(device_.handle(), buffer_, nullptr);
   vkFreeMemory(device_.handle(), memory_, nullptr);
   device_.release_memory(size_);
+}
+
+VkBufferView DeviceBuffer::texel_view(uint64_t offset, uint64_t bytes, const std::string& tensor) {
+  const DeviceProfile& p = device_.profile();
+  if (!p.texel_operands) fail("tensor '{}': '{}' has no RGBA32F uniform texel buffers", tensor, p.name);
+  if (bytes % 16 || offset % std::max<uint64_t>(16, p.min_texel_buffer_offset_alignment))
+    fail("tensor '{}' ({} bytes at offset {}) cannot be read as 16-byte texels: its size and offset must be multiples "
+         "of 16 and of the device's texel offset alignment ({} bytes)",
+         tensor, bytes, offset, p.min_texel_buffer_offset_alignment);
+  if (bytes / 16 > p.max_texel_buffer_elements)
+    fail("tensor '{}' needs {} texels, more than the device's maxTexelBufferElements ({})", tensor, bytes / 16,
+         p.max_texel_buffer_elements);
+  std::lock_guard lock(views_mutex_);
+  auto it = views_.find({offset, bytes});
+  if (it != views_.end()) return it->second;
+  VkBufferViewCreateInfo info{VK_STRUCTURE_TYPE_BUFFER_VIEW_CREATE_INFO};
+  info.buffer = buffer_;
+  info.format = VK_FORMAT_R32G32B32A32_SFLOAT;
+  info.offset = offset;
+  info.range = bytes;
+  VkBufferView view;
+  check_vk(vkCreateBufferView(device_.handle(), &info, nullptr, &view), "vkCreateBufferView");
+  views_.emplace(std::make_pair(offset, bytes), view);
+  return view;
 }
 
 void DeviceBuffer::write(uint64_t offset, const void* src, uint64_t bytes) {

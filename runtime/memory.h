@@ -3,7 +3,9 @@
 #include <vulkan/vulkan.h>
 
 #include <cstdint>
+#include <map>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -29,6 +31,9 @@ class DeviceBuffer {
   const std::string& name() const { return name_; }
   // Host pointer when writes can go straight to the device's memory; null when staging is needed.
   void* direct_pointer() const { return direct_ ? mapped_ : nullptr; }
+  // An RGBA32F uniform texel buffer view of `bytes` at `offset` (both multiples of 16, the offset of the device's
+  // texel offset alignment), created once and kept until the buffer is destroyed. `tensor` names the error.
+  VkBufferView texel_view(uint64_t offset, uint64_t bytes, const std::string& tensor);
 
  private:
   Device& device_;
@@ -38,6 +43,8 @@ class DeviceBuffer {
   bool direct_ = false;
   uint64_t size_ = 0;
   std::string name_;
+  std::mutex views_mutex_;
+  std::map<std::pair<uint64_t, uint64_t>, VkBufferView> views_;
 };
 
 // Where a tensor's bytes are: a range of one DeviceBuffer.

@@ -11,15 +11,27 @@ ResolvedBinding resolve_binding(const Graph& graph, const Binding& binding) {
   const TensorInfo& t = graph.info(binding.tensor);
   if (!s.buffer) fail("tensor '{}' has no storage (is it used before being planned?)", t.name);
   check_binding_range(graph.device(), s.bytes, t.name);
-  return {s.buffer->handle(), s.offset, align_up(s.bytes, 4), binding.access};
+  ResolvedBinding r{s.buffer->handle(), s.offset, align_up(s.bytes, 4), binding.access};
+  if (binding.texels) r.texel_view = s.buffer->texel_view(s.offset, s.bytes, t.name);
+  return r;
+}
+
+uint32_t texel_mask(const Node& node) {
+  uint32_t mask = 0;
+  for (size_t i = 0; i < node.bindings.size(); ++i)
+    if (node.bindings[i].texels) mask |= 1u << i;
+  return mask;
 }
 
 VkDescriptorPool create_descriptor_pool(Device& device, uint32_t sets, uint32_t buffers_per_set) {
-  VkDescriptorPoolSize size{VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, std::max(1u, sets * buffers_per_set)};
+  // Any binding may be a storage buffer or a texel buffer.
+  const uint32_t count = std::max(1u, sets * buffers_per_set);
+  VkDescriptorPoolSize sizes[2] = {{VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, count},
+                                   {VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER, count}};
   VkDescriptorPoolCreateInfo info{VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO};
   info.maxSets = std::max(1u, sets);
-  info.poolSizeCount = 1;
-  info.pPoolSizes = &size;
+  info.poolSizeCount = 2;
+  info.pPoolSizes = sizes;
   VkDescriptorPool pool;
   check_vk(vkCreateDescriptorPool(device.handle(), &info, nullptr, &pool), "vkCreateDescriptorPool");
   return pool;
@@ -28,7 +40,7 @@ VkDescriptorPool create_descriptor_pool(Device& device, uint32_t sets, uint32_t 
 void record_dispatch(Device& device, VkCommandBuffer cmd, const Node& node,
                      const std::vector<ResolvedBinding>& bindings, VkDescriptorPool pool) {
   uint32_t n = uint32_t(bindings.size());
-  const Pipeline& p = device.kernels().pipeline(node.kernel, node.spec, n);
+  const Pipeline& p = device.kernels().pipeline(node.kernel, node.spec, n, texel_mask(node));
   vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, p.pipeline);
   std::vector<VkDescriptorBufferInfo> infos(n);
   std::vector<VkWriteDescriptorSet> writes(n);
@@ -46,8 +58,13 @@ void record_dispatch(Device& device, VkCommandBuffer cmd, const Node& node,
     writes[i].dstSet = set;
     writes[i].dstBinding = i;
     writes[i].descriptorCount = 1;
-    writes[i].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
-    writes[i].pBufferInfo = &infos[i];
+    if (bindings[i].texel_view) {
+      writes[i].descriptorType = VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER;
+      writes[i].pTexelBufferView = &bindings[i].texel_view;
+    } else {
+      writes[i].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+      writes[i].pBufferInfo = &infos[i];
+    }
   }
   if (device.use_push_descriptors()) {
     device.push_descriptor_fn()(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, p.layout, 0, n, writes.data());

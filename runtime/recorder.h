@@ -15,7 +15,11 @@ struct ResolvedBinding {
   uint64_t offset = 0;
   uint64_t range = 0;
   Access access = Access::Read;
+  VkBufferView texel_view = VK_NULL_HANDLE;  // set for a Binding::texels
 };
+
+// Bit i set where binding i of `node` is read as texels (the pipeline layout's descriptor types).
+uint32_t texel_mask(const Node& node);
 
 ResolvedBinding resolve_binding(const Graph& graph, const Binding& binding);
 VkDescriptorPool create_descriptor_pool(Device& device, uint32_t sets, uint32_t buffers_per_set);

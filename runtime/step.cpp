@@ -224,7 +224,7 @@ void CompiledStep::record() {
     check_vk(vkCreateQueryPool(dev.handle(), &info, nullptr, &query_pool_), "vkCreateQueryPool");
   }
   std::vector<PipelineKey> keys;
-  for (const Node& n : nodes) keys.push_back({n.kernel, n.spec, uint32_t(n.bindings.size())});
+  for (const Node& n : nodes) keys.push_back({n.kernel, n.spec, uint32_t(n.bindings.size()), texel_mask(n)});
   dev.kernels().prepare(keys);
   for (size_t k = 0; k < segments_.size(); ++k) record_segment(k);
 }

@@ -56,5 +56,6 @@ inline Node make_node(const std::string& op, const std::string& kernel, std::vec
 inline Binding in(const Tensor& t) { return {t.id(), Access::Read}; }
 inline Binding out(const Tensor& t) { return {t.id(), Access::Write}; }
 inline Binding inout(const Tensor& t) { return {t.id(), Access::ReadWrite}; }
+inline Binding in_texels(const Tensor& t) { return {t.id(), Access::Read, true}; }
 
 }  // namespace vkp::ops
