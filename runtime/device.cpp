@@ -79,7 +79,7 @@ std::string DeviceProfile::describe() const {
       "  int64 / atomics:      {} / int64 {} , float32 add {}\n"
       "  fp16:                 {}\n"
       "  push descriptors:     {}\n"
-      "  texel buffers:        {} (RGBA32F, up to {}M texels, offset alignment {} B)\n"
+      "  texel buffers:        {} (R32F, RGBA32F; up to {}M texels, offset alignment {} B)\n"
       "  timestamps:           {} ({} ns per tick)\n"
       "  kernel profile:       {}\n",
       name, vendor_name(), type_name(), driver, VK_API_VERSION_MAJOR(api_version), VK_API_VERSION_MINOR(api_version),
@@ -300,9 +300,12 @@ DeviceProfile read_profile(VkPhysicalDevice physical, uint32_t index) {
   p.min_storage_buffer_offset_alignment = limits.minStorageBufferOffsetAlignment;
   p.min_texel_buffer_offset_alignment = limits.minTexelBufferOffsetAlignment;
   p.max_texel_buffer_elements = limits.maxTexelBufferElements;
-  VkFormatProperties rgba32f;
-  vkGetPhysicalDeviceFormatProperties(physical, VK_FORMAT_R32G32B32A32_SFLOAT, &rgba32f);
-  p.texel_operands = (rgba32f.bufferFeatures & VK_FORMAT_FEATURE_UNIFORM_TEXEL_BUFFER_BIT) != 0;
+  p.texel_operands = true;
+  for (VkFormat format : {VK_FORMAT_R32_SFLOAT, VK_FORMAT_R32G32B32A32_SFLOAT}) {
+    VkFormatProperties f;
+    vkGetPhysicalDeviceFormatProperties(physical, format, &f);
+    p.texel_operands &= (f.bufferFeatures & VK_FORMAT_FEATURE_UNIFORM_TEXEL_BUFFER_BIT) != 0;
+  }
   p.timestamps = limits.timestampComputeAndGraphics;
   p.timestamp_period_ns = limits.timestampPeriod;
   std::copy(std::begin(props.properties.pipelineCacheUUID), std::end(props.properties.pipelineCacheUUID),

@@ -33,8 +33,8 @@ struct DeviceProfile {
   uint64_t min_storage_buffer_offset_alignment = 0;
   uint64_t min_texel_buffer_offset_alignment = 0;
   uint64_t max_texel_buffer_elements = 0;
-  // RGBA32F uniform texel buffers (a format feature every Vulkan device must have; checked all the same):
-  // kernels may read operands through them (Binding::texels).
+  // R32F and RGBA32F uniform texel buffers (format features every Vulkan device must have; checked all the same):
+  // kernels may read operands through them (Binding::texel_floats).
   bool texel_operands = false;
   uint64_t max_allocation_size = 0;
   std::vector<uint64_t> heap_sizes;

@@ -25,10 +25,10 @@ enum class Access : uint8_t { Read, Write, ReadWrite };
 struct Binding {
   int tensor = -1;
   Access access = Access::Read;
-  // Read through a uniform texel buffer of RGBA32F texels (a GLSL samplerBuffer) instead of a storage buffer. On
-  // lavapipe a texel fetch inside a loop costs a fraction of a storage-buffer load (docs/throughput.md). Reads
-  // only; the tensor's bytes must be a multiple of 16.
-  bool texels = false;
+  // Floats per texel where the kernel reads the tensor through a uniform texel buffer (a GLSL samplerBuffer):
+  // 1 (R32F) or 4 (RGBA32F, the tensor's bytes a multiple of 16); 0 for a storage buffer. On lavapipe a texel
+  // fetch inside a loop costs a fraction of a storage-buffer load (docs/throughput.md). Reads only.
+  uint8_t texel_floats = 0;
 };
 
 // One kernel dispatch.

@@ -68,27 +68,29 @@ DeviceBuffer::~DeviceBuffer() {
   device_.release_memory(size_);
 }
 
-VkBufferView DeviceBuffer::texel_view(uint64_t offset, uint64_t bytes, const std::string& tensor) {
+VkBufferView DeviceBuffer::texel_view(uint64_t offset, uint64_t bytes, uint32_t floats, const std::string& tensor) {
   const DeviceProfile& p = device_.profile();
-  if (!p.texel_operands) fail("tensor '{}': '{}' has no RGBA32F uniform texel buffers", tensor, p.name);
-  if (bytes % 16 || offset % std::max<uint64_t>(16, p.min_texel_buffer_offset_alignment))
-    fail("tensor '{}' ({} bytes at offset {}) cannot be read as 16-byte texels: its size and offset must be multiples "
-         "of 16 and of the device's texel offset alignment ({} bytes)",
-         tensor, bytes, offset, p.min_texel_buffer_offset_alignment);
-  if (bytes / 16 > p.max_texel_buffer_elements)
-    fail("tensor '{}' needs {} texels, more than the device's maxTexelBufferElements ({})", tensor, bytes / 16,
+  if (!p.texel_operands) fail("tensor '{}': '{}' has no R32F / RGBA32F uniform texel buffers", tensor, p.name);
+  if (floats != 1 && floats != 4) fail("tensor '{}': texels of {} floats (1 or 4 are offered)", tensor, floats);
+  const uint64_t texel = 4ull * floats;
+  if (bytes % texel || offset % std::max<uint64_t>(16, p.min_texel_buffer_offset_alignment))
+    fail("tensor '{}' ({} bytes at offset {}) cannot be read as {}-byte texels: its size must be a multiple of the "
+         "texel and its offset of the device's texel offset alignment ({} bytes)",
+         tensor, bytes, offset, texel, p.min_texel_buffer_offset_alignment);
+  if (bytes / texel > p.max_texel_buffer_elements)
+    fail("tensor '{}' needs {} texels, more than the device's maxTexelBufferElements ({})", tensor, bytes / texel,
          p.max_texel_buffer_elements);
   std::lock_guard lock(views_mutex_);
-  auto it = views_.find({offset, bytes});
+  auto it = views_.find({offset, bytes, floats});
   if (it != views_.end()) return it->second;
   VkBufferViewCreateInfo info{VK_STRUCTURE_TYPE_BUFFER_VIEW_CREATE_INFO};
   info.buffer = buffer_;
-  info.format = VK_FORMAT_R32G32B32A32_SFLOAT;
+  info.format = floats == 1 ? VK_FORMAT_R32_SFLOAT : VK_FORMAT_R32G32B32A32_SFLOAT;
   info.offset = offset;
   info.range = bytes;
   VkBufferView view;
   check_vk(vkCreateBufferView(device_.handle(), &info, nullptr, &view), "vkCreateBufferView");
-  views_.emplace(std::make_pair(offset, bytes), view);
+  views_.emplace(std::make_tuple(offset, bytes, floats), view);
   return view;
 }
 

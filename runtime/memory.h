@@ -7,6 +7,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <tuple>
 #include <vector>
 
 namespace vkp {
@@ -31,9 +32,10 @@ class DeviceBuffer {
   const std::string& name() const { return name_; }
   // Host pointer when writes can go straight to the device's memory; null when staging is needed.
   void* direct_pointer() const { return direct_ ? mapped_ : nullptr; }
-  // An RGBA32F uniform texel buffer view of `bytes` at `offset` (both multiples of 16, the offset of the device's
-  // texel offset alignment), created once and kept until the buffer is destroyed. `tensor` names the error.
-  VkBufferView texel_view(uint64_t offset, uint64_t bytes, const std::string& tensor);
+  // A uniform texel buffer view of `bytes` at `offset` with `floats` (1: R32F, 4: RGBA32F) per texel; the size a
+  // multiple of the texel, the offset of the device's texel offset alignment. Created once, kept until the buffer
+  // is destroyed. `tensor` names the error.
+  VkBufferView texel_view(uint64_t offset, uint64_t bytes, uint32_t floats, const std::string& tensor);
 
  private:
   Device& device_;
@@ -44,7 +46,7 @@ class DeviceBuffer {
   uint64_t size_ = 0;
   std::string name_;
   std::mutex views_mutex_;
-  std::map<std::pair<uint64_t, uint64_t>, VkBufferView> views_;
+  std::map<std::tuple<uint64_t, uint64_t, uint32_t>, VkBufferView> views_;  // by (offset, bytes, floats)
 };
 
 // Where a tensor's bytes are: a range of one DeviceBuffer.

@@ -12,14 +12,14 @@ ResolvedBinding resolve_binding(const Graph& graph, const Binding& binding) {
   if (!s.buffer) fail("tensor '{}' has no storage (is it used before being planned?)", t.name);
   check_binding_range(graph.device(), s.bytes, t.name);
   ResolvedBinding r{s.buffer->handle(), s.offset, align_up(s.bytes, 4), binding.access};
-  if (binding.texels) r.texel_view = s.buffer->texel_view(s.offset, s.bytes, t.name);
+  if (binding.texel_floats) r.texel_view = s.buffer->texel_view(s.offset, s.bytes, binding.texel_floats, t.name);
   return r;
 }
 
 uint32_t texel_mask(const Node& node) {
   uint32_t mask = 0;
   for (size_t i = 0; i < node.bindings.size(); ++i)
-    if (node.bindings[i].texels) mask |= 1u << i;
+    if (node.bindings[i].texel_floats) mask |= 1u << i;
   return mask;
 }
 

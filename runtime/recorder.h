@@ -15,7 +15,7 @@ struct ResolvedBinding {
   uint64_t offset = 0;
   uint64_t range = 0;
   Access access = Access::Read;
-  VkBufferView texel_view = VK_NULL_HANDLE;  // set for a Binding::texels
+  VkBufferView texel_view = VK_NULL_HANDLE;  // set for a binding read as texels
 };
 
 // Bit i set where binding i of `node` is read as texels (the pipeline layout's descriptor types).

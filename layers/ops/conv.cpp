@@ -179,6 +179,7 @@ Tensor conv_forward(const std::string& op, Tensor x, Tensor weight, Tensor bias,
                   fold_grid(op.c_str(), ceil_div(columns, kLanes), tiles * geo.opt.groups),
                   {ot, pt, uint32_t(geo.kh), uint32_t(geo.opt.stride_h), uint32_t(geo.opt.dilation_h),
                    uint32_t(bias.valid()), uint32_t(act), subgroup_size(g, op)});
+    read_as_texels(g, n, {0, 1});
   }
   n.set_push(geo.push(tiles));
   g.dispatch(std::move(n));
@@ -221,6 +222,7 @@ Tensor conv_backward_data(const std::string& op, Tensor dz, Tensor weight, const
     n = make_node(name, "conv/backward_data", std::move(b),
                   fold_grid(name.c_str(), ceil_div(columns, kLanes), phases * tiles * geo.opt.groups),
                   {ct, pt, subgroup_size(g, name)});
+    read_as_texels(g, n, {0, 1});
   }
   n.set_push(geo.push(tiles));
   g.dispatch(std::move(n));
@@ -280,6 +282,7 @@ Tensor conv_backward_weight(const std::string& op, Tensor dz, Tensor x, const Co
   Tensor partial = g.temporary(name, chunks == 1 ? wshape : Shape{chunks, numel(wshape)});
   Node n = make_node(name, kernel, {in(dz), in(x), out(partial)},
                      {uint32_t(blocks), uint32_t(tiles * geo.opt.groups), uint32_t(chunks)}, std::move(spec));
+  if (!gpu_profile(g)) read_as_texels(g, n, {0, 1});
   ConvPush push = geo.push(tiles);
   push.chunk = uint32_t(chunk);
   n.set_push(push);

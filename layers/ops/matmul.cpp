@@ -85,18 +85,6 @@ PaddedOperand pad_rows(const char* op, Tensor x) {
 constexpr int64_t kTransposeCopyMinK = 1536;
 constexpr int64_t kTransposeCopyMinN = 1024;
 
-// Whether the CPU kernel reads its operands as texels (gemm/regtile_texels): 1.5x faster on lavapipe than storage
-// buffers (docs/throughput.md). VKPOSE_GEMM_OPERANDS=buffers keeps the storage-buffer variant, to compare the two.
-bool texel_operands(const Graph& g, const PaddedOperand& a, const PaddedOperand& b) {
-  static const bool buffers = [] {
-    const char* v = std::getenv("VKPOSE_GEMM_OPERANDS");
-    return v && std::string(v) == "buffers";
-  }();
-  const DeviceProfile& p = g.device().profile();
-  auto fits = [&](const Tensor& t) { return uint64_t(t.numel()) / 4 <= p.max_texel_buffer_elements; };
-  return !buffers && p.texel_operands && fits(a.t) && fits(b.t);
-}
-
 // The gradient of a shared (rank 2) operand: the per-batch gradients summed over the batch.
 Tensor sum_batch(Tensor g, int rank) { return rank > 2 || g.rank() == 2 ? g : sum_to(g, {g.dim(-2), g.dim(-1)}); }
 
@@ -155,7 +143,6 @@ Tensor ops::gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool 
     }
     pa = pad_rows(op, a);
     pb = pad_rows(op, b);
-    if (texel_operands(g, pa, pb)) kernel = "gemm/regtile_texels";
   }
   int64_t tiles_m = (d.m + rows_per_group - 1) / rows_per_group;
   int64_t tiles_n = (d.n + cols_per_group - 1) / cols_per_group;
@@ -168,13 +155,13 @@ Tensor ops::gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool 
 
   // Without a bias or a residual their slots bind `a` again; HAS_BIAS = false and HAS_RESIDUAL = false keep the
   // kernel from reading them.
-  const bool texels = kernel == "gemm/regtile_texels";
   Node n = make_node(op, kernel,
-                     {texels ? in_texels(pa.t) : in(pa.t), texels ? in_texels(pb.t) : in(pb.t),
-                      in(bias.valid() ? bias : pa.t), out(c), in(residual.valid() ? residual : pa.t)},
+                     {in(pa.t), in(pb.t), in(bias.valid() ? bias : pa.t), out(c), in(residual.valid() ? residual : pa.t)},
                      {uint32_t(gx), uint32_t(tiles_n), uint32_t(gz)}, std::move(spec));
   n.set_push(GemmPush{uint32_t(d.m), uint32_t(d.n), uint32_t(d.k), uint32_t(batch), uint32_t(tiles_m), pa.ld, pb.ld,
                       pa.stride, pb.stride, uint32_t(d.m * d.n), 1.0f});
+  // The CPU kernel reads A and B as RGBA32F texels where it can (gemm/regtile_texels): 1.5x at 1024^3.
+  if (kernel == "gemm/regtile") read_as_texels(g, n, {0, 1}, 4);
   g.dispatch(std::move(n));
   return c;
 }

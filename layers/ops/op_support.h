@@ -1,5 +1,6 @@
 #pragma once
 // Helpers every op family uses: shape checks that name the op, and node construction.
+#include <cstdlib>
 #include <initializer_list>
 #include <string>
 
@@ -56,6 +57,26 @@ inline Node make_node(const std::string& op, const std::string& kernel, std::vec
 inline Binding in(const Tensor& t) { return {t.id(), Access::Read}; }
 inline Binding out(const Tensor& t) { return {t.id(), Access::Write}; }
 inline Binding inout(const Tensor& t) { return {t.id(), Access::ReadWrite}; }
-inline Binding in_texels(const Tensor& t) { return {t.id(), Access::Read, true}; }
+
+// Switches `node` to its kernel's texel variant ("<kernel>_texels": the same source compiled with OPERAND_TEXELS 1,
+// which declares the listed bindings as samplerBuffers of `floats` (1 or 4) floats per texel) where the device
+// has texel buffers and every listed tensor fits one; otherwise leaves it as it is. On lavapipe a texel fetch
+// inside a loop costs a fraction of a storage-buffer load (docs/throughput.md). VKPOSE_TEXEL_OPERANDS=0 keeps
+// the storage-buffer variants everywhere, to compare the two in one build.
+inline void read_as_texels(const Graph& g, Node& node, std::initializer_list<int> bindings, uint8_t floats = 1) {
+  static const bool off = [] {
+    const char* v = std::getenv("VKPOSE_TEXEL_OPERANDS");
+    return v && std::string(v) == "0";
+  }();
+  const DeviceProfile& p = g.device().profile();
+  if (off || !p.texel_operands) return;
+  const uint64_t texel = 4ull * floats;
+  for (int i : bindings) {
+    const uint64_t bytes = g.info(node.bindings[size_t(i)].tensor).bytes();
+    if (bytes % texel || bytes / texel > p.max_texel_buffer_elements) return;
+  }
+  node.kernel += "_texels";
+  for (int i : bindings) node.bindings[size_t(i)].texel_floats = floats;
+}
 
 }  // namespace vkp::ops
