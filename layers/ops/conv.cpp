@@ -311,27 +311,6 @@ bool is_pointwise(const ConvGeometry& geo) {
   return !direct && geo.kh == 1 && geo.kw == 1 && geo.opt.pad_h == 0 && geo.opt.pad_w == 0 && geo.opt.groups == 1;
 }
 
-// Output positions per image below which a batched 1x1 weight gradient runs as one GEMM over the whole batch.
-constexpr int64_t kFoldedWeightGradMaxPositions = 256;
-
-// x [N, channels, OH OW] (any view of that size) as [channels, Q]: column n OH OW + p holds x[n, :, p], zeros
-// from N OH OW up to Q, a multiple of 8 (shaders/conv/cols_layout.comp).
-Tensor batch_along_columns(const std::string& name, Tensor x, int64_t channels, const ConvGeometry& geo) {
-  Graph& g = x.graph();
-  const int64_t q = (geo.n * geo.oh * geo.ow + 7) / 8 * 8;
-  Tensor y = g.temporary(name, {channels, q});
-  Node n = make_node(name, "conv/cols_layout", {in(x), out(y)}, grid_1d(y.numel(), 64));
-  ConvGeometry t = geo;
-  t.o = channels;
-  struct {
-    ConvPush s;
-    uint32_t q;
-  } push{t.push(1), uint32_t(q)};
-  n.set_push(push);
-  g.dispatch(std::move(n));
-  return y;
-}
-
 // A 1x1 convolution is a GEMM per image, y[n] = W [O, C] x[n] [C, OH OW] + bias per row, once a strided one has
 // subsampled x (two slices); its backward is GEMMs as well: dx[n] = W^T dz[n] and dw = sum_n dz[n] x[n]^T (one
 // batched GEMM and a sum over the images). On Mesa 22's lavapipe this made ResNet50's training step 1.12x and its
@@ -351,20 +330,10 @@ Tensor pointwise_conv(const std::string& op, Tensor x, Tensor weight, Tensor bia
     Tensor dx, dw, db;
     if (xf.requires_grad()) dx = gemm((op + "_backward_data").c_str(), w, dz, Tensor(), true, false, Activation::None);
     if (w.requires_grad()) {
-      // dw = sum_n dz[n] x[n]^T: a product per image and a sum over them, or, where each image has few positions
-      // (ResNet50's 14x14 and 7x7 stages), one GEMM whose reduction runs over every image's positions, with dz and
-      // x reordered to [channels, N OH OW]. Per image, a short reduction leaves the GEMM starved (13-15 GFLOP/s at
-      // 7x7, 25-30 folded); folded, a long one leaves too few output tiles to spread over the cores (56x56: 3.5 ms
-      // per image against 16.6 folded). `bench resnet50`'s per-shape table, docs/throughput.md.
       std::string name = op + "_backward_weight";
-      if (geo.n == 1)
-        dw = gemm(name.c_str(), reshape(dz, {geo.o, positions}), reshape(xf, {geo.c, positions}), Tensor(), false, true,
-                  Activation::None);
-      else if (positions >= kFoldedWeightGradMaxPositions)
-        dw = sum(gemm(name.c_str(), dz, xf, Tensor(), false, true, Activation::None), {0});
-      else
-        dw = gemm(name.c_str(), batch_along_columns(name + ".dz", dz, geo.o, geo),
-                  batch_along_columns(name + ".x", xf, geo.c, geo), Tensor(), false, true, Activation::None);
+      dw = geo.n == 1 ? gemm(name.c_str(), reshape(dz, {geo.o, positions}), reshape(xf, {geo.c, positions}), Tensor(),
+                             false, true, Activation::None)
+                      : sum(gemm(name.c_str(), dz, xf, Tensor(), false, true, Activation::None), {0});
     }
     if (bias.valid() && bias.requires_grad())
       db = conv_backward_bias(op, reshape(dz, {geo.n, geo.o, geo.oh, geo.ow}), geo);

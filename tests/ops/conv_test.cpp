@@ -107,9 +107,9 @@ VKPOSE_OP_CASES(conv) {
       {"1x1_C70_O3", {2, 70, 3, 3}, {3, 70, 1, 1}, {}},
       {"1x1_no_bias_O30_10x20", {1, 4, 10, 20}, {30, 4, 1, 1}, {}, false},
       {"1x1_dilation2", {1, 3, 5, 5}, {4, 3, 1, 1}, {1, 1, 0, 0, 2, 2, 1}},
-      // The batched weight gradient both ways: per image with a sum (272 positions each, past the fold's limit)
-      // and folded into one GEMM over the batch (the cases above with N > 1).
-      {"1x1_batch2_16x17_per_image", {2, 3, 16, 17}, {5, 3, 1, 1}, {}},
+      // Batched 1x1 convolutions over one position per image and strided to 2x2.
+      {"1x1_batch5_1x1_spatial", {5, 16, 1, 1}, {24, 16, 1, 1}, {}},
+      {"1x1_batch3_2x2_stride2", {3, 6, 3, 3}, {10, 6, 1, 1}, O::square(2)},
       // A residual block's last conv with the skip sum: in the GEMM epilogue (1x1, plain and strided), and
       // after the direct kernel (3x3).
       {"1x1_residual_relu_batch2_C6_O9_5x7", {2, 6, 5, 7}, {9, 6, 1, 1}, {}, true, Activation::ReLU, true},

@@ -206,6 +206,8 @@ TEST_F(SafeTensorsTest, EveryMalformedFileIsAnErrorNamingFileAndProblem) {
       {"truncated", std::string("\x05\x00\x00", 3), "truncated: 3 bytes, fewer than the 8-byte header length"},
       {"length beyond the file", file_bytes("{}", "", 1000), "header length 1000 runs beyond the file (2 bytes"},
       {"bad JSON", file_bytes(R"({"t": {"dtype": )", ""), "header is not valid JSON"},
+      // A number past double's range is nlohmann's out_of_range, not a parse_error (found by fuzz.readers).
+      {"number overflow", file_bytes(R"({"t": 2E999999})", ""), "header is not valid JSON"},
       {"not an object", file_bytes("[1, 2]", ""), "header is not a JSON object"},
       {"entry not an object", one("3", ""), "tensor 't': its header entry is not a JSON object"},
       {"no dtype", one(R"({"shape":[2],"data_offsets":[0,8]})", eight), "tensor 't': no \"dtype\" string"},

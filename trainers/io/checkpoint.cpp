@@ -291,12 +291,12 @@ void check_same_config(const std::string& path, const std::string& saved_json, c
   json saved, current;
   try {
     saved = json::parse(saved_json);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
     fail("checkpoint '{}': its config is not valid JSON: {}", path, e.what());
   }
   try {
     current = json::parse(current_json);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
     fail("checkpoint '{}': the current config is not valid JSON: {}", path, e.what());
   }
   std::vector<std::string> differences;

@@ -196,7 +196,7 @@ SafeTensorsFile SafeTensorsFile::read(const std::string& path) {
   json j;
   try {
     j = json::parse(header);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse errors, and numbers beyond double (out_of_range)
     fail("safetensors file '{}': header is not valid JSON: {}", path, e.what());
   }
   if (!j.is_object()) fail("safetensors file '{}': header is not a JSON object", path);
