@@ -1,41 +1,19 @@
-// The body of batch_norm/backward_reduce and batch_norm/backward_reduce_texels (OPERAND_TEXELS 1: dy, x, y read through
-// R32F texel buffers, which lavapipe fetches far faster than storage-buffer loads in a loop).
-#ifndef OPERAND_TEXELS
-#error "define OPERAND_TEXELS (0 or 1) before including backward_reduce.glsl"
-#endif
 // Per-channel sums of the batch norm backward, one invocation per channel over N, H and W (CPU-profile
 // kernel): dgamma = sum of dy * xhat, dbeta = sum of dy, with xhat = (x - mean) * inv. inv is the batch's rstd,
 // or with RUNNING_STATS 1/sqrt(running_var + eps). With RELU_MASK dy is the gradient of relu(y): it counts only
 // where the forward's output y was positive. Summed per image first so that long channels lose less to rounding.
+#include "operands.glsl"
 #include "index.glsl"
 layout(local_size_x = 8) in;  // channels are few: one SIMD chunk per workgroup spreads them over the cores
 layout(constant_id = 0) const bool RUNNING_STATS = false;
 layout(constant_id = 1) const bool RELU_MASK = false;
-#if OPERAND_TEXELS
-layout(binding = 0) uniform samplerBuffer dy_texels;
-#define dy_at(i) texelFetch(dy_texels, int(i)).r
-#else
-layout(std430, binding = 0) readonly buffer GradY { float dy[]; };
-#define dy_at(i) dy[i]
-#endif
-#if OPERAND_TEXELS
-layout(binding = 1) uniform samplerBuffer x_texels;
-#define x_at(i) texelFetch(x_texels, int(i)).r
-#else
-layout(std430, binding = 1) readonly buffer X { float x[]; };
-#define x_at(i) x[i]
-#endif
+FLOAT_INPUT(0, GradY, dy);
+FLOAT_INPUT(1, X, x);
 layout(std430, binding = 2) readonly buffer Mean { float mean[]; };
 layout(std430, binding = 3) readonly buffer Stat { float stat[]; };
 layout(std430, binding = 4) writeonly buffer GradGamma { float dgamma[]; };
 layout(std430, binding = 5) writeonly buffer GradBeta { float dbeta[]; };
-#if OPERAND_TEXELS
-layout(binding = 6) uniform samplerBuffer y_texels;
-#define y_at(i) texelFetch(y_texels, int(i)).r
-#else
-layout(std430, binding = 6) readonly buffer Y { float y[]; };  // with RELU_MASK, else a placeholder
-#define y_at(i) y[i]
-#endif
+FLOAT_INPUT(6, Y, y);  // with RELU_MASK, else a placeholder
 layout(push_constant) uniform Push { uint n; uint c; uint hw; float eps; } pc;
 void main() {
   uint ch = linear_invocation();
@@ -47,8 +25,8 @@ void main() {
     uint base = (b * pc.c + ch) * pc.hw;
     vec2 image = vec2(0.0);
     for (uint i = 0; i < pc.hw; ++i) {
-      float d = RELU_MASK && y_at(base + i) <= 0.0 ? 0.0 : dy_at(base + i);
-      image += vec2(d * (x_at(base + i) - mu), d);
+      float d = RELU_MASK && LOAD(y, base + i) <= 0.0 ? 0.0 : LOAD(dy, base + i);
+      image += vec2(d * (LOAD(x, base + i) - mu), d);
     }
     acc += image;
   }

@@ -1,22 +1,12 @@
-// The body of batch_norm/stats and batch_norm/stats_texels (OPERAND_TEXELS 1: x read through
-// R32F texel buffers, which lavapipe fetches far faster than storage-buffer loads in a loop).
-#ifndef OPERAND_TEXELS
-#error "define OPERAND_TEXELS (0 or 1) before including stats.glsl"
-#endif
 // Batch statistics of an NCHW input, one invocation per channel over N, H and W (CPU-profile kernel): writes
 // the mean and 1/sqrt(var + eps) (biased variance) for the normalization and the backward, and updates the
 // running statistics in place as PyTorch does, running = (1 - momentum) running + momentum batch, with the
 // unbiased variance. Sums are taken relative to the channel's first element (shifted data) against the
 // cancellation of sum(x^2) - n mean^2, and per image first so that long channels lose less to rounding.
+#include "operands.glsl"
 #include "index.glsl"
 layout(local_size_x = 8) in;  // channels are few: one SIMD chunk per workgroup spreads them over the cores
-#if OPERAND_TEXELS
-layout(binding = 0) uniform samplerBuffer x_texels;
-#define x_at(i) texelFetch(x_texels, int(i)).r
-#else
-layout(std430, binding = 0) readonly buffer X { float x[]; };
-#define x_at(i) x[i]
-#endif
+FLOAT_INPUT(0, X, x);
 layout(std430, binding = 1) buffer RunningMean { float running_mean[]; };
 layout(std430, binding = 2) buffer RunningVar { float running_var[]; };
 layout(std430, binding = 3) writeonly buffer Mean { float mean[]; };
@@ -25,13 +15,13 @@ layout(push_constant) uniform Push { uint n; uint c; uint hw; float eps; float m
 void main() {
   uint ch = linear_invocation();
   if (ch >= pc.c) return;
-  float shift = x_at(ch * pc.hw);
+  float shift = LOAD(x, ch * pc.hw);
   vec2 acc = vec2(0.0);
   for (uint b = 0; b < pc.n; ++b) {
     uint base = (b * pc.c + ch) * pc.hw;
     vec2 image = vec2(0.0);
     for (uint i = 0; i < pc.hw; ++i) {
-      float d = x_at(base + i) - shift;
+      float d = LOAD(x, base + i) - shift;
       image += vec2(d, d * d);
     }
     acc += image;

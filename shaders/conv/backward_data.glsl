@@ -1,8 +1,3 @@
-// The body of conv/backward_data and conv/backward_data_texels (OPERAND_TEXELS 1: dy, w read through
-// R32F texel buffers, which lavapipe fetches far faster than storage-buffer loads in a loop).
-#ifndef OPERAND_TEXELS
-#error "define OPERAND_TEXELS (0 or 1) before including backward_data.glsl"
-#endif
 // Convolution backward data (grad of the input) for strides > 1, CPU profile (stride 1 runs as the forward
 // kernel over dy with the flipped weight):
 //   dx[n, c, ih, iw] = sum_{o, kh, kw} dy[n, o, oh, ow] w[o, c, kh, kw],  ih = oh * stride_h - pad_h + kh * dil_h.
@@ -11,6 +6,7 @@
 // FMAs on zeros). Within a phase a workgroup owns CT input channels of one group (weights loaded one channel per
 // lane and subgroupBroadcast, as in forward.comp); each lane owns PT input rows of the phase at one column.
 // Grid: x (+ z fold) = blocks of 64 lanes over the columns of the largest phase, y = phases * groups * tiles.
+#include "operands.glsl"
 #include "conv_shape.glsl"
 layout(local_size_x = 64) in;
 layout(constant_id = 0) const int CT = 16;
@@ -19,20 +15,8 @@ layout(constant_id = 1) const int PT = 4;
 // broadcast lane and register indices below resolve at compile time.
 layout(constant_id = 2) const uint SG = 8;
 const int CT_PER_LANE = int((CT + SG - 1) / SG);  // values of a CT-wide tile each lane loads
-#if OPERAND_TEXELS
-layout(binding = 0) uniform samplerBuffer dy_texels;
-#define dy_at(i) texelFetch(dy_texels, int(i)).r
-#else
-layout(std430, binding = 0) readonly buffer DY { float dy[]; };
-#define dy_at(i) dy[i]
-#endif
-#if OPERAND_TEXELS
-layout(binding = 1) uniform samplerBuffer w_texels;
-#define w_at(i) texelFetch(w_texels, int(i)).r
-#else
-layout(std430, binding = 1) readonly buffer Wt { float w[]; };
-#define w_at(i) w[i]
-#endif
+FLOAT_INPUT(0, DY, dy);
+FLOAT_INPUT(1, Wt, w);
 layout(std430, binding = 2) writeonly buffer DX { float dx[]; };
 layout(push_constant) uniform Push { ConvShape s; } pc;
 
@@ -98,11 +82,11 @@ void main() {
         [[unroll]] for (int r = 0; r < PT; ++r) {
           int oh = oh0 + r;
           v[r] = 0.0;
-          if (col_ok && uint(oh) < pc.s.OH) v[r] = dy_at(dy_image + o * P + uint(oh) * pc.s.OW + uint(ow));
+          if (col_ok && uint(oh) < pc.s.OH) v[r] = LOAD(dy, dy_image + o * P + uint(oh) * pc.s.OW + uint(ow));
         }
         float mine[CT_PER_LANE];
         uint wo = (group * Og + o) * Cg * KK + tap;
-        [[unroll]] for (int t = 0; t < CT_PER_LANE; ++t) mine[t] = w_at(wo + wcol[t]);
+        [[unroll]] for (int t = 0; t < CT_PER_LANE; ++t) mine[t] = LOAD(w, wo + wcol[t]);
         [[unroll]] for (int i = 0; i < CT; ++i) {
           float wv = subgroupBroadcast(mine[i / SG], i % SG);
           [[unroll]] for (int r = 0; r < PT; ++r) acc[i][r] = fma(wv, v[r], acc[i][r]);

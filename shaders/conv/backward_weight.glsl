@@ -1,8 +1,3 @@
-// The body of conv/backward_weight and conv/backward_weight_texels (OPERAND_TEXELS 1: dy, x read through
-// R32F texel buffers, which lavapipe fetches far faster than storage-buffer loads in a loop).
-#ifndef OPERAND_TEXELS
-#error "define OPERAND_TEXELS (0 or 1) before including backward_weight.glsl"
-#endif
 // Convolution backward weight (grad of the weight), CPU profile:
 //   dw[o, c, kh, kw] = sum_{n, oh, ow} dy[n, o, oh, ow] x[n, c, oh * stride_h - pad_h + kh * dil_h, ...].
 // A workgroup owns OT output channels of one group (dy loaded one channel per lane and subgroupBroadcast, as the
@@ -11,6 +6,7 @@
 // dil_h = 1, so only the stride_h new rows are loaded per step (all KH otherwise).
 // Writes one partial sum per chunk: partial[chunk, o, c, kh, kw] (the op sums the chunks).
 // Grid: x = blocks of 64 lanes x PT over Cg * KW, y = groups * channel_tiles, z = chunks.
+#include "operands.glsl"
 #include "conv_shape.glsl"
 layout(local_size_x = 64) in;
 layout(constant_id = 0) const int OT = 16;
@@ -24,20 +20,8 @@ layout(constant_id = 5) const uint SG = 8;
 const int OT_PER_LANE = int((OT + SG - 1) / SG);  // values of a OT-wide tile each lane loads
 const bool SLIDE = DH == 1 && SH < KH;
 const int KEEP = SLIDE ? KH - SH : 0;  // window rows a step inherits from the previous one
-#if OPERAND_TEXELS
-layout(binding = 0) uniform samplerBuffer dy_texels;
-#define dy_at(i) texelFetch(dy_texels, int(i)).r
-#else
-layout(std430, binding = 0) readonly buffer DY { float dy[]; };
-#define dy_at(i) dy[i]
-#endif
-#if OPERAND_TEXELS
-layout(binding = 1) uniform samplerBuffer x_texels;
-#define x_at(i) texelFetch(x_texels, int(i)).r
-#else
-layout(std430, binding = 1) readonly buffer X { float x[]; };
-#define x_at(i) x[i]
-#endif
+FLOAT_INPUT(0, DY, dy);
+FLOAT_INPUT(1, X, x);
 layout(std430, binding = 2) writeonly buffer Partial { float partial[]; };
 layout(push_constant) uniform Push { ConvShape s; } pc;
 
@@ -83,7 +67,7 @@ void main() {
       int ih = kh - pc.s.pad_h;
       [[unroll]] for (int j = 0; j < PT; ++j) {
         win[j][kh + SH] = 0.0;
-        if (col_ok[j] && uint(ih) < pc.s.H) win[j][kh + SH] = x_at(xbase[j] + uint(ih) * pc.s.W);
+        if (col_ok[j] && uint(ih) < pc.s.H) win[j][kh + SH] = LOAD(x, xbase[j] + uint(ih) * pc.s.W);
       }
     }
     uint dy_col = n * pc.s.O * P + ow;
@@ -94,11 +78,11 @@ void main() {
         [[unroll]] for (int kh = KEEP; kh < KH; ++kh) {
           int ih = ih_top + kh * DH;
           win[j][kh] = 0.0;
-          if (col_ok[j] && uint(ih) < pc.s.H) win[j][kh] = x_at(xbase[j] + uint(ih) * pc.s.W);
+          if (col_ok[j] && uint(ih) < pc.s.H) win[j][kh] = LOAD(x, xbase[j] + uint(ih) * pc.s.W);
         }
       }
       float mine[OT_PER_LANE];
-      [[unroll]] for (int t = 0; t < OT_PER_LANE; ++t) mine[t] = dy_at(dy_col + dy_chan[t] + oh * pc.s.OW);
+      [[unroll]] for (int t = 0; t < OT_PER_LANE; ++t) mine[t] = LOAD(dy, dy_col + dy_chan[t] + oh * pc.s.OW);
       [[unroll]] for (int i = 0; i < OT; ++i) {
         float d = subgroupBroadcast(mine[i / SG], i % SG);
         [[unroll]] for (int j = 0; j < PT; ++j)

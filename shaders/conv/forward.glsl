@@ -1,8 +1,3 @@
-// The body of conv/forward and conv/forward_texels (OPERAND_TEXELS 1: x, w read through
-// R32F texel buffers, which lavapipe fetches far faster than storage-buffer loads in a loop).
-#ifndef OPERAND_TEXELS
-#error "define OPERAND_TEXELS (0 or 1) before including forward.glsl"
-#endif
 // Convolution forward, CPU profile (lavapipe): implicit GEMM in registers, no shared memory, no barrier.
 // On lavapipe (Mesa 22) a buffer load inside any loop or branch becomes a loop over the SIMD lanes (~17
 // instructions per lane), uniform address or not; only loads outside all control flow are scalar broadcasts. So
@@ -14,6 +9,7 @@
 // Works for any subgroup size SG: the local size is a multiple of every power of two up to 64, so subgroups are
 // full.
 // Grid: x (+ z fold) = blocks of 64 lanes over N x ceil(OH / PT) x OW, y = groups * channel_tiles.
+#include "operands.glsl"
 #include "activation.glsl"
 #include "conv_shape.glsl"
 layout(local_size_x = 64) in;
@@ -29,20 +25,8 @@ layout(constant_id = 6) const int ACT = 0;
 layout(constant_id = 7) const uint SG = 8;
 const int OT_PER_LANE = int((OT + SG - 1) / SG);  // values of a OT-wide tile each lane loads
 const int WIN = (PT - 1) * SH + (KH - 1) * DH + 1;
-#if OPERAND_TEXELS
-layout(binding = 0) uniform samplerBuffer x_texels;
-#define x_at(i) texelFetch(x_texels, int(i)).r
-#else
-layout(std430, binding = 0) readonly buffer X { float x[]; };
-#define x_at(i) x[i]
-#endif
-#if OPERAND_TEXELS
-layout(binding = 1) uniform samplerBuffer w_texels;
-#define w_at(i) texelFetch(w_texels, int(i)).r
-#else
-layout(std430, binding = 1) readonly buffer Wt { float w[]; };
-#define w_at(i) w[i]
-#endif
+FLOAT_INPUT(0, X, x);
+FLOAT_INPUT(1, Wt, w);
 layout(std430, binding = 2) readonly buffer Bias { float bias[]; };
 layout(std430, binding = 3) writeonly buffer Y { float y[]; };
 layout(push_constant) uniform Push { ConvShape s; } pc;
@@ -79,11 +63,11 @@ void main() {
       [[unroll]] for (int r = 0; r < WIN; ++r) {
         int ih = ih0 + r;
         win[r] = 0.0;
-        if (col_inside && uint(ih) < pc.s.H) win[r] = x_at(xbase + c * HW + uint(ih) * pc.s.W + uint(iw));
+        if (col_inside && uint(ih) < pc.s.H) win[r] = LOAD(x, xbase + c * HW + uint(ih) * pc.s.W + uint(iw));
       }
       float mine[KH][OT_PER_LANE];
       [[unroll]] for (int kh = 0; kh < KH; ++kh)
-        [[unroll]] for (int t = 0; t < OT_PER_LANE; ++t) mine[kh][t] = w_at(wrow[t] + (c * KH + kh) * pc.s.KW + kw);
+        [[unroll]] for (int t = 0; t < OT_PER_LANE; ++t) mine[kh][t] = LOAD(w, wrow[t] + (c * KH + kh) * pc.s.KW + kw);
       [[unroll]] for (int i = 0; i < OT; ++i) {
         [[unroll]] for (int kh = 0; kh < KH; ++kh) {
           float wv = subgroupBroadcast(mine[kh][i / SG], i % SG);
