@@ -64,6 +64,22 @@ void check_mpi(int code, const char* call, const std::string& what) {
 // MPI counts are ints: a larger range is sent as several.
 constexpr size_t kMaxCount = size_t(INT_MAX) / 2;
 
+// Starts a sum across the ranks (MPI_Iallreduce, in place) or, with `broadcast`, a broadcast from rank 0 (MPI_Ibcast)
+// of `count` values of `type` (`bytes` each), in pieces of at most kMaxCount; the requests join `pending`.
+void start_in_pieces(char* data, size_t count, size_t bytes, MPI_Datatype type, bool broadcast,
+                     std::vector<MPI_Request>& pending, const std::string& what) {
+  for (size_t done = 0; done < count; done += kMaxCount) {
+    MPI_Request request;
+    const int n = int(std::min(kMaxCount, count - done));
+    if (broadcast)
+      check_mpi(MPI_Ibcast(data + done * bytes, n, type, 0, MPI_COMM_WORLD, &request), "MPI_Ibcast", what);
+    else
+      check_mpi(MPI_Iallreduce(MPI_IN_PLACE, data + done * bytes, n, type, MPI_SUM, MPI_COMM_WORLD, &request),
+                "MPI_Iallreduce", what);
+    pending.push_back(request);
+  }
+}
+
 // A rank whose collective timed out asks every other rank whether it is alive (kRollCall), and each rank that is
 // waiting in MPI itself answers (kAlive), so the message can name the ranks that did not.
 constexpr int kRollCallTag = 7101, kAliveTag = 7102;
@@ -150,13 +166,8 @@ void World::abort(int status) {
 
 void World::start_sum(float* data, size_t count) {
   if (!mpi_ || size_ == 1) return;
-  for (size_t done = 0; done < count; done += kMaxCount) {
-    MPI_Request request;
-    int n = int(std::min(kMaxCount, count - done));
-    check_mpi(MPI_Iallreduce(MPI_IN_PLACE, data + done, n, MPI_FLOAT, MPI_SUM, MPI_COMM_WORLD, &request),
-              "MPI_Iallreduce", label() + ": starting a gradient all-reduce");
-    mpi_->pending.push_back(request);
-  }
+  start_in_pieces(reinterpret_cast<char*>(data), count, sizeof(float), MPI_FLOAT, false, mpi_->pending,
+                  label() + ": starting a gradient all-reduce");
 }
 
 void World::progress() {
@@ -205,25 +216,14 @@ void World::sum(float* data, size_t count, const std::string& what) {
 
 void World::sum(double* data, size_t count, const std::string& what) {
   if (!mpi_ || size_ == 1) return;
-  for (size_t done = 0; done < count; done += kMaxCount) {
-    MPI_Request request;
-    int n = int(std::min(kMaxCount, count - done));
-    check_mpi(MPI_Iallreduce(MPI_IN_PLACE, data + done, n, MPI_DOUBLE, MPI_SUM, MPI_COMM_WORLD, &request),
-              "MPI_Iallreduce", label() + ": " + what);
-    mpi_->pending.push_back(request);
-  }
+  start_in_pieces(reinterpret_cast<char*>(data), count, sizeof(double), MPI_DOUBLE, false, mpi_->pending,
+                  label() + ": " + what);
   finish(what);
 }
 
 void World::broadcast(void* data, size_t bytes, const std::string& what) {
   if (!mpi_ || size_ == 1) return;
-  auto* p = static_cast<char*>(data);
-  for (size_t done = 0; done < bytes; done += kMaxCount) {
-    MPI_Request request;
-    int n = int(std::min(kMaxCount, bytes - done));
-    check_mpi(MPI_Ibcast(p + done, n, MPI_BYTE, 0, MPI_COMM_WORLD, &request), "MPI_Ibcast", label() + ": " + what);
-    mpi_->pending.push_back(request);
-  }
+  start_in_pieces(static_cast<char*>(data), bytes, 1, MPI_BYTE, true, mpi_->pending, label() + ": " + what);
   finish(what);
 }
 

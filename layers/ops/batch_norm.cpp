@@ -67,7 +67,7 @@ std::pair<Tensor, Tensor> channel_grad_sums(const Saved& s, Tensor dy) {
                                       grid_1d(s.c, 1), {running, row_workgroup_size(s.n * s.hw), uint32_t(mask)})
                           : make_node("batch_norm2d_backward", "batch_norm/backward_reduce", std::move(b),
                                       grid_1d(s.c, 8), {running, uint32_t(mask)});
-  if (!gpu_profile(g)) read_as_texels(g, n, {0, 1, 6});
+  read_as_texels(g, n, {0, 1, 6});
   n.set_push(ChannelPush{uint32_t(s.n), uint32_t(s.c), uint32_t(s.hw), s.eps});
   g.dispatch(std::move(n));
   return {dgamma, dbeta};
@@ -91,7 +91,7 @@ Tensor input_grad(const Saved& s, Tensor dy, Tensor sum_dy_xhat, Tensor sum_dy) 
                             in(s.relu_out.valid() ? s.relu_out : dy)};
   Node n = make_node("batch_norm2d_backward", "batch_norm/backward_input", std::move(b), grid_1d(s.x.numel(), 256),
                      {uint32_t(has_gamma), uint32_t(s.batch_stats), uint32_t(s.relu_out.valid())});
-  if (!gpu_profile(g)) read_as_texels(g, n, {0, 1, 8});
+  read_as_texels(g, n, {0, 1, 8});
   n.set_push(ElementPush{uint32_t(s.x.numel()), uint32_t(s.c), uint32_t(s.hw), s.eps});
   g.dispatch(std::move(n));
   return dx;
@@ -178,7 +178,7 @@ Tensor batch_norm2d(Tensor x, Tensor gamma, Tensor beta, Tensor running_mean, Te
     Node stats = gpu_profile(g) ? make_node("batch_norm2d", "batch_norm/stats_subgroup", std::move(b), grid_1d(c, 1),
                                             {row_workgroup_size(n * hw)})
                                 : make_node("batch_norm2d", "batch_norm/stats", std::move(b), grid_1d(c, 8));
-    if (!gpu_profile(g)) read_as_texels(g, stats, {0});
+    read_as_texels(g, stats, {0});
     // SyncBatchNorm updates the running statistics once, from the global batch's (below).
     stats.set_push(StatsPush{uint32_t(n), uint32_t(c), uint32_t(hw), eps, saved.sync ? 0.0f : momentum});
     g.dispatch(std::move(stats));
@@ -195,7 +195,7 @@ Tensor batch_norm2d(Tensor x, Tensor gamma, Tensor beta, Tensor running_mean, Te
   Node norm = make_node(kOp, "batch_norm/normalize", std::move(b), grid_1d(x.numel(), 256),
                         {uint32_t(has_gamma), uint32_t(has_beta), uint32_t(!train), uint32_t(has_residual),
                          uint32_t(relu)});
-  if (!gpu_profile(g)) read_as_texels(g, norm, {0, 6});
+  read_as_texels(g, norm, {0, 6});
   norm.set_push(ElementPush{uint32_t(x.numel()), uint32_t(c), uint32_t(hw), eps});
   g.dispatch(std::move(norm));
 

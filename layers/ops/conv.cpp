@@ -282,7 +282,7 @@ Tensor conv_backward_weight(const std::string& op, Tensor dz, Tensor x, const Co
   Tensor partial = g.temporary(name, chunks == 1 ? wshape : Shape{chunks, numel(wshape)});
   Node n = make_node(name, kernel, {in(dz), in(x), out(partial)},
                      {uint32_t(blocks), uint32_t(tiles * geo.opt.groups), uint32_t(chunks)}, std::move(spec));
-  if (!gpu_profile(g)) read_as_texels(g, n, {0, 1});
+  read_as_texels(g, n, {0, 1});
   ConvPush push = geo.push(tiles);
   push.chunk = uint32_t(chunk);
   n.set_push(push);
@@ -325,13 +325,13 @@ Tensor pointwise_conv(const std::string& op, Tensor x, Tensor weight, Tensor bia
   Tensor w = reshape(weight, {geo.o, geo.c});
   Tensor rf = residual.valid() ? reshape(residual, {geo.n, geo.o, positions}) : Tensor();
   Tensor y = gemm(op.c_str(), w, xf, bias, false, false, fused, BiasAlong::Rows, rf);  // [N, O, OH OW]
-  g.record(op, {xf, w, bias, rf}, {y}, [op, xf, w, bias, rf, y, geo, fused, positions](const GradList& gy) -> GradList {
+  g.record(op, {xf, w, bias, rf}, {y}, [op, xf, w, bias, rf, y, geo, fused](const GradList& gy) -> GradList {
     Tensor dz = fused == Activation::None ? gy[0] : activation_backward(gy[0], y, y, fused);
     Tensor dx, dw, db;
     if (xf.requires_grad()) dx = gemm((op + "_backward_data").c_str(), w, dz, Tensor(), true, false, Activation::None);
     if (w.requires_grad()) {
       std::string name = op + "_backward_weight";
-      dw = geo.n == 1 ? gemm(name.c_str(), reshape(dz, {geo.o, positions}), reshape(xf, {geo.c, positions}), Tensor(),
+      dw = geo.n == 1 ? gemm(name.c_str(), reshape(dz, {geo.o, dz.dim(-1)}), reshape(xf, {geo.c, xf.dim(-1)}), Tensor(),
                              false, true, Activation::None)
                       : sum(gemm(name.c_str(), dz, xf, Tensor(), false, true, Activation::None), {0});
     }

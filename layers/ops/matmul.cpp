@@ -1,7 +1,6 @@
 #include "layers/ops/matmul.h"
 
 #include <cstdint>
-#include <cstdlib>
 #include <string>
 #include <vector>
 
@@ -161,7 +160,7 @@ Tensor ops::gemm(const char* op, Tensor a, Tensor b, Tensor bias, bool ta, bool 
   n.set_push(GemmPush{uint32_t(d.m), uint32_t(d.n), uint32_t(d.k), uint32_t(batch), uint32_t(tiles_m), pa.ld, pb.ld,
                       pa.stride, pb.stride, uint32_t(d.m * d.n), 1.0f});
   // The CPU kernel reads A and B as RGBA32F texels where it can (gemm/regtile_texels): 1.5x at 1024^3.
-  if (kernel == "gemm/regtile") read_as_texels(g, n, {0, 1}, 4);
+  read_as_texels(g, n, {0, 1}, 4);
   g.dispatch(std::move(n));
   return c;
 }

@@ -7,6 +7,7 @@
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
+#include "runtime/kernels.h"
 
 namespace vkp::ops {
 
@@ -59,8 +60,9 @@ inline Binding out(const Tensor& t) { return {t.id(), Access::Write}; }
 inline Binding inout(const Tensor& t) { return {t.id(), Access::ReadWrite}; }
 
 // Switches `node` to its kernel's texel variant ("<kernel>_texels": the same source compiled with OPERAND_TEXELS 1,
-// which declares the listed bindings as samplerBuffers of `floats` (1 or 4) floats per texel) where the device
-// has texel buffers and every listed tensor fits one; otherwise leaves it as it is. On lavapipe a texel fetch
+// which declares the listed bindings as samplerBuffers of `floats` (1 or 4) floats per texel) where that variant
+// exists, the device runs the CPU profile (the variants are measured on lavapipe only), has texel buffers and every listed tensor fits one;
+// otherwise leaves it as it is. On lavapipe a texel fetch
 // inside a loop costs a fraction of a storage-buffer load (docs/throughput.md). VKPOSE_TEXEL_OPERANDS=0 keeps
 // the storage-buffer variants everywhere, to compare the two in one build.
 inline void read_as_texels(const Graph& g, Node& node, std::initializer_list<int> bindings, uint8_t floats = 1) {
@@ -69,7 +71,7 @@ inline void read_as_texels(const Graph& g, Node& node, std::initializer_list<int
     return v && std::string(v) == "0";
   }();
   const DeviceProfile& p = g.device().profile();
-  if (off || !p.texel_operands) return;
+  if (off || gpu_profile(g) || !p.texel_operands || !Kernels::exists(node.kernel + "_texels")) return;
   const uint64_t texel = 4ull * floats;
   for (int i : bindings) {
     const uint64_t bytes = g.info(node.bindings[size_t(i)].tensor).bytes();

@@ -63,29 +63,29 @@ grep -q 'rank 1' "$out/kill.err"
 grep -q '^resuming from ' "$out/resume.txt"
 grep -q '^loss: step [1-9][0-9]*01 ' "$out/resume.txt"
 
+# hang_job NAME RANKS STOPPED [train options]: starts `train mlp` on RANKS ranks, stops rank STOPPED (SIGSTOP) once
+# the first checkpoint is written, and checks that the job fails instead of going on; its stderr is $out/NAME.err.
+hang_job() {
+  local name=$1 ranks=$2 stopped=$3
+  shift 3
+  VKPOSE_MPI_TIMEOUT=3 "$mpirun" -np "$ranks" "$vkpose" train mlp --steps 20000 --checkpoint-every 100 "$@" \
+    --checkpoint "$out/$name.safetensors" > "$out/$name.txt" 2> "$out/$name.err" &
+  local job=$!
+  wait_for_file "$out/$name.safetensors"
+  kill -STOP "$(rank_pid "$stopped")"
+  if wait "$job"; then
+    echo "cli_ranks: the job went on while rank $stopped hung" >&2
+    exit 1
+  fi
+}
+
 # A rank that hangs (stopped): the other fails after VKPOSE_MPI_TIMEOUT naming itself, the wait and (by a roll call)
 # the rank that hangs, and the job ends.
-VKPOSE_MPI_TIMEOUT=3 "$mpirun" -np 2 "$vkpose" train mlp --steps 20000 --checkpoint-every 100 \
-  --checkpoint "$out/hang.safetensors" > "$out/hang.txt" 2> "$out/hang.err" &
-job=$!
-wait_for_file "$out/hang.safetensors"
-kill -STOP "$(rank_pid 1)"
-if wait "$job"; then
-  echo "cli_ranks: the job went on while rank 1 hung" >&2
-  exit 1
-fi
+hang_job hang 2 1
 grep -q 'rank 0 of 2: .*did not answer within 3 s (VKPOSE_MPI_TIMEOUT); rank 1 did not answer a roll call' \
   "$out/hang.err"
 # Three ranks, the last one stopped: the roll call names it, and not rank 1, which waits in the same all-reduce.
-VKPOSE_MPI_TIMEOUT=3 "$mpirun" -np 3 "$vkpose" train mlp --steps 20000 --batch 48 --checkpoint-every 100 \
-  --checkpoint "$out/hang3.safetensors" > "$out/hang3.txt" 2> "$out/hang3.err" &
-job=$!
-wait_for_file "$out/hang3.safetensors"
-kill -STOP "$(rank_pid 2)"
-if wait "$job"; then
-  echo "cli_ranks: the job went on while rank 2 hung" >&2
-  exit 1
-fi
+hang_job hang3 3 2 --batch 48
 grep -q '; rank 2 did not answer a roll call' "$out/hang3.err"
 if grep '^vkpose: error: ' "$out/hang3.err" | grep -v '; rank 2 did not answer a roll call within 3 s'; then
   echo "cli_ranks: the roll call named another rank than 2" >&2
