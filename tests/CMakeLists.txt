@@ -20,7 +20,7 @@ vkpose_variant_test(variant.gpu_kernels "Ops/*" "VKPOSE_KERNEL_PROFILE=gpu")
 vkpose_variant_test(variant.subgroup4 "Ops/*" "LP_NATIVE_VECTOR_WIDTH=128")
 vkpose_variant_test(variant.gpu_kernels_subgroup4 "Ops/*" "LP_NATIVE_VECTOR_WIDTH=128;VKPOSE_KERNEL_PROFILE=gpu")
 # - the CPU kernels that read operands as texels where the device can, with storage buffers instead.
-vkpose_variant_test(variant.storage_buffer_operands "Ops/*matmul*:Ops/*linear*:Ops/*conv*:Ops/*batch_norm*"
+vkpose_variant_test(variant.storage_buffer_operands "Ops/*matmul*:Ops/*linear*:Ops/*conv*:Ops/*batch_norm*:Ops/*attention*"
                     "VKPOSE_TEXEL_OPERANDS=0")
 vkpose_variant_test(variant.staging_and_descriptor_sets "CompiledStep*:Graph*:Mlp*:Optim*:Checkpoint*"
                     "VKPOSE_FORCE_STAGING=1;VKPOSE_NO_PUSH_DESCRIPTORS=1")

@@ -87,6 +87,10 @@ Node attention_node(const Attention& a, const std::string& op, const std::string
     spec.push_back(kMultirowRows);
     int64_t lanes = bh * ((length + kMultirowRows - 1) / kMultirowRows);
     n = make_node(op, "attention/" + kernel + "_multirow", std::move(bindings), grid_1d(lanes, 64), std::move(spec));
+    // q, k and v (and dK / dV's per-query inputs) are read inside the loops: as texels where the device can.
+    std::vector<TexelOperand> texels = {{0, 4}, {1, 4}, {2, 4}};
+    if (kernel == "backward_key") texels.insert(texels.end(), {{5, 4}, {6, 1}, {7, 1}});
+    read_as_texels(graph_of(op.c_str(), {a.q}), n, texels);
   } else {
     n = make_node(op, "attention/" + kernel, std::move(bindings), grid_1d(rows * chunks, 64), std::move(spec));
   }

@@ -22,9 +22,16 @@ const uint D_REG = D_FITS ? D : CHUNK;
 const uint DV_REG = DV_FITS ? DV : CHUNK;
 
 // q [B, H, Lq, D], k [B, H, Lk, D], v [B, H, Lk, Dv]; the masks are placeholders when absent (never read).
+// A kernel with a texel variant (OPERAND_TEXELS 1, the multirow kernels) reads q, k and v as RGBA32F texel
+// buffers through row_ops.glsl instead.
+#ifndef OPERAND_TEXELS
+#define OPERAND_TEXELS 0
+#endif
+#if !OPERAND_TEXELS
 layout(std430, binding = 0) readonly buffer Q { float q[]; };
 layout(std430, binding = 1) readonly buffer K { float k[]; };
 layout(std430, binding = 2) readonly buffer V { float v[]; };
+#endif
 layout(std430, binding = 3) readonly buffer KeyMask { float key_mask[]; };  // [B, Lk], 0 = masked
 layout(std430, binding = 4) readonly buffer AddMask { float add_mask[]; };  // strided as below
 

@@ -14,8 +14,8 @@ layout(std430, binding = 6) readonly buffer Stat { float stat[]; };
 layout(std430, binding = 7) readonly buffer Delta { float delta[]; };
 layout(std430, binding = 8) writeonly buffer GradK { float dk[]; };
 layout(std430, binding = 9) writeonly buffer GradV { float dv[]; };
-layout(std430, binding = 5) readonly buffer GradOut8 { u64vec4 dout8[]; };
-DEFINE_ROW_OPS(dout, dout, dout8, DV_REG)
+STORAGE_ROWS(dout, 5)
+DEFINE_ROW_OPS(dout, DV_REG)
 
 void main() {
   uint invocation = linear_invocation();

@@ -17,8 +17,8 @@ layout(std430, binding = 7) readonly buffer Stat { float stat[]; };
 layout(std430, binding = 8) writeonly buffer GradQ { float dq[]; };
 layout(std430, binding = 9) writeonly buffer Delta { float delta_out[]; };
 layout(std430, binding = 10) writeonly buffer GradScore { float ds_out[]; };  // [B, H, Lq, Lk], WRITE_DS only
-layout(std430, binding = 6) readonly buffer GradOut8 { u64vec4 dout8[]; };
-DEFINE_ROW_OPS(dout, dout, dout8, DV_REG)
+STORAGE_ROWS(dout, 6)
+DEFINE_ROW_OPS(dout, DV_REG)
 
 uint b, h, i, row, q_base, k_base, v_base;
 float q_row[D_REG], do_row[DV_REG];  // ROWS_FIT: the query row and its output gradient

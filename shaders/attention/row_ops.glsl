@@ -6,55 +6,79 @@
 // rows from memory and splits the output into CHUNK-column chunks.
 const bool ROWS_FIT = D_FITS && DV_FITS;
 
-// q, k and v again, as blocks of 8 floats.
-layout(std430, binding = 0) readonly buffer Q8 { u64vec4 q8[]; };
-layout(std430, binding = 1) readonly buffer K8 { u64vec4 k8[]; };
-layout(std430, binding = 2) readonly buffer V8 { u64vec4 v8[]; };
-
-// Float e (0..7) of a block of eight.
-float block_float(u64vec4 w, uint e) {
-  uvec2 pair = unpack32(w[e / 2]);
-  return uintBitsToFloat(e % 2 == 0 ? pair.x : pair.y);
+// Eight consecutive floats of a row, and float e (0..7) of them.
+struct Floats8 {
+  vec4 lo, hi;
+};
+float block_float(Floats8 w, uint e) { return e < 4 ? w.lo[e] : w.hi[e - 4]; }
+Floats8 floats8(u64vec4 w) {
+  return Floats8(vec4(uintBitsToFloat(unpack32(w.x)), uintBitsToFloat(unpack32(w.y))),
+                 vec4(uintBitsToFloat(unpack32(w.z)), uintBitsToFloat(unpack32(w.w))));
 }
 
-// For a row of WIDTH floats at buf[base] and a register row r of as many:
+// A float input read by rows: name_block(i) is its block i of 8 floats, name_at(i) its float i.
+//   STORAGE_ROWS(name, binding): through a storage buffer, alongside the kernel's `float name[]` at that binding.
+//     On lavapipe a buffer load costs a loop over the SIMD lanes per component, and a 64-bit component carries
+//     two floats, so blocks load as u64vec4.
+//   TEXEL_ROWS(name, binding): through an RGBA32F texel buffer (the OPERAND_TEXELS variants), whose fetches
+//     llvmpipe's texture path makes without that loop.
+#define STORAGE_ROWS(name, binding_)                                                               \
+  layout(std430, binding = binding_) readonly buffer name##_Blocks { u64vec4 name##_blocks[]; };   \
+  Floats8 name##_block(uint i) { return floats8(name##_blocks[i]); }                               \
+  float name##_at(uint i) { return name[i]; }
+#define TEXEL_ROWS(name, binding_)                                                                 \
+  layout(binding = binding_) uniform samplerBuffer name##_texels;                                  \
+  Floats8 name##_block(uint i) {                                                                   \
+    return Floats8(texelFetch(name##_texels, int(2 * i)), texelFetch(name##_texels, int(2 * i + 1))); \
+  }                                                                                                \
+  float name##_at(uint i) { return texelFetch(name##_texels, int(i / 4))[i % 4]; }
+#if OPERAND_TEXELS
+TEXEL_ROWS(q, 0)
+TEXEL_ROWS(k, 1)
+TEXEL_ROWS(v, 2)
+#else
+STORAGE_ROWS(q, 0)
+STORAGE_ROWS(k, 1)
+STORAGE_ROWS(v, 2)
+#endif
+
+// For a row of WIDTH floats at element `base` of input `name` and a register row r of as many:
 //   name_load(r, base): r = the row;  name_dot(r, base): r . row;  name_axpy(r, w, base): r += w row.
-// On lavapipe a buffer load costs a loop over the SIMD lanes per component, and a 64-bit component carries
-// two floats, so rows whose length is a multiple of 8 load as u64vec4 blocks (their bases are multiples of 8).
-#define DEFINE_ROW_OPS(name, buf, buf8, WIDTH)                                               \
+// Rows whose length is a multiple of 8 read blocks (their bases are multiples of 8).
+#define DEFINE_ROW_OPS(name, WIDTH)                                                          \
   void name##_load(out float r[WIDTH], uint base) {                                          \
     if (WIDTH % 8 == 0) {                                                                    \
       [[unroll]] for (uint b8 = 0; b8 < WIDTH / 8; ++b8) {                                   \
-        u64vec4 w8 = buf8[base / 8 + b8];                                                    \
+        Floats8 w8 = name##_block(base / 8 + b8);                                            \
         [[unroll]] for (uint e = 0; e < 8; ++e) r[b8 * 8 + e] = block_float(w8, e);          \
       }                                                                                      \
     } else {                                                                                 \
-      [[unroll]] for (uint c = 0; c < WIDTH; ++c) r[c] = buf[base + c];                      \
+      [[unroll]] for (uint c = 0; c < WIDTH; ++c) r[c] = name##_at(base + c);                \
     }                                                                                        \
   }                                                                                          \
   float name##_dot(float r[WIDTH], uint base) {                                              \
     float s = 0.0;                                                                           \
     if (WIDTH % 8 == 0) {                                                                    \
       [[unroll]] for (uint b8 = 0; b8 < WIDTH / 8; ++b8) {                                   \
-        u64vec4 w8 = buf8[base / 8 + b8];                                                    \
+        Floats8 w8 = name##_block(base / 8 + b8);                                            \
         [[unroll]] for (uint e = 0; e < 8; ++e) s += r[b8 * 8 + e] * block_float(w8, e);     \
       }                                                                                      \
     } else {                                                                                 \
-      [[unroll]] for (uint c = 0; c < WIDTH; ++c) s += r[c] * buf[base + c];                 \
+      [[unroll]] for (uint c = 0; c < WIDTH; ++c) s += r[c] * name##_at(base + c);           \
     }                                                                                        \
     return s;                                                                                \
   }                                                                                          \
   void name##_axpy(inout float r[WIDTH], float w, uint base) {                               \
     if (WIDTH % 8 == 0) {                                                                    \
       [[unroll]] for (uint b8 = 0; b8 < WIDTH / 8; ++b8) {                                   \
-        u64vec4 w8 = buf8[base / 8 + b8];                                                    \
+        Floats8 w8 = name##_block(base / 8 + b8);                                            \
         [[unroll]] for (uint e = 0; e < 8; ++e) r[b8 * 8 + e] += w * block_float(w8, e);     \
       }                                                                                      \
     } else {                                                                                 \
-      [[unroll]] for (uint c = 0; c < WIDTH; ++c) r[c] += w * buf[base + c];                 \
+      [[unroll]] for (uint c = 0; c < WIDTH; ++c) r[c] += w * name##_at(base + c);           \
     }                                                                                        \
   }
-DEFINE_ROW_OPS(q, q, q8, D_REG)
-DEFINE_ROW_OPS(k, k, k8, D_REG)
-DEFINE_ROW_OPS(v, v, v8, DV_REG)
+DEFINE_ROW_OPS(q, D_REG)
+DEFINE_ROW_OPS(k, D_REG)
+DEFINE_ROW_OPS(v, DV_REG)
 #endif
