@@ -1,6 +1,10 @@
 # Compiles every GLSL compute shader under a folder to SPIR-V and embeds the words in a static library.
 # A kernel is named after its path: shaders/gemm/regtile.comp -> "gemm/regtile". Adding a file is enough:
 # the glob re-runs at build time (CONFIGURE_DEPENDS) and glslang's depfile tracks #included headers.
+# A file with the line "// texel variant: ..." is compiled twice: with OPERAND_TEXELS=0 as its kernel and with
+# OPERAND_TEXELS=1 as "<kernel>_texels" (its float inputs as texel buffers; see docs/adding-an-op.md). Every
+# source is a configure dependency, so adding or removing that line re-registers the kernels (in well under
+# a second; the registry is rewritten only when it changes).
 function(vkpose_embed_shaders target shader_root)
   file(GLOB_RECURSE sources CONFIGURE_DEPENDS ${shader_root}/*.comp)
   list(SORT sources)
@@ -9,23 +13,38 @@ function(vkpose_embed_shaders target shader_root)
   set(includes "")
   set(entries "")
   foreach(src ${sources})
+    set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${src})
     file(RELATIVE_PATH rel ${shader_root} ${src})
-    string(REGEX REPLACE "\\.comp$" "" kernel ${rel})
-    string(MAKE_C_IDENTIFIER "spv_${kernel}" symbol)
-    set(header ${gen_dir}/${kernel}.h)
-    get_filename_component(header_dir ${header} DIRECTORY)
-    add_custom_command(
-      OUTPUT ${header}
-      COMMAND ${CMAKE_COMMAND} -E make_directory ${header_dir}
-      COMMAND ${GLSLANG} --quiet -V --target-env vulkan1.2 -I${shader_root}/common --vn ${symbol}
-              --depfile ${header}.d -o ${header} ${src}
-      DEPENDS ${src}
-      DEPFILE ${header}.d
-      COMMENT "glslang ${kernel}"
-      VERBATIM)
-    list(APPEND headers ${header})
-    string(APPEND includes "#include \"${kernel}.h\"\n")
-    string(APPEND entries "    {\"${kernel}\", ${symbol}, sizeof(${symbol}) / sizeof(uint32_t)},\n")
+    string(REGEX REPLACE "\\.comp$" "" base ${rel})
+    file(STRINGS ${src} texel_marker REGEX "^// texel variant:" LIMIT_COUNT 1)
+    if(texel_marker)
+      set(variants "${base}=0" "${base}_texels=1")
+    else()
+      set(variants "${base}=")
+    endif()
+    foreach(variant ${variants})
+      string(REGEX REPLACE "=.*$" "" kernel ${variant})
+      string(REGEX REPLACE "^.*=" "" texels ${variant})
+      set(defines)
+      if(NOT texels STREQUAL "")
+        set(defines -DOPERAND_TEXELS=${texels})
+      endif()
+      string(MAKE_C_IDENTIFIER "spv_${kernel}" symbol)
+      set(header ${gen_dir}/${kernel}.h)
+      get_filename_component(header_dir ${header} DIRECTORY)
+      add_custom_command(
+        OUTPUT ${header}
+        COMMAND ${CMAKE_COMMAND} -E make_directory ${header_dir}
+        COMMAND ${GLSLANG} --quiet -V --target-env vulkan1.2 -I${shader_root}/common ${defines} --vn ${symbol}
+                --depfile ${header}.d -o ${header} ${src}
+        DEPENDS ${src}
+        DEPFILE ${header}.d
+        COMMENT "glslang ${kernel}"
+        VERBATIM)
+      list(APPEND headers ${header})
+      string(APPEND includes "#include \"${kernel}.h\"\n")
+      string(APPEND entries "    {\"${kernel}\", ${symbol}, sizeof(${symbol}) / sizeof(uint32_t)},\n")
+    endforeach()
   endforeach()
   set(registry ${gen_dir}/embedded_kernels.cpp)
   file(CONFIGURE OUTPUT ${registry}.in CONTENT

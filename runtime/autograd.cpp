@@ -77,6 +77,7 @@ void Graph::accumulate_grad(int id, Tensor g) {
   n.set_push(CountPush{uint32_t(sum.numel())});
   n.bindings = {{slot, Access::Read}, {g.id(), Access::Read}, {sum.id(), Access::Write}};
   n.groups = grid_1d(sum.numel(), 256);
+  read_as_texels(*this, n, {{0, 1}, {1, 1}});
   dispatch(std::move(n));
   grads_[size_t(id)] = sum.id();
 }

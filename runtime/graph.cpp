@@ -1,6 +1,7 @@
 #include "runtime/graph.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <numeric>
 
 #include "runtime/device.h"
@@ -303,6 +304,23 @@ void Graph::write(Tensor t, const std::vector<float>& data) {
     fail("write('{}'): {} values for shape {}", t.name(), data.size(), shape_str(t.shape()));
   Slice s = resolve_slice(*this, t.id());
   s.buffer->write(s.offset, data.data(), s.bytes);
+}
+
+void read_as_texels(const Graph& g, Node& node, const std::vector<TexelOperand>& operands) {
+  static const bool off = [] {
+    const char* v = std::getenv("VKPOSE_TEXEL_OPERANDS");
+    return v && std::string(v) == "0";
+  }();
+  const DeviceProfile& p = g.device().profile();
+  if (off || p.kernel_profile == KernelProfile::Gpu || !p.texel_operands || !Kernels::exists(node.kernel + "_texels"))
+    return;
+  for (const TexelOperand& o : operands) {
+    const uint64_t texel = 4ull * o.floats;
+    const uint64_t bytes = g.info(node.bindings[size_t(o.binding)].tensor).bytes();
+    if (bytes % texel || bytes / texel > p.max_texel_buffer_elements) return;
+  }
+  node.kernel += "_texels";
+  for (const TexelOperand& o : operands) node.bindings[size_t(o.binding)].texel_floats = o.floats;
 }
 
 }  // namespace vkp

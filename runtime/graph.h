@@ -206,4 +206,17 @@ class Graph {
 // The bytes of a tensor (resolving views to their base).
 Slice resolve_slice(const Graph& graph, int id);
 
+// One input a kernel's texel variant reads as a texel buffer: its binding and floats per texel (1: R32F, 4: RGBA32F).
+struct TexelOperand {
+  int binding;
+  uint8_t floats;
+};
+
+// Switches `node` to its kernel's texel variant ("<kernel>_texels": the same source compiled with OPERAND_TEXELS=1,
+// which declares the listed bindings as samplerBuffers) where that variant exists, the device runs the CPU profile
+// (the variants are measured on lavapipe only), has texel buffers and every listed tensor fits one; otherwise leaves
+// it as it is. On lavapipe a texel fetch costs a fraction of a storage-buffer load (docs/throughput.md).
+// VKPOSE_TEXEL_OPERANDS=0 keeps the storage-buffer variants everywhere, to compare the two in one build.
+void read_as_texels(const Graph& g, Node& node, const std::vector<TexelOperand>& operands);
+
 }  // namespace vkp

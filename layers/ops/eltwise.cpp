@@ -56,6 +56,7 @@ Tensor binary(Tensor a, Tensor b, BinaryOp op) {
   Node n = make_node(name, "eltwise/binary", {in(a), in(b), out(y)}, grid_1d(y.numel(), 256),
                      {uint32_t(op), uint32_t(same)});
   n.set_push(broadcast_push(name, a.shape(), b.shape(), shape));
+  read_as_texels(g, n, {0, 1});
   g.dispatch(std::move(n));
   g.record(name, {a, b}, {y}, [a, b, op](const GradList& gy) -> GradList {
     Tensor go = gy[0];
@@ -122,6 +123,7 @@ Tensor scale(Tensor x, float alpha, float beta) {
   Tensor y = g.temporary("scale", x.shape());
   Node n = make_node("scale", "eltwise/unary", {in(x), out(y)}, grid_1d(x.numel(), 256), {uint32_t(-1)});
   n.set_push(UnaryPush{uint32_t(x.numel()), alpha, beta});
+  read_as_texels(g, n, {0});
   g.dispatch(std::move(n));
   g.record("scale", {x}, {y}, [alpha](const GradList& gy) -> GradList { return {scale(gy[0], alpha)}; });
   return y;
@@ -135,6 +137,7 @@ Tensor activate(Tensor x, Activation act, float alpha) {
   Tensor y = g.temporary(name, x.shape());
   Node n = make_node(name, "eltwise/unary", {in(x), out(y)}, grid_1d(x.numel(), 256), {uint32_t(act)});
   n.set_push(UnaryPush{uint32_t(x.numel()), alpha, 0.0f});
+  read_as_texels(g, n, {0});
   g.dispatch(std::move(n));
   g.record(name, {x}, {y}, [x, y, act, alpha](const GradList& gy) -> GradList {
     return {activation_backward(gy[0], x, y, act, alpha)};
@@ -149,6 +152,7 @@ Tensor activation_backward(Tensor grad_y, Tensor x, Tensor y, Activation act, fl
   Node n = make_node(name, "eltwise/unary_backward", {in(grad_y), in(x), in(y), out(gx)}, grid_1d(x.numel(), 256),
                      {uint32_t(act)});
   n.set_push(UnaryPush{uint32_t(x.numel()), alpha, 0.0f});
+  read_as_texels(g, n, {0, 1, 2});
   g.dispatch(std::move(n));
   // Second derivatives are not provided: the backward of a backward is not needed by any trainer here.
   return gx;

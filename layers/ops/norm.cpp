@@ -46,6 +46,7 @@ Tensor layer_norm_dx(const Saved& s, Tensor dy) {
                           : make_node("layer_norm_backward", "norm/layer_norm_backward", std::move(b),
                                       grid_1d(s.rows, 64), {uint32_t(has_gamma)});
   n.set_push(RowsPush{uint32_t(s.rows), uint32_t(s.cols)});
+  read_as_texels(g, n, {0, 1, 2, 3, 4});
   g.dispatch(std::move(n));
   return dx;
 }
@@ -59,6 +60,7 @@ std::pair<Tensor, Tensor> layer_norm_affine_grad(const Saved& s, Tensor dy) {
   Node n = gpu_profile(g) ? make_node("layer_norm_backward", "norm/affine_grad_tiled", std::move(b), grid_1d(s.cols, 32))
                           : make_node("layer_norm_backward", "norm/affine_grad", std::move(b), grid_1d(s.cols, 64));
   n.set_push(RowsPush{uint32_t(s.rows), uint32_t(s.cols)});
+  read_as_texels(g, n, {0, 1, 2, 3});
   g.dispatch(std::move(n));
   return {dgamma, dbeta};
 }
@@ -87,6 +89,7 @@ Tensor layer_norm(Tensor x, Tensor gamma, Tensor beta, float eps) {
                           : make_node(op, "norm/layer_norm", std::move(b), grid_1d(rows, 64),
                                       {uint32_t(has_gamma), uint32_t(has_beta)});
   n.set_push(ForwardPush{uint32_t(rows), uint32_t(cols), eps});
+  read_as_texels(g, n, {0, 1, 2});
   g.dispatch(std::move(n));
 
   Saved saved{x, gamma, mean, rstd, rows, cols};

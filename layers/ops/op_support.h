@@ -59,39 +59,11 @@ inline Binding in(const Tensor& t) { return {t.id(), Access::Read}; }
 inline Binding out(const Tensor& t) { return {t.id(), Access::Write}; }
 inline Binding inout(const Tensor& t) { return {t.id(), Access::ReadWrite}; }
 
-// One input a kernel's texel variant reads as a texel buffer: its binding and floats per texel (1: R32F, 4: RGBA32F).
-struct TexelOperand {
-  int binding;
-  uint8_t floats;
-};
-
-// Switches `node` to its kernel's texel variant ("<kernel>_texels": the same source compiled with OPERAND_TEXELS 1,
-// which declares the listed bindings as samplerBuffers) where that variant exists, the device runs the CPU profile
-// (the variants are measured on lavapipe only), has texel buffers and every listed tensor fits one; otherwise leaves
-// it as it is. On lavapipe a texel fetch inside a loop costs a fraction of a storage-buffer load
-// (docs/throughput.md). VKPOSE_TEXEL_OPERANDS=0 keeps the storage-buffer variants everywhere, to compare the two in
-// one build.
-inline void read_as_texels(const Graph& g, Node& node, const std::vector<TexelOperand>& operands) {
-  static const bool off = [] {
-    const char* v = std::getenv("VKPOSE_TEXEL_OPERANDS");
-    return v && std::string(v) == "0";
-  }();
-  const DeviceProfile& p = g.device().profile();
-  if (off || gpu_profile(g) || !p.texel_operands || !Kernels::exists(node.kernel + "_texels")) return;
-  for (const TexelOperand& o : operands) {
-    const uint64_t texel = 4ull * o.floats;
-    const uint64_t bytes = g.info(node.bindings[size_t(o.binding)].tensor).bytes();
-    if (bytes % texel || bytes / texel > p.max_texel_buffer_elements) return;
-  }
-  node.kernel += "_texels";
-  for (const TexelOperand& o : operands) node.bindings[size_t(o.binding)].texel_floats = o.floats;
-}
-
-// The same, with `floats` floats per texel for every listed binding.
+// read_as_texels (runtime/graph.h) with `floats` floats per texel (1: R32F, 4: RGBA32F) for every listed binding.
 inline void read_as_texels(const Graph& g, Node& node, std::initializer_list<int> bindings, uint8_t floats = 1) {
   std::vector<TexelOperand> operands;
   for (int i : bindings) operands.push_back({i, floats});
-  read_as_texels(g, node, operands);
+  ::vkp::read_as_texels(g, node, operands);
 }
 
 }  // namespace vkp::ops

@@ -33,6 +33,7 @@ Tensor reduce_run(const char* op, Tensor x, int begin, int end, float scale_by) 
   Node n = per_workgroup ? make_node(op, "reduce/sum_rows_subgroup", {in(x), out(y)}, grid_1d(outputs, 1))
                          : make_node(op, "reduce/sum_rows", {in(x), out(y)}, grid_1d(outputs, 64));
   n.set_push(RowsPush{uint32_t(outer), uint32_t(r), uint32_t(inner), scale_by});
+  read_as_texels(g, n, {0});
   g.dispatch(std::move(n));
   return y;
 }

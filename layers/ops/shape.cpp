@@ -124,6 +124,8 @@ void dispatch_copy(const std::string& op, Tensor src, Tensor dst, const CopyLayo
   Node n = make_node(op, blocks ? "shape/strided_copy_blocks" : "shape/strided_copy", {in(src), out(dst)},
                      grid_1d(p.count, blocks ? 64 : 256), {uint32_t(c.dims.size())});
   n.set_push(p);
+  // Float sources as texels (integer words would pass through a float fetch).
+  if (src.dtype() == DType::F32) read_as_texels(g, n, {0}, blocks ? 4 : 1);
   g.dispatch(std::move(n));
 }
 

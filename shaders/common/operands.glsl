@@ -1,5 +1,5 @@
-// Read-only float inputs of a kernel with a texel variant (see docs/adding-an-op.md): the kernel's body, in
-// <name>.glsl, is compiled twice, by <name>.comp with OPERAND_TEXELS 0 and by <name>_texels.comp with 1.
+// Read-only float inputs of a kernel with a texel variant (see docs/adding-an-op.md): a <name>.comp with the line
+// "// texel variant: ..." is compiled twice (cmake/shaders.cmake), with OPERAND_TEXELS=0 and, as <name>_texels, 1.
 //   FLOAT_INPUT(binding, Block, x);   declares input x: a storage buffer, or an R32F texel buffer (samplerBuffer)
 //   LOAD(x, i)                        reads its float i
 // On lavapipe a texel fetch inside a loop costs a fraction of a storage-buffer load; the op picks the variant

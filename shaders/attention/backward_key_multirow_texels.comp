@@ -1,6 +1,0 @@
-#version 450
-#extension GL_GOOGLE_include_directive : require
-// Softmax attention backward for dK and dV, CPU profile (backward_key_multirow.glsl),
-// q, k and v read as RGBA32F texel buffers.
-#define OPERAND_TEXELS 1
-#include "backward_key_multirow.glsl"

@@ -1,5 +1,0 @@
-#version 450
-#extension GL_GOOGLE_include_directive : require
-// batch_norm/backward_input_texels: see backward_input.glsl.
-#define OPERAND_TEXELS 1
-#include "backward_input.glsl"

@@ -1,8 +1,0 @@
-#version 450
-#extension GL_GOOGLE_include_directive : require
-#extension GL_KHR_shader_subgroup_ballot : require
-#extension GL_KHR_shader_subgroup_vote : require
-#extension GL_EXT_control_flow_attributes : require
-// conv/backward_data_texels: see backward_data.glsl.
-#define OPERAND_TEXELS 1
-#include "backward_data.glsl"
