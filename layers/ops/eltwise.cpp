@@ -53,8 +53,9 @@ Tensor binary(Tensor a, Tensor b, BinaryOp op) {
   Shape shape = broadcast_shapes(name, a.shape(), b.shape());
   Tensor y = g.temporary(name, shape);
   bool same = a.shape() == b.shape();
-  Node n = make_node(name, "eltwise/binary", {in(a), in(b), out(y)}, grid_1d(y.numel(), 256),
-                     {uint32_t(op), uint32_t(same)});
+  const bool blocks = same && elementwise_blocks(g, y.numel());
+  Node n = make_node(name, "eltwise/binary", {in(a), in(b), out(y)}, grid_1d(blocks ? y.numel() / 8 : y.numel(), 256),
+                     {uint32_t(op), uint32_t(same), uint32_t(blocks)});
   n.set_push(broadcast_push(name, a.shape(), b.shape(), shape));
   read_as_texels(g, n, {0, 1});
   g.dispatch(std::move(n));
@@ -121,7 +122,8 @@ Tensor scale(Tensor x, float alpha, float beta) {
   Graph& g = graph_of("scale", {x});
   require_f32("scale", x);
   Tensor y = g.temporary("scale", x.shape());
-  Node n = make_node("scale", "eltwise/unary", {in(x), out(y)}, grid_1d(x.numel(), 256), {uint32_t(-1)});
+  Node n = make_node("scale", "eltwise/unary", {in(x), out(y)}, grid_1d(elementwise_invocations(g, x.numel()), 256),
+                     {uint32_t(-1), uint32_t(elementwise_blocks(g, x.numel()))});
   n.set_push(UnaryPush{uint32_t(x.numel()), alpha, beta});
   read_as_texels(g, n, {0});
   g.dispatch(std::move(n));
@@ -135,7 +137,8 @@ Tensor activate(Tensor x, Activation act, float alpha) {
   require_f32(name, x);
   if (act == Activation::None) return x;
   Tensor y = g.temporary(name, x.shape());
-  Node n = make_node(name, "eltwise/unary", {in(x), out(y)}, grid_1d(x.numel(), 256), {uint32_t(act)});
+  Node n = make_node(name, "eltwise/unary", {in(x), out(y)}, grid_1d(elementwise_invocations(g, x.numel()), 256),
+                     {uint32_t(act), uint32_t(elementwise_blocks(g, x.numel()))});
   n.set_push(UnaryPush{uint32_t(x.numel()), alpha, 0.0f});
   read_as_texels(g, n, {0});
   g.dispatch(std::move(n));
@@ -149,8 +152,9 @@ Tensor activation_backward(Tensor grad_y, Tensor x, Tensor y, Activation act, fl
   std::string name = std::string(activation_name(act)) + "_backward";
   Graph& g = graph_of(name.c_str(), {grad_y, x, y});
   Tensor gx = g.temporary(name, x.shape());
-  Node n = make_node(name, "eltwise/unary_backward", {in(grad_y), in(x), in(y), out(gx)}, grid_1d(x.numel(), 256),
-                     {uint32_t(act)});
+  Node n = make_node(name, "eltwise/unary_backward", {in(grad_y), in(x), in(y), out(gx)},
+                     grid_1d(elementwise_invocations(g, x.numel()), 256),
+                     {uint32_t(act), uint32_t(elementwise_blocks(g, x.numel()))});
   n.set_push(UnaryPush{uint32_t(x.numel()), alpha, 0.0f});
   read_as_texels(g, n, {0, 1, 2});
   g.dispatch(std::move(n));

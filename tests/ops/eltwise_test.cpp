@@ -71,7 +71,10 @@ VKPOSE_OP_CASES(eltwise) {
   auto mul_f = [](double a, double b) { return a * b; };
   auto div_f = [](double a, double b) { return a / b; };
   for (auto [a, b] : std::vector<std::pair<Shape, Shape>>{
-           {{1}, {1}}, {{37}, {37}}, {{3, 17}, {17}}, {{5, 1, 7}, {1, 3, 1}}, {{2, 3, 5, 7}, {3, 1, 1}}, {{13, 1}, {1, 11}}}) {
+           {{1}, {1}}, {{37}, {37}}, {{3, 17}, {17}}, {{5, 1, 7}, {1, 3, 1}}, {{2, 3, 5, 7}, {3, 1, 1}}, {{13, 1}, {1, 11}},
+           // Counts that are multiples of 8 take the CPU kernels' 8-per-invocation path (BLOCK8), over one and
+           // over two workgroups, the second mostly spare.
+           {{5, 8, 13}, {5, 8, 13}}, {{2056}, {2056}}}) {
     cases.push_back(binary_case("add", a, b, add, add_f));
     cases.push_back(binary_case("sub", a, b, sub, sub_f));
     cases.push_back(binary_case("mul", a, b, mul, mul_f));
@@ -82,7 +85,7 @@ VKPOSE_OP_CASES(eltwise) {
     };
     cases.push_back(d);
   }
-  for (Shape s : std::vector<Shape>{{1}, {257}, {3, 5, 7}}) {
+  for (Shape s : std::vector<Shape>{{1}, {257}, {3, 5, 7}, {5, 8, 13}, {2056}}) {
     cases.push_back(unary_case("relu", s, [](Tensor x) { return relu(x); }, [](double x) { return x > 0 ? x : 0; }));
     // A single negative value would make the output and its gradient zero.
     if (s == Shape{1})
@@ -95,6 +98,19 @@ VKPOSE_OP_CASES(eltwise) {
     cases.push_back(unary_case("tanh", s, [](Tensor x) { return vkp::tanh(x); }, [](double x) { return std::tanh(x); }));
     cases.push_back(unary_case("scale", s, [](Tensor x) { return scale(x, -1.5f, 0.25f); },
                                [](double x) { return -1.5 * x + 0.25; }));
+  }
+  // x used twice: its gradient sums two contributions (the runtime's accumulate kernel, BLOCK8 at 520).
+  for (Shape s : std::vector<Shape>{{37}, {5, 8, 13}}) {
+    OpCase c;
+    c.name = "mul_self/" + shape_str(s);
+    c.input_shapes = {s};
+    c.build = [](Graph&, const std::vector<Tensor>& x) { return mul(x[0], x[0]); };
+    c.reference = [](const std::vector<Values>& x) {
+      Values y(x[0].size());
+      for (size_t i = 0; i < y.size(); ++i) y[i] = x[0][i] * x[0][i];
+      return y;
+    };
+    cases.push_back(c);
   }
   cases.push_back(reduce_case("sum", {1}, {}, false, false));
   cases.push_back(reduce_case("sum", {7, 13}, {1}, false, false));
