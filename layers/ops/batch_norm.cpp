@@ -89,9 +89,11 @@ Tensor input_grad(const Saved& s, Tensor dy, Tensor sum_dy_xhat, Tensor sum_dy) 
                             in(s.batch_stats ? sum_dy : dy),
                             out(dx),
                             in(s.relu_out.valid() ? s.relu_out : dy)};
-  Node n = make_node("batch_norm2d_backward", "batch_norm/backward_input", std::move(b), grid_1d(s.x.numel(), 256),
-                     {uint32_t(has_gamma), uint32_t(s.batch_stats), uint32_t(s.relu_out.valid())});
-  read_as_texels(g, n, {0, 1, 8});
+  Node n = make_node("batch_norm2d_backward", "batch_norm/backward_input", std::move(b),
+                     grid_1d(elementwise_invocations(g, s.x.numel()), 256),
+                     {uint32_t(has_gamma), uint32_t(s.batch_stats), uint32_t(s.relu_out.valid()),
+                      uint32_t(elementwise_blocks(g, s.x.numel()))});
+  read_as_texels(g, n, {0, 1, 2, 3, 4, 5, 6, 8});
   n.set_push(ElementPush{uint32_t(s.x.numel()), uint32_t(s.c), uint32_t(s.hw), s.eps});
   g.dispatch(std::move(n));
   return dx;
@@ -192,10 +194,10 @@ Tensor batch_norm2d(Tensor x, Tensor gamma, Tensor beta, Tensor running_mean, Te
   std::vector<Binding> b = {in(x),           in(has_gamma ? gamma : x), in(has_beta ? beta : x),
                             in(saved.mean),  in(saved.stat),            out(y),
                             in(has_residual ? residual : x)};
-  Node norm = make_node(kOp, "batch_norm/normalize", std::move(b), grid_1d(x.numel(), 256),
+  Node norm = make_node(kOp, "batch_norm/normalize", std::move(b), grid_1d(elementwise_invocations(g, x.numel()), 256),
                         {uint32_t(has_gamma), uint32_t(has_beta), uint32_t(!train), uint32_t(has_residual),
-                         uint32_t(relu)});
-  read_as_texels(g, norm, {0, 6});
+                         uint32_t(relu), uint32_t(elementwise_blocks(g, x.numel()))});
+  read_as_texels(g, norm, {0, 1, 2, 3, 4, 6});
   norm.set_push(ElementPush{uint32_t(x.numel()), uint32_t(c), uint32_t(hw), eps});
   g.dispatch(std::move(norm));
 

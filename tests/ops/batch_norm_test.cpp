@@ -146,6 +146,11 @@ VKPOSE_OP_CASES(batch_norm) {
   cases.push_back(fused_case({1, 4, 3, 3}, BatchNormMode::Eval, false, Activation::ReLU));
   cases.push_back(fused_case({1, 4, 3, 3}, BatchNormMode::Eval, true, Activation::ReLU));
   cases.push_back(fused_case({2, 3, 5, 7}, BatchNormMode::Frozen, true, Activation::ReLU));
+  // Element counts that are multiples of 8 take the CPU kernels' 8-per-invocation path (BLOCK8); 3 x 3 images put
+  // a block across channels.
+  cases.push_back(train_case({2, 4, 3, 3}, true));
+  cases.push_back(fused_case({2, 4, 3, 3}, BatchNormMode::Train, true, Activation::ReLU));
+  cases.push_back(fused_case({2, 4, 3, 3}, BatchNormMode::Eval, true, Activation::ReLU));
   return cases;
 }
 
