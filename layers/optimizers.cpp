@@ -50,6 +50,16 @@ const OptimizerKind kKinds[] = {OptimizerKind::SGD, OptimizerKind::Adam, Optimiz
 struct Chunk {
   size_t group;
   uint64_t begin, count;  // floats
+  bool run_end;           // the last chunk of a run of entries: the store's padding follows it
+  // Adam on CPU devices updates whole blocks of 8 floats (BLOCK8 in shaders/optim/adam.comp): a chunk that
+  // starts on a block and ends on one or at its run's end (the store pads every entry to whole blocks, and the
+  // padding's zeros stay zeros), bound with its last block whole.
+  bool blocks(const Graph& g, OptimizerKind kind) const {
+    const DeviceProfile& p = g.device().profile();
+    return (kind == OptimizerKind::Adam || kind == OptimizerKind::AdamW) && p.kernel_profile == KernelProfile::Cpu &&
+           p.int64 && begin % 8 == 0 && (count % 8 == 0 || run_end);
+  }
+  uint64_t bound_count(const Graph& g, OptimizerKind kind) const { return blocks(g, kind) ? align_up(count, 8) : count; }
 };
 
 // The per-parameter state buffers of each kind, named as PyTorch names them in optimizer.state.
@@ -231,7 +241,8 @@ std::vector<Chunk> chunk_ranges(const Optimizer::Shared& s, const ParameterStore
       while (last + 1 < idx.size() && idx[last + 1] == idx[last] + 1) ++last;
       uint64_t begin = entries[size_t(idx[k])].offset;
       uint64_t end = entries[size_t(idx[last])].offset + uint64_t(entries[size_t(idx[last])].numel);
-      for (uint64_t b = begin; b < end; b += chunk_floats) chunks.push_back({gi, b, std::min(chunk_floats, end - b)});
+      for (uint64_t b = begin; b < end; b += chunk_floats)
+        chunks.push_back({gi, b, std::min(chunk_floats, end - b), b + chunk_floats >= end});
       k = last + 1;
     }
   }
@@ -251,8 +262,8 @@ void zero_state(const std::vector<Chunk>& chunks, const std::vector<DeviceBuffer
 
 // The update kernel of one chunk: `b` binds the values, the gradients, the state slots, the hyperparameters and
 // the clipping factor.
-Node update_node(const OptimizerConfig& c, const std::string& name, const std::vector<Binding>& b, const Chunk& ch,
-                 float wd) {
+Node update_node(const Graph& g, const OptimizerConfig& c, const std::string& name, const std::vector<Binding>& b,
+                 const Chunk& ch, float wd) {
   const uint32_t count = uint32_t(ch.count), base = uint32_t(ch.group * kHyperStride);
   const AdamPush adam_push{
       count, base, wd, float(c.beta1), float(c.beta2), float(*c.eps), float(1.0 - c.beta1), float(1.0 - c.beta2)};
@@ -269,8 +280,16 @@ Node update_node(const OptimizerConfig& c, const std::string& name, const std::v
       break;
     case OptimizerKind::Adam:
     case OptimizerKind::AdamW:
-      n = make_node(name, "optim/adam", b, grid_1d(count, kLocalSize), {uint32_t(c.kind == OptimizerKind::AdamW)});
-      n.set_push(adam_push);
+      if (ch.blocks(g, c.kind)) {
+        AdamPush blocks = adam_push;
+        blocks.count = uint32_t(align_up(ch.count, 8));
+        n = make_node(name, "optim/adam", b, grid_1d(blocks.count / 8, kLocalSize),
+                      {uint32_t(c.kind == OptimizerKind::AdamW), 1});
+        n.set_push(blocks);
+      } else {
+        n = make_node(name, "optim/adam", b, grid_1d(count, kLocalSize), {uint32_t(c.kind == OptimizerKind::AdamW), 0});
+        n.set_push(adam_push);
+      }
       break;
     case OptimizerKind::NAdam:
       n = make_node(name, "optim/nadam", b, grid_1d(count, kLocalSize), {uint32_t(c.decoupled_weight_decay)});
@@ -331,10 +350,11 @@ void Optimizer::build(Graph& g, bool fresh) {
   for (const Chunk& ch : chunks) {
     std::string label = fmt::format("{}[{}:{}]", name, ch.begin, ch.begin + ch.count);
     ChunkTensors t;
-    t.value = bind_range(g, label + ".param", TensorRole::State, store.values(), ch.begin, ch.count);
-    t.grad = bind_range(g, label + ".grad", TensorRole::Gradient, store.grads(), ch.begin, ch.count);
+    const uint64_t count = ch.bound_count(g, c.kind);
+    t.value = bind_range(g, label + ".param", TensorRole::State, store.values(), ch.begin, count);
+    t.grad = bind_range(g, label + ".grad", TensorRole::Gradient, store.grads(), ch.begin, count);
     for (size_t k = 0; k < slots.size(); ++k)
-      t.state.push_back(bind_range(g, label + "." + slots[k], TensorRole::State, *state[k], ch.begin, ch.count));
+      t.state.push_back(bind_range(g, label + "." + slots[k], TensorRole::State, *state[k], ch.begin, count));
     bound.push_back(std::move(t));
   }
 
@@ -376,7 +396,7 @@ void Optimizer::build(Graph& g, bool fresh) {
     for (const Tensor& st : t.state) b.push_back(inout(st));
     b.push_back(in(hyper));
     b.push_back(in(factor));
-    g.dispatch(update_node(c, name, b, ch, float(s.weight_decay[ch.group])));
+    g.dispatch(update_node(g, c, name, b, ch, float(s.weight_decay[ch.group])));
   }
   dispatches_ = chunks.size();
 }

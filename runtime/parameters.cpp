@@ -63,7 +63,9 @@ std::vector<float> ParameterStore::initial_values(int index) const {
 void ParameterStore::materialize(Device& device) {
   if (materialized()) return;
   device_ = &device;
-  align_floats_ = storage_alignment(device) / 4;
+  // Every entry starts on the device's storage alignment and on a block of 8 floats (the CPU Adam kernel updates
+  // whole blocks; the padding holds zeros).
+  align_floats_ = std::max<uint64_t>(storage_alignment(device) / 4, 8);
   total_floats_ = 0;
   for (Entry& e : entries_) {
     e.offset = total_floats_;
