@@ -229,8 +229,9 @@ void assign_groups(Optimizer::Shared& s, const ParameterStore& store, const std:
   }
 }
 
-// Neighbouring entries are contiguous (with zero padding between them, which no update moves), so each run of
-// consecutive indices is one float range; ranges are split where one binding would be too large.
+// Neighbouring entries are contiguous (with zero padding between them, which stays zero: only Adam's block kernel
+// updates it, with zero gradients), so each run of consecutive indices is one float range; ranges are split where
+// one binding would be too large.
 std::vector<Chunk> chunk_ranges(const Optimizer::Shared& s, const ParameterStore& store, uint64_t chunk_floats) {
   const auto& entries = store.entries();
   std::vector<Chunk> chunks;
