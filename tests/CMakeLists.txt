@@ -19,9 +19,13 @@ endfunction()
 vkpose_variant_test(variant.gpu_kernels "Ops/*" "VKPOSE_KERNEL_PROFILE=gpu")
 vkpose_variant_test(variant.subgroup4 "Ops/*" "LP_NATIVE_VECTOR_WIDTH=128")
 vkpose_variant_test(variant.gpu_kernels_subgroup4 "Ops/*" "LP_NATIVE_VECTOR_WIDTH=128;VKPOSE_KERNEL_PROFILE=gpu")
-# - the CPU kernels that read operands as texels where the device can, with storage buffers instead.
-vkpose_variant_test(variant.storage_buffer_operands "Ops/*matmul*:Ops/*linear*:Ops/*conv*:Ops/*batch_norm*:Ops/*attention*"
-                    "VKPOSE_TEXEL_OPERANDS=0")
+# - the CPU kernels that read operands as texels where the device can, with storage buffers instead (the families
+#   with texel variants: the GEMM, convolutions, batch and layer norm, attention, sums, strided copies, eltwise).
+set(texel_families "Ops/*matmul*:Ops/*linear*:Ops/*conv*:Ops/*batch_norm*:Ops/*attention*:Ops/*layer_norm*")
+string(APPEND texel_families ":Ops/*/sum_*:Ops/*/mean_*:Ops/*permute*:Ops/*transpose*:Ops/*unbind*:Ops/*slice*")
+string(APPEND texel_families ":Ops/*concat*:Ops/*/add_*:Ops/*/sub_*:Ops/*/mul*:Ops/*/div_*:Ops/*elu*:Ops/*sigmoid*")
+string(APPEND texel_families ":Ops/*tanh*:Ops/*scale*")
+vkpose_variant_test(variant.storage_buffer_operands "${texel_families}" "VKPOSE_TEXEL_OPERANDS=0")
 vkpose_variant_test(variant.staging_and_descriptor_sets "CompiledStep*:Graph*:Mlp*:Optim*:Checkpoint*"
                     "VKPOSE_FORCE_STAGING=1;VKPOSE_NO_PUSH_DESCRIPTORS=1")
 # Data-parallel training under `mpirun -np 2` (tests/distributed): two ranks on one node, oversubscribed on a
