@@ -55,9 +55,8 @@ struct Chunk {
   // starts on a block and ends on one or at its run's end (the store pads every entry to whole blocks, and the
   // padding's zeros stay zeros), bound with its last block whole.
   bool blocks(const Graph& g, OptimizerKind kind) const {
-    const DeviceProfile& p = g.device().profile();
-    return (kind == OptimizerKind::Adam || kind == OptimizerKind::AdamW) && p.kernel_profile == KernelProfile::Cpu &&
-           p.int64 && begin % 8 == 0 && (count % 8 == 0 || run_end);
+    return (kind == OptimizerKind::Adam || kind == OptimizerKind::AdamW) && begin % 8 == 0 &&
+           (count % 8 == 0 || run_end) && elementwise_blocks(g, int64_t(align_up(count, 8)));
   }
   uint64_t bound_count(const Graph& g, OptimizerKind kind) const { return blocks(g, kind) ? align_up(count, 8) : count; }
 };

@@ -76,12 +76,8 @@ void Graph::accumulate_grad(int id, Tensor g) {
   n.kernel = "runtime/accumulate";
   n.set_push(CountPush{uint32_t(sum.numel())});
   n.bindings = {{slot, Access::Read}, {g.id(), Access::Read}, {sum.id(), Access::Write}};
-  // CPU profile: 8 elements per invocation (shaders/common/block8.glsl) where the count allows.
-  const DeviceProfile& profile = device().profile();
-  const bool blocks =
-      profile.kernel_profile == KernelProfile::Cpu && profile.int64 && sum.numel() >= 8 && sum.numel() % 8 == 0;
-  n.spec = {uint32_t(blocks)};
-  n.groups = grid_1d(blocks ? sum.numel() / 8 : sum.numel(), 256);
+  n.spec = {uint32_t(elementwise_blocks(*this, sum.numel()))};
+  n.groups = grid_1d(elementwise_invocations(*this, sum.numel()), 256);
   read_as_texels(*this, n, {{0, 1}, {1, 1}});
   dispatch(std::move(n));
   grads_[size_t(id)] = sum.id();

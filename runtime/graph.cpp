@@ -323,4 +323,13 @@ void read_as_texels(const Graph& g, Node& node, const std::vector<TexelOperand>&
   for (const TexelOperand& o : operands) node.bindings[size_t(o.binding)].texel_floats = o.floats;
 }
 
+bool elementwise_blocks(const Graph& g, int64_t count) {
+  const DeviceProfile& p = g.device().profile();
+  return p.kernel_profile == KernelProfile::Cpu && p.int64 && count >= 8 && count % 8 == 0;
+}
+
+uint32_t elementwise_invocations(const Graph& g, int64_t count) {
+  return uint32_t(elementwise_blocks(g, count) ? count / 8 : count);
+}
+
 }  // namespace vkp

@@ -219,4 +219,10 @@ struct TexelOperand {
 // VKPOSE_TEXEL_OPERANDS=0 keeps the storage-buffer variants everywhere, to compare the two in one build.
 void read_as_texels(const Graph& g, Node& node, const std::vector<TexelOperand>& operands);
 
+// Whether a CPU-profile elementwise kernel over `count` elements takes 8 per invocation (BLOCK8,
+// shaders/common/block8.glsl): lavapipe stores them as one 64-bit-component block, without a branch.
+bool elementwise_blocks(const Graph& g, int64_t count);
+// The invocations such a kernel dispatches: count / 8 with blocks, else count.
+uint32_t elementwise_invocations(const Graph& g, int64_t count);
+
 }  // namespace vkp

@@ -55,15 +55,6 @@ inline Node make_node(const std::string& op, const std::string& kernel, std::vec
   return n;
 }
 
-// Whether a CPU-profile elementwise kernel over `count` elements takes 8 per invocation (BLOCK8,
-// shaders/common/block8.glsl): lavapipe stores them as one 64-bit-component block, without a branch.
-inline bool elementwise_blocks(const Graph& g, int64_t count) {
-  return !gpu_profile(g) && g.device().profile().int64 && count >= 8 && count % 8 == 0;
-}
-inline uint32_t elementwise_invocations(const Graph& g, int64_t count) {
-  return uint32_t(elementwise_blocks(g, count) ? count / 8 : count);
-}
-
 inline Binding in(const Tensor& t) { return {t.id(), Access::Read}; }
 inline Binding out(const Tensor& t) { return {t.id(), Access::Write}; }
 inline Binding inout(const Tensor& t) { return {t.id(), Access::ReadWrite}; }
