@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstring>
 #include <limits>
+#include <unordered_map>
 
 #include "layers/ops/op_support.h"
 #include "runtime/device.h"
@@ -35,6 +36,52 @@ constexpr uint32_t kMeshHasNormals = 1, kMeshHasColors = 2, kMeshHasTexture = 4;
 std::vector<int32_t> as_ints(const std::vector<uint32_t>& v) {
   std::vector<int32_t> out(v.size());
   std::memcpy(out.data(), v.data(), v.size() * 4);
+  return out;
+}
+
+// Per triangle, the triangle across each edge (edge i opposite corner i), matched by the corners' positions so that
+// meshes with split vertices (seams of normals, colours or texture coordinates) still join; -1 on a boundary, on an
+// edge of more than two triangles, and on degenerate edges.
+std::vector<int32_t> edge_neighbours(const Mesh& m) {
+  struct Key {
+    std::array<uint32_t, 6> bits;
+    bool operator==(const Key& o) const { return bits == o.bits; }
+  };
+  struct KeyHash {
+    size_t operator()(const Key& k) const {
+      uint64_t h = 1469598103934665603ull;
+      for (uint32_t b : k.bits) h = (h ^ b) * 1099511628211ull;
+      return size_t(h);
+    }
+  };
+  auto point = [&](uint32_t v) {
+    std::array<uint32_t, 3> p;
+    std::memcpy(p.data(), &m.positions[3 * size_t(v)], 12);
+    return p;
+  };
+  const size_t T = m.triangle_count();
+  std::vector<int32_t> out(4 * T, -1);
+  // Edge -> the (3 triangle + edge) of its first two triangles, and how many it has.
+  struct Sides {
+    int64_t a = -1, b = -1;
+    int count = 0;
+  };
+  std::unordered_map<Key, Sides, KeyHash> edges;
+  edges.reserve(3 * T);
+  for (size_t t = 0; t < T; ++t)
+    for (int e = 0; e < 3; ++e) {
+      auto a = point(m.indices[3 * t + size_t((e + 1) % 3)]), b = point(m.indices[3 * t + size_t((e + 2) % 3)]);
+      if (a == b) continue;
+      if (b < a) std::swap(a, b);
+      Sides& sides = edges[Key{{a[0], a[1], a[2], b[0], b[1], b[2]}}];
+      (sides.count == 0 ? sides.a : sides.b) = int64_t(3 * t) + e;
+      ++sides.count;
+    }
+  for (const auto& [key, sides] : edges) {
+    if (sides.count != 2) continue;
+    out[size_t(4 * (sides.a / 3) + sides.a % 3)] = int32_t(sides.b / 3);
+    out[size_t(4 * (sides.b / 3) + sides.b % 3)] = int32_t(sides.a / 3);
+  }
   return out;
 }
 
@@ -82,12 +129,14 @@ MeshTensors MeshLibrary::to_graph(Graph& graph) const {
   check("vertex positions", vertices * 16);
   check("vertex attributes", vertices * 32);
   check("triangle indices", triangles * 16);
+  check("triangle neighbours", triangles * 16);
   check("triangle corners", triangles * 48);
   check("texture texels", texels * 4);
   if (triangles >= std::numeric_limits<uint32_t>::max() || vertices >= std::numeric_limits<uint32_t>::max())
     fail("mesh library: {} vertices and {} triangles exceed 32-bit indexing", vertices, triangles);
 
   std::vector<uint32_t> table, indices;
+  std::vector<int32_t> neighbours;
   std::vector<float> positions, attributes, corners;
   std::vector<uint32_t> texel_data;
   table.reserve(meshes_.size() * 8);
@@ -104,6 +153,8 @@ MeshTensors MeshLibrary::to_graph(Graph& graph) const {
     table.insert(table.end(),
                  {uint32_t(indices.size() / 4), uint32_t(m.triangle_count()), flags, uint32_t(texel_data.size()),
                   uint32_t(m.texture.width), uint32_t(m.texture.height), 0, 0});
+    std::vector<int32_t> across = edge_neighbours(m);
+    neighbours.insert(neighbours.end(), across.begin(), across.end());
     for (size_t t = 0; t < m.triangle_count(); ++t) {
       indices.insert(indices.end(), {first_vertex + m.indices[3 * t], first_vertex + m.indices[3 * t + 1],
                                      first_vertex + m.indices[3 * t + 2], 0u});
@@ -129,6 +180,7 @@ MeshTensors MeshLibrary::to_graph(Graph& graph) const {
   out.textured = textured;
   out.table = graph.constant_int("render.mesh_table", {int64_t(meshes_.size()), 8}, as_ints(table));
   out.indices = graph.constant_int("render.indices", {int64_t(triangles), 4}, as_ints(indices));
+  out.neighbours = graph.constant_int("render.neighbours", {int64_t(triangles), 4}, std::move(neighbours));
   out.positions = graph.constant("render.positions", {int64_t(vertices), 4}, std::move(positions));
   out.corners = graph.constant("render.corners", {int64_t(triangles), 12}, std::move(corners));
   out.attributes = graph.constant("render.attributes", {int64_t(vertices), 8}, std::move(attributes));
@@ -312,6 +364,66 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
                 {shading_groups, uint32_t(N), 1}, {normals_on, inst, meshes.textured ? 1u : 0u, 0u, G > 1 ? 1u : 0u});
   shade.set_push(push);
   g.dispatch(std::move(shade));
+
+  const uint32_t has_crop = crops.valid() ? 1u : 0u;
+  Tensor crop_or_any = crops.valid() ? crops : intrinsics;  // bound, unread without a crop
+  const std::array<uint32_t, 3> pixel_groups = {uint32_t((hw + 63) / 64), uint32_t(N), 1};
+  const Tensor raw_mask = result.mask;
+  if (settings.antialias) {
+    Tensor mask = g.temporary("render.mask_antialiased", {N, 1, height, width});
+    Tensor rgb = g.temporary("render.rgb_antialiased", {N, 3, height, width});
+    Node aa = make_node("render.antialias", "render/antialias",
+                        {in(keys), in(setup), in(meshes.indices), in(meshes.positions), in(meshes.neighbours),
+                         in(intrinsics), in(crop_or_any), in(result.mask), in(result.rgb), out(mask), out(rgb)},
+                        pixel_groups, {has_crop});
+    aa.set_push(push);
+    g.dispatch(std::move(aa));
+    result.mask = mask;
+    result.rgb = rgb;
+  }
+
+  // The gradient (render/render_backward.comp): per-pixel contributions, then one sum per item and partial.
+  std::vector<Tensor> outputs = {result.mask, result.depth, result.xyz, result.rgb};
+  if (result.normals.valid()) outputs.push_back(result.normals);
+  const bool antialias = settings.antialias;
+  g.record("render", {poses, intrinsics}, outputs,
+           [=, &g](const GradList& gy) -> GradList {
+             if (gy[3].valid() || (gy.size() > 4 && gy[4].valid()))
+               fail(
+                   "render: a loss depends on the rendered {}, whose gradient is not implemented; differentiate "
+                   "through the mask (RenderSettings::antialias), depth or xyz",
+                   gy[3].valid() ? "rgb image" : "normals");
+             if (gy[0].valid() && !antialias)
+               fail(
+                   "render: a loss depends on the mask, which has no gradient without RenderSettings::antialias "
+                   "(a binary mask is flat almost everywhere)");
+             const uint64_t partial_bytes = uint64_t(N) * 48 * hw * 4;
+             if (partial_bytes > g.device().profile().max_storage_buffer_range)
+               fail(
+                   "render: the gradient of {} images of {}x{} needs {:.0f} MiB of per-pixel partials in one binding, "
+                   "more than the {} MiB of '{}'; render fewer or smaller images per node",
+                   N, width, height, partial_bytes / 1048576.0, g.device().profile().max_storage_buffer_range >> 20,
+                   g.device().profile().name);
+             Tensor partials = g.temporary("render_backward.partials", {N, 3, 16, height, width});
+             Tensor slots = g.temporary("render_backward.slots", {N, 3, height, width}, DType::I32);
+             auto or_any = [&](const Tensor& t) { return t.valid() ? t : raw_mask; };
+             Node n = make_node("render_backward", "render/render_backward",
+                                {in(keys), in(setup), in(meshes.indices), in(meshes.positions), in(meshes.neighbours),
+                                 in(intrinsics), in(crop_or_any), in(raw_mask), in(or_any(gy[0])), in(or_any(gy[1])),
+                                 in(or_any(gy[2])), out(partials), out(slots)},
+                                pixel_groups,
+                                {has_crop, gy[0].valid() ? 1u : 0u, gy[1].valid() ? 1u : 0u, gy[2].valid() ? 1u : 0u});
+             n.set_push(push);
+             g.dispatch(std::move(n));
+             Tensor pose_grad = g.temporary("render_backward.poses", {B, 3, 4});
+             Tensor k_grad = g.temporary("render_backward.intrinsics", {B, 4});
+             Node sum = make_node("render_backward.sum", "render/render_grad_sum",
+                                  {in(partials), in(slots), in(crop_or_any), out(pose_grad), out(k_grad)},
+                                  {16, uint32_t(B), 1}, {has_crop});
+             sum.set_push(push);
+             g.dispatch(std::move(sum));
+             return {poses.requires_grad() ? pose_grad : Tensor(), intrinsics.requires_grad() ? k_grad : Tensor()};
+           });
   return result;
 }
 

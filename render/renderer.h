@@ -3,7 +3,8 @@
 // compute shaders on the training device (shaders/render/). Two ways in:
 // - render(): a graph node. Its inputs (mesh ids, poses, intrinsics, crop windows) are graph tensors, host inputs
 //   or computed on the device; its outputs are graph tensors, so it runs inside a compiled (recorded once,
-//   replayed) step with fresh poses every replay. No gradient flows through it.
+//   replayed) step with fresh poses every replay. Depth, object coordinates and (with antialiasing) the mask are
+//   differentiable with respect to the poses and intrinsics (docs/differentiable-rendering.md).
 // - Renderer: a plain API for tools (host poses in, host images out), which compiles one step per batch shape.
 //
 // Conventions: OpenCV's camera frame (x right, y down, z forward), poses map model -> camera, translations and
@@ -42,6 +43,9 @@ struct RenderSettings {
   bool cull_back_faces = false;  // only for closed meshes: counter-clockwise seen from outside is front
   bool normals = false;          // also output camera-frame normals
   bool instance_ids = false;     // also output the instance map (on by itself when items_per_image > 1)
+  // Antialias the mask and the colour image at silhouette edges (Laine et al. 2020's analytic antialiasing): the
+  // mask's gradient then moves the silhouette. Off, the mask is binary and has no gradient.
+  bool antialias = false;
   // Items b = n * items_per_image + k all draw into image n (a scene of several objects); instance k + 1 marks
   // their pixels. Unused slots take mesh id -1.
   int items_per_image = 1;
@@ -57,6 +61,9 @@ struct RenderSettings {
 struct MeshTensors {
   Tensor table, indices, positions, attributes, texels;
   Tensor corners;  // the positions again, three per triangle, for the raster pass
+  // [triangles, 4] i32: the triangle of the same mesh across edge i (opposite corner i), matched by the corners'
+  // positions; -1 on a boundary or where more than two triangles meet. For the silhouette edges.
+  Tensor neighbours;
   int mesh_count = 0;
   uint32_t max_triangles = 0;
   bool textured = false;
@@ -77,10 +84,13 @@ class MeshLibrary {
   std::vector<Mesh> meshes_;
 };
 
+// Gradients: with respect to `poses` (all 12 entries of [R | t], not only rotations) and `intrinsics`, from depth
+// and xyz (the surface seen at each pixel) and, with settings.antialias, from the mask (its silhouette edges). A
+// loss on rgb or normals fails at backward() (not differentiated yet); crops, mesh ids and meshes get none.
 struct RenderTensors {
-  Tensor rgb;        // [N, 3, H, W] in [0, 1]
+  Tensor rgb;        // [N, 3, H, W] in [0, 1] (antialiased with settings.antialias)
   Tensor depth;      // [N, 1, H, W] camera z in mm, 0 where empty
-  Tensor mask;       // [N, 1, H, W] 1 where an object is, else 0
+  Tensor mask;       // [N, 1, H, W] 1 where an object is, else 0 (fractional at edges with settings.antialias)
   Tensor xyz;        // [N, 3, H, W] model-frame coordinates (mm) of the visible surface, 0 where empty
   Tensor normals;    // [N, 3, H, W] camera-frame unit normals facing the camera (when settings.normals)
   Tensor instances;  // [N, 1, H, W] i32: 0 empty, else slot + 1 (when instance ids are on)

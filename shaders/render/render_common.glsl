@@ -86,6 +86,22 @@ ItemSetup shared_setup(uint b, bool with_pose) {
 }
 #endif
 
+// K' of the rendered image from the full image's intrinsics (fx, fy, cx, cy) and the crop window (x0, y0, width,
+// height): output pixel j's centre sits at x0 - 0.5 + (j + 0.5) * width / W. cx and cy relative to the origin.
+vec4 adjusted_intrinsics(vec4 k, vec4 crop, bool has_crop) {
+  precise float fx = k.x, fy = k.y, cx = k.z, cy = k.w;
+  if (has_crop) {
+    precise float sx = float(pc.width) / crop.z, sy = float(pc.height) / crop.w;
+    fx *= sx;
+    fy *= sy;
+    cx = (cx - crop.x + 0.5) * sx - 0.5;
+    cy = (cy - crop.y + 0.5) * sy - 0.5;
+  }
+  cx -= float(pc.origin_x);
+  cy -= float(pc.origin_y);
+  return vec4(fx, fy, cx, cy);
+}
+
 vec3 project(ItemSetup s, vec3 x) {
   precise vec3 p;
   p.x = ((s.m0.x * x.x + s.m0.y * x.y) + s.m0.z * x.z) + s.m0.w;

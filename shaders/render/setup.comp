@@ -16,19 +16,8 @@ layout(std430, binding = 5) writeonly buffer Setups { ItemSetup setups[]; };
 void main() {
   uint b = gl_GlobalInvocationID.x;
   if (b >= pc.items) return;
-  vec4 k = intrinsics[b];
+  vec4 k = adjusted_intrinsics(intrinsics[b], HAS_CROP ? crops[b] : vec4(1.0), HAS_CROP);
   precise float fx = k.x, fy = k.y, cx = k.z, cy = k.w;
-  if (HAS_CROP) {
-    // Output pixel j's centre sits at x0 - 0.5 + (j + 0.5) * w / W in the full image.
-    vec4 c = crops[b];
-    precise float sx = float(pc.width) / c.z, sy = float(pc.height) / c.w;
-    fx *= sx;
-    fy *= sy;
-    cx = (cx - c.x + 0.5) * sx - 0.5;
-    cy = (cy - c.y + 0.5) * sy - 0.5;
-  }
-  cx -= float(pc.origin_x);
-  cy -= float(pc.origin_y);
   vec4 r0 = poses[3 * b], r1 = poses[3 * b + 1], r2 = poses[3 * b + 2];
   ItemSetup s;
   precise vec4 m0 = fx * r0 + cx * r2, m1 = fy * r1 + cy * r2;

@@ -1,0 +1,191 @@
+// The render node's gradient with respect to poses and intrinsics, in the op harness: forward against the float64
+// scene reference (tests/reference/antialias_ref.h), gradients of sum(w * image) against its central finite
+// differences. Odd image sizes, several images, two boxes occluding each other in one image, a crop window.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include "op_harness.h"
+#include "reference/antialias_ref.h"
+#include "render/mesh.h"
+#include "render/renderer.h"
+#include "render_test_support.h"
+#include "runtime/error.h"
+#include "test_support.h"
+
+namespace vkp::test {
+namespace {
+
+enum class Output { Mask, Depth, Xyz, Rgb };
+
+const Mesh& box_mesh() {
+  static const Mesh m = make_box(60, 40, 30);
+  return m;
+}
+
+// An open mesh (boundary edges): a bent strip of four triangles.
+const Mesh& strip_mesh() {
+  static const Mesh m = [] {
+    Mesh s;
+    s.name = "strip";
+    s.positions = {-30, -20, 0, -30, 20, 0, 0, -20, 10, 0, 20, 10, 30, -20, -5, 30, 20, -5};
+    s.indices = {0, 2, 1, 1, 2, 3, 2, 4, 3, 3, 4, 5};
+    return s;
+  }();
+  return m;
+}
+
+struct SceneCase {
+  std::string name;
+  Output output;
+  int width, height;
+  int items_per_image;
+  std::vector<const Mesh*> meshes;                 // per item
+  std::vector<std::array<double, 3>> axis_angles;  // per item
+  std::vector<std::array<double, 3>> translations;
+  bool crop = false;
+};
+
+// Item b's intrinsics around (100, 100, 11.3, 8.4) and pose around its base, moved by the harness's draws so
+// that every case's geometry is generic (no pixel centre on an edge); R need not stay a rotation.
+void adjust(const SceneCase& c, int input, std::vector<float>& v) {
+  const size_t B = c.meshes.size();
+  if (input == 0) {
+    for (size_t b = 0; b < B; ++b) {
+      std::array<double, 9> r = rotation(c.axis_angles[b]);
+      for (int row = 0; row < 3; ++row) {
+        for (int col = 0; col < 3; ++col) {
+          float& x = v[12 * b + size_t(4 * row + col)];
+          x = float(r[size_t(3 * row + col)] + 0.01 * x);
+        }
+        float& t = v[12 * b + size_t(4 * row + 3)];
+        t = float(c.translations[b][size_t(row)] + 2.0 * t);
+      }
+    }
+  } else if (input == 1) {
+    for (size_t b = 0; b < B; ++b) {
+      const float base[4] = {100, 104, 11.3f, 8.4f};
+      for (int j = 0; j < 4; ++j) v[4 * b + size_t(j)] = base[j] + (j < 2 ? 3.0f : 0.5f) * v[4 * b + size_t(j)];
+    }
+  } else {  // crop windows: x0, y0 near the origin, 1.2x the output size
+    for (size_t b = 0; b < B; ++b) {
+      v[4 * b] = -1.5f + 0.3f * v[4 * b];
+      v[4 * b + 1] = -0.8f + 0.3f * v[4 * b + 1];
+      v[4 * b + 2] = 1.2f * float(c.width) + 0.5f * v[4 * b + 2];
+      v[4 * b + 3] = 1.2f * float(c.height) + 0.5f * v[4 * b + 3];
+    }
+  }
+}
+
+Values scene_reference(const SceneCase& c, const std::vector<Values>& x) {
+  const size_t B = c.meshes.size(), G = size_t(c.items_per_image);
+  Values out;
+  std::vector<Values> planes(3);
+  for (size_t n = 0; n < B / G; ++n) {
+    std::vector<ref::SceneItem> items(G);
+    for (size_t k = 0; k < G; ++k) {
+      size_t b = n * G + k;
+      items[k].mesh = c.meshes[b];
+      for (int j = 0; j < 12; ++j) items[k].pose[size_t(j)] = x[0][12 * b + size_t(j)];
+      ref::RenderCamera cam{x[1][4 * b], x[1][4 * b + 1], x[1][4 * b + 2], x[1][4 * b + 3]};
+      if (c.crop)
+        cam = ref::crop_camera(cam, x[2][4 * b], x[2][4 * b + 1], x[2][4 * b + 2], x[2][4 * b + 3], c.width, c.height);
+      items[k].k = cam;
+    }
+    ref::ScenePixels s = ref::rasterize_scene(items, c.width, c.height);
+    Values image;
+    if (c.output == Output::Rgb) {  // one item per image: the single-mesh reference shades it
+      ref::RenderImage shaded = ref::render(*items[0].mesh, items[0].pose, items[0].k, c.width, c.height);
+      image = ref::antialiased(items, s, shaded.rgb, 3);
+    } else {
+      image = c.output == Output::Mask ? ref::antialiased_mask(items, s)
+                                       : (c.output == Output::Depth ? s.depth : s.xyz);
+    }
+    out.insert(out.end(), image.begin(), image.end());
+  }
+  return out;
+}
+
+OpCase scene_case(const SceneCase& c) {
+  const int64_t B = int64_t(c.meshes.size());
+  OpCase op;
+  op.name = "render/" + c.name;
+  op.input_shapes = {{B, 3, 4}, {B, 4}};
+  if (c.crop) {
+    op.input_shapes.push_back({B, 4});
+    op.no_grad = {2};
+  }
+  op.build = [c, B](Graph& g, const std::vector<Tensor>& x) {
+    MeshLibrary library;
+    std::vector<int32_t> ids;
+    std::vector<const Mesh*> added;
+    for (const Mesh* m : c.meshes) {
+      auto at = std::find(added.begin(), added.end(), m);
+      if (at == added.end()) {
+        library.add(*m);
+        added.push_back(m);
+        at = added.end() - 1;
+      }
+      ids.push_back(int32_t(at - added.begin()));
+    }
+    RenderSettings settings;
+    settings.antialias = true;
+    settings.items_per_image = c.items_per_image;
+    Tensor mesh_ids = g.constant_int("mesh_ids", {B}, ids);
+    RenderTensors r = render(library.to_graph(g), mesh_ids, x[0], x[1], c.crop ? x[2] : Tensor(), c.width, c.height,
+                             settings);
+    switch (c.output) {
+      case Output::Mask: return r.mask;
+      case Output::Depth: return r.depth;
+      case Output::Xyz: return r.xyz;
+      case Output::Rgb: return r.rgb;
+    }
+    return Tensor();
+  };
+  op.reference = [c](const std::vector<Values>& x) { return scene_reference(c, x); };
+  op.adjust_input = [c](int i, std::vector<float>& v) { adjust(c, i, v); };
+  op.forward_tolerance = 2e-4;
+  op.fd_step = 1e-5;
+  op.check_grad = c.output != Output::Rgb;  // forward only: rgb's gradient is not implemented
+  return op;
+}
+
+const std::vector<SceneCase>& scene_cases() {
+  static const std::vector<SceneCase> cases = [] {
+    const Mesh *box = &box_mesh(), *strip = &strip_mesh();
+    std::vector<SceneCase> v;
+    // Two images of the box, seen from two sides.
+    for (Output o : {Output::Mask, Output::Depth, Output::Xyz}) {
+      std::string what = o == Output::Mask ? "mask_antialiased" : (o == Output::Depth ? "depth" : "xyz");
+      v.push_back({what + "/box_23x17_batch2", o, 23, 17, 1, {box, box}, {{0.4, 0.5, 0.2}, {-0.3, 0.9, -0.4}},
+                   {{3, -2, 420}, {-4, 3, 380}}});
+    }
+    // The colour image: one colour per face, so blending across an edge inside the surface (not a silhouette)
+    // would show.
+    v.push_back({"rgb_antialiased/box_23x17_batch2", Output::Rgb, 23, 17, 1, {box, box},
+                 {{0.4, 0.5, 0.2}, {-0.3, 0.9, -0.4}}, {{3, -2, 420}, {-4, 3, 380}}});
+    // Two boxes in one image, the second partly behind the first.
+    for (Output o : {Output::Mask, Output::Depth}) {
+      std::string what = o == Output::Mask ? "mask_antialiased" : "depth";
+      v.push_back({what + "/occluding_boxes_21x19", o, 21, 19, 2, {box, box}, {{0.3, -0.6, 0.1}, {0.7, 0.2, -0.5}},
+                   {{-12, -3, 400}, {14, 6, 520}}});
+    }
+    // An open strip (boundary edges, folds facing both ways) through a crop window.
+    v.push_back({"mask_antialiased/strip_crop_19x13", Output::Mask, 19, 13, 1, {strip}, {{0.9, 0.3, 0.2}},
+                 {{2, 1, 300}}, true});
+    return v;
+  }();
+  return cases;
+}
+
+}  // namespace
+
+VKPOSE_OP_CASES(render_gradient) {
+  std::vector<OpCase> out;
+  for (const SceneCase& c : scene_cases()) out.push_back(scene_case(c));
+  return out;
+}
+
+}  // namespace vkp::test
