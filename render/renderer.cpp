@@ -368,7 +368,7 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
   const uint32_t has_crop = crops.valid() ? 1u : 0u;
   Tensor crop_or_any = crops.valid() ? crops : intrinsics;  // bound, unread without a crop
   const std::array<uint32_t, 3> pixel_groups = {uint32_t((hw + 63) / 64), uint32_t(N), 1};
-  const Tensor raw_mask = result.mask;
+  const Tensor raw_mask = result.mask, raw_rgb = result.rgb;
   if (settings.antialias) {
     Tensor mask = g.temporary("render.mask_antialiased", {N, 1, height, width});
     Tensor rgb = g.temporary("render.rgb_antialiased", {N, 3, height, width});
@@ -388,11 +388,14 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
   const bool antialias = settings.antialias;
   g.record("render", {poses, intrinsics}, outputs,
            [=, &g](const GradList& gy) -> GradList {
-             if (gy[3].valid() || (gy.size() > 4 && gy[4].valid()))
+             if (gy.size() > 4 && gy[4].valid())
                fail(
-                   "render: a loss depends on the rendered {}, whose gradient is not implemented; differentiate "
-                   "through the mask (RenderSettings::antialias), depth or xyz",
-                   gy[3].valid() ? "rgb image" : "normals");
+                   "render: a loss depends on the rendered normals, whose gradient is not implemented; differentiate "
+                   "through the mask (RenderSettings::antialias), depth, xyz or rgb");
+             if (gy[3].valid() && meshes.textured)
+               fail(
+                   "render: a loss depends on the rgb image of a library with a textured mesh; the gradient through "
+                   "texture lookups is not implemented (vertex colours and the default colour are)");
              if (gy[0].valid() && !antialias)
                fail(
                    "render: a loss depends on the mask, which has no gradient without RenderSettings::antialias "
@@ -410,9 +413,11 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
              Node n = make_node("render_backward", "render/render_backward",
                                 {in(keys), in(setup), in(meshes.indices), in(meshes.positions), in(meshes.neighbours),
                                  in(intrinsics), in(crop_or_any), in(raw_mask), in(or_any(gy[0])), in(or_any(gy[1])),
-                                 in(or_any(gy[2])), out(partials), out(slots)},
+                                 in(or_any(gy[2])), out(partials), out(slots), in(raw_rgb), in(or_any(gy[3])),
+                                 in(meshes.attributes)},
                                 pixel_groups,
-                                {has_crop, gy[0].valid() ? 1u : 0u, gy[1].valid() ? 1u : 0u, gy[2].valid() ? 1u : 0u});
+                                {has_crop, gy[0].valid() ? 1u : 0u, gy[1].valid() ? 1u : 0u, gy[2].valid() ? 1u : 0u,
+                                 gy[3].valid() ? 1u : 0u, antialias ? 1u : 0u});
              n.set_push(push);
              g.dispatch(std::move(n));
              Tensor pose_grad = g.temporary("render_backward.poses", {B, 3, 4});

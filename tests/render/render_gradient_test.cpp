@@ -25,6 +25,11 @@ const Mesh& box_mesh() {
   return m;
 }
 
+const Mesh& sphere_mesh() {
+  static const Mesh m = make_bumpy_sphere(2, 30, 0.1, 7);
+  return m;
+}
+
 // An open mesh (boundary edges): a bent strip of four triangles.
 const Mesh& strip_mesh() {
   static const Mesh m = [] {
@@ -148,7 +153,6 @@ OpCase scene_case(const SceneCase& c) {
   op.adjust_input = [c](int i, std::vector<float>& v) { adjust(c, i, v); };
   op.forward_tolerance = 2e-4;
   op.fd_step = 1e-5;
-  op.check_grad = c.output != Output::Rgb;  // forward only: rgb's gradient is not implemented
   return op;
 }
 
@@ -166,6 +170,9 @@ const std::vector<SceneCase>& scene_cases() {
     // would show.
     v.push_back({"rgb_antialiased/box_23x17_batch2", Output::Rgb, 23, 17, 1, {box, box},
                  {{0.4, 0.5, 0.2}, {-0.3, 0.9, -0.4}}, {{3, -2, 420}, {-4, 3, 380}}});
+    // Interpolated normals and colours (a bumpy sphere of 320 triangles): shading varies inside each triangle.
+    v.push_back({"rgb_antialiased/sphere_17x15", Output::Rgb, 17, 15, 1, {&sphere_mesh()}, {{0.2, -0.4, 0.3}},
+                 {{1, -1, 350}}});
     // Two boxes in one image, the second partly behind the first.
     for (Output o : {Output::Mask, Output::Depth}) {
       std::string what = o == Output::Mask ? "mask_antialiased" : "depth";
