@@ -7,18 +7,29 @@
 #include <string>
 #include <vector>
 
+#include "layers/ops/eltwise.h"
+#include "data/synth_objects.h"
 #include "op_harness.h"
 #include "reference/antialias_ref.h"
 #include "render/mesh.h"
 #include "render/renderer.h"
 #include "render_test_support.h"
+#include "layers/ops/reduce.h"
+#include "layers/ops/shape.h"
+#include "layers/pose_geometry.h"
 #include "runtime/error.h"
+#include "runtime/parameters.h"
+#include "runtime/step.h"
 #include "test_support.h"
 
 namespace vkp::test {
 namespace {
 
-enum class Output { Mask, Depth, Xyz, Rgb };
+enum class Output { Mask, Depth, Xyz, Rgb, Composite };
+
+// The composite a render-and-compare loss compares: rgb - mask * 0.5, gradients reaching the render node from the
+// mask and the colour at once.
+constexpr double kCompositeGrey = 0.5;
 
 const Mesh& box_mesh() {
   static const Mesh m = make_box(60, 40, 30);
@@ -27,6 +38,11 @@ const Mesh& box_mesh() {
 
 const Mesh& sphere_mesh() {
   static const Mesh m = make_bumpy_sphere(2, 30, 0.1, 7);
+  return m;
+}
+
+const Mesh& drill_mesh() {
+  static const Mesh m = synth::make_object(6, 3).mesh;
   return m;
 }
 
@@ -101,9 +117,13 @@ Values scene_reference(const SceneCase& c, const std::vector<Values>& x) {
     }
     ref::ScenePixels s = ref::rasterize_scene(items, c.width, c.height);
     Values image;
-    if (c.output == Output::Rgb) {  // one item per image: the single-mesh reference shades it
+    if (c.output == Output::Rgb || c.output == Output::Composite) {  // one item per image: the single-mesh reference shades it
       ref::RenderImage shaded = ref::render(*items[0].mesh, items[0].pose, items[0].k, c.width, c.height);
       image = ref::antialiased(items, s, shaded.rgb, 3);
+      if (c.output == Output::Composite) {
+        Values mask = ref::antialiased_mask(items, s);
+        for (size_t i = 0; i < image.size(); ++i) image[i] -= kCompositeGrey * mask[i % mask.size()];
+      }
     } else {
       image = c.output == Output::Mask ? ref::antialiased_mask(items, s)
                                        : (c.output == Output::Depth ? s.depth : s.xyz);
@@ -146,6 +166,11 @@ OpCase scene_case(const SceneCase& c) {
       case Output::Depth: return r.depth;
       case Output::Xyz: return r.xyz;
       case Output::Rgb: return r.rgb;
+      case Output::Composite: {
+        Tensor grey = g.constant("grey", {B, 3, c.height, c.width},
+                                 std::vector<float>(size_t(B * 3 * c.height * c.width), float(kCompositeGrey)));
+        return sub(r.rgb, mul(expand(r.mask, {B, 3, c.height, c.width}), grey));
+      }
     }
     return Tensor();
   };
@@ -173,6 +198,10 @@ const std::vector<SceneCase>& scene_cases() {
     // Interpolated normals and colours (a bumpy sphere of 320 triangles): shading varies inside each triangle.
     v.push_back({"rgb_antialiased/sphere_17x15", Output::Rgb, 17, 15, 1, {&sphere_mesh()}, {{0.2, -0.4, 0.3}},
                  {{1, -1, 350}}});
+    v.push_back({"composite/drill_41x37", Output::Composite, 41, 37, 1, {&drill_mesh()}, {{0.6, 0.3, 0.2}},
+                 {{3, -2, 700}}});
+    v.push_back({"composite/box_crop_23x17_batch2", Output::Composite, 23, 17, 1, {box, box},
+                 {{0.4, 0.5, 0.2}, {-0.3, 0.9, -0.4}}, {{3, -2, 420}, {-4, 3, 380}}, true});
     // Two boxes in one image, the second partly behind the first.
     for (Output o : {Output::Mask, Output::Depth}) {
       std::string what = o == Output::Mask ? "mask_antialiased" : "depth";
@@ -195,4 +224,51 @@ VKPOSE_OP_CASES(render_gradient) {
   return out;
 }
 
+}  // namespace vkp::test
+
+namespace vkp::test {
+namespace {
+
+// The gradient in a compiled step (memory planned, recorded once, replayed) equals the eager graph's.
+std::vector<float> composite_loss_grad(bool compiled, const Mesh& mesh, const std::vector<float>& pose,
+                                       const std::vector<float>& k, const std::vector<float>& crop, int S) {
+  Graph g(device(), compiled ? Graph::Mode::Capture : Graph::Mode::Eager);
+  MeshLibrary library;
+  library.add(mesh);
+  std::vector<float> t0 = {pose[3], pose[7], pose[11]};
+  Tensor tp = compiled ? g.parameter("poses", {1, 3}, Init::from(t0)) : g.constant("poses", {1, 3}, t0, true);
+  std::vector<float> r6 = {pose[0], pose[4], pose[8], pose[1], pose[5], pose[9]};
+  Tensor rot = rotation_matrix_from_6d(g.constant("r6", {1, 6}, r6));
+  Tensor poses = concat({rot, reshape(tp, {1, 3, 1})}, 2);
+  Tensor intrinsics = g.constant("k", {1, 4}, k), crops = g.constant("crop", {1, 4}, crop);
+  RenderSettings settings;
+  settings.antialias = true;
+  RenderTensors r = render(library.to_graph(g), g.constant_int("ids", {1}, {0}), poses, intrinsics, crops, S, S, settings);
+  Tensor grey = g.constant("grey", {1, 3, S, S}, std::vector<float>(size_t(3 * S * S), 0.3f));
+  Tensor diff = sub(r.rgb, mul(expand(r.mask, {1, 3, S, S}), grey));
+  Tensor loss = mean(mul(diff, diff));
+  g.backward(loss);
+  if (!compiled) return g.read(g.grad(tp));
+  CompiledStep step = g.compile();
+  step.run();
+  return g.parameters().read_grads(g.parameters().find("poses"));
+}
+
+TEST(RenderGradient, CompiledStepMatchesEager) {
+  const Mesh mesh = make_bumpy_sphere(2, 30, 0.2, 3);
+  std::array<double, 9> r = rotation({0.3, -0.5, 0.2});
+  std::vector<float> pose = {float(r[0]), float(r[1]), float(r[2]), 4.0f, float(r[3]), float(r[4]), float(r[5]), -3.0f,
+                             float(r[6]), float(r[7]), float(r[8]), 400.0f};
+  const std::vector<float> k = {300, 300, 80, 60}, crop = {20, 10, 120, 110};
+  std::vector<float> eager = composite_loss_grad(false, mesh, pose, k, crop, 33);
+  std::vector<float> compiled = composite_loss_grad(true, mesh, pose, k, crop, 33);
+  ASSERT_EQ(eager.size(), 3u);
+  ASSERT_EQ(compiled.size(), 3u);
+  double scale = 0;
+  for (float v : eager) scale = std::max(scale, double(std::abs(v)));
+  ASSERT_GT(scale, 0);
+  for (size_t i = 0; i < 3; ++i) EXPECT_NEAR(compiled[i], eager[i], 1e-4 * scale) << "entry " << i;
+}
+
+}  // namespace
 }  // namespace vkp::test
