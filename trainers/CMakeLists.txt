@@ -18,6 +18,7 @@ add_library(vkpose_trainers STATIC
   rmtrack/leave_one_out.cpp
   rmtrack/pipeline.cpp
   rmtrack/train.cpp
+  tracking/gradient_align.cpp
   tracking/render_align.cpp
   tracking/track.cpp
   bop_pose/common.cpp

@@ -4,8 +4,9 @@
 //
 // For two pixels p, q side by side (a horizontal or a vertical pair) that show different triangles (or one shows
 // none), the front triangle F is the one nearer the camera at the pair's midpoint (its plane extended there), and
-// f is the pixel that shows it, o the other. The segment f -> o leaves F through one edge; it counts when it is a
-// silhouette edge (no neighbour across it in the mesh, or one facing the other way on screen) and lies closer to
+// f is the pixel that shows it, o the other. The segment f -> o leaves F through one edge; it counts unless o shows
+// the triangle across that edge in the mesh (then the surface goes on, whichever way that triangle faces), and
+// when it lies closer to
 // perpendicular to the pair than to parallel (horizontal pairs take the steeper edges, vertical pairs the
 // flatter ones, so each edge blends along one axis). With the crossing at t in [0, 1] from f to o, F covers the
 // part of o's pixel from the midpoint to the crossing, t - 1/2 of it when t > 1/2, and leaves 1/2 - t of f's
@@ -116,16 +117,10 @@ PairEdge pair_edge(uint image, uint id_p, uint id_q, vec2 p, vec2 q, bool horizo
   if (best > 1.0) return e;
   vec2 d = us[(best_edge + 2u) % 3u] - us[(best_edge + 1u) % 3u];
   if (horizontal ? abs(d.y) < abs(d.x) : abs(d.x) <= abs(d.y)) return e;
+  // An edge inside the surface: the other pixel shows the triangle across it.
   int nb = neighbours[F.s.mesh.x + F.triangle][best_edge];
-  if (nb >= 0) {
-    uvec4 idx = indices[F.s.mesh.x + uint(nb)];
-    vec3 n0 = corner(F.s, idx.x), n1 = corner(F.s, idx.y), n2 = corner(F.s, idx.z);
-    if (min(n0.z, min(n1.z, n2.z)) > 0.0) {
-      float nb_area =
-          cross2(project_camera(n1, k) - project_camera(n0, k), project_camera(n2, k) - project_camera(n0, k));
-      if (nb_area * area > 0.0) return e;  // both face the same way: an edge inside the surface
-    }
-  }
+  uint id_o = front_q ? id_p : id_q;
+  if (nb >= 0 && id_o == (((F.item - image * pc.items_per_image) << TRIANGLE_BITS) | uint(nb))) return e;
   e.found = true;
   e.front_is_q = front_q;
   e.item = F.item;

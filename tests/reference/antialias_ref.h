@@ -3,8 +3,8 @@
 // wins), the depth and object coordinates seen at each pixel, and the silhouette antialiasing of the mask
 // (Laine et al. 2020's analytic antialiasing, as docs/differentiable-rendering.md states it), written from that
 // statement: for neighbouring pixels showing different triangles, the triangle nearer the camera at the pair's
-// midpoint is the front one; the segment from its pixel to the other leaves it through one edge, which counts when
-// no triangle of the same mesh shares it facing the same way on screen, and when it is steeper than 45 degrees
+// midpoint is the front one; the segment from its pixel to the other leaves it through one edge, which counts
+// unless the other pixel shows the triangle of the same mesh across that edge, and when it is steeper than 45 degrees
 // for a horizontal pair (flatter for a vertical one); with the crossing at t from the front pixel, the other
 // pixel's value moves by t - 1/2 towards the front's when t > 1/2, else the front pixel's by 1/2 - t towards the
 // other's.
@@ -168,15 +168,7 @@ inline std::vector<double> antialiased(const std::vector<SceneItem>& items, cons
     std::array<double, 2> d = {u[(edge + 2) % 3][0] - u[(edge + 1) % 3][0], u[(edge + 2) % 3][1] - u[(edge + 1) % 3][1]};
     if (horizontal ? std::abs(d[1]) < std::abs(d[0]) : std::abs(d[0]) <= std::abs(d[1])) return;
     int64_t nb = neighbour_across(*it.mesh, size_t(s.triangle[f]), edge);
-    if (nb >= 0) {
-      Vec3 y[3];
-      for (int j = 0; j < 3; ++j) y[j] = camera_point(it.pose, &it.mesh->positions[3 * it.mesh->indices[3 * size_t(nb) + size_t(j)]]);
-      if (std::min({y[0][2], y[1][2], y[2][2]}) > 0) {
-        auto v0 = screen_point(it.k, y[0]), v1 = screen_point(it.k, y[1]), v2 = screen_point(it.k, y[2]);
-        double nb_area = cross2({v1[0] - v0[0], v1[1] - v0[1]}, {v2[0] - v0[0], v2[1] - v0[1]});
-        if (nb_area * area > 0) return;
-      }
-    }
+    if (nb >= 0 && s.item[other] == s.item[f] && s.triangle[other] == nb) return;
     size_t moved = best > 0.5 ? other : f, towards = best > 0.5 ? f : other;
     double w = best > 0.5 ? best - 0.5 : 0.5 - best;
     for (size_t c = 0; c < size_t(channels); ++c)

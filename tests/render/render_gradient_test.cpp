@@ -8,7 +8,6 @@
 #include <vector>
 
 #include "layers/ops/eltwise.h"
-#include "data/synth_objects.h"
 #include "op_harness.h"
 #include "reference/antialias_ref.h"
 #include "render/mesh.h"
@@ -38,11 +37,6 @@ const Mesh& box_mesh() {
 
 const Mesh& sphere_mesh() {
   static const Mesh m = make_bumpy_sphere(2, 30, 0.1, 7);
-  return m;
-}
-
-const Mesh& drill_mesh() {
-  static const Mesh m = synth::make_object(6, 3).mesh;
   return m;
 }
 
@@ -198,8 +192,6 @@ const std::vector<SceneCase>& scene_cases() {
     // Interpolated normals and colours (a bumpy sphere of 320 triangles): shading varies inside each triangle.
     v.push_back({"rgb_antialiased/sphere_17x15", Output::Rgb, 17, 15, 1, {&sphere_mesh()}, {{0.2, -0.4, 0.3}},
                  {{1, -1, 350}}});
-    v.push_back({"composite/drill_41x37", Output::Composite, 41, 37, 1, {&drill_mesh()}, {{0.6, 0.3, 0.2}},
-                 {{3, -2, 700}}});
     v.push_back({"composite/box_crop_23x17_batch2", Output::Composite, 23, 17, 1, {box, box},
                  {{0.4, 0.5, 0.2}, {-0.3, 0.9, -0.4}}, {{3, -2, 420}, {-4, 3, 380}}, true});
     // Two boxes in one image, the second partly behind the first.

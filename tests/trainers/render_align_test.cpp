@@ -2,6 +2,7 @@
 // patterned drill at a known pose over a cluttered background, lit with another gain and tint than the renderer's; the
 // aligner started from a perturbed pose must come back to the known one.
 #include "trainers/tracking/render_align.h"
+#include "trainers/tracking/gradient_align.h"
 
 #include <gtest/gtest.h>
 
@@ -38,8 +39,9 @@ struct Scene {
 };
 
 // The object at `gt` over a background image, times a gain and tint (as `vkpose synth sequence` lights frames).
-Scene make_scene(const Eigen::Vector3d& t_m) {
+Scene make_scene(const Eigen::Vector3d& t_m, bool surface_pattern = true) {
   Scene s;
+  if (!surface_pattern) s.object = synth::make_object(6, 3, false);
   s.gt.R = (Eigen::AngleAxisd(0.6, Eigen::Vector3d(1, 2, 0.5).normalized())).toRotationMatrix();
   s.gt.t_m = t_m;
   Renderer renderer(test::device());
@@ -130,6 +132,55 @@ TEST(RenderAlign, RejectsMismatchedInputs) {
   rmtrack::Pose behind = s.gt;
   behind.t_m.z() = -0.5;
   test::expect_error([&] { align_window(behind, camera(), s.diameter_m()); }, {"behind the camera"});
+}
+
+// Gradient alignment through the differentiable renderer (trainers/tracking/gradient_align.h) from the issue's
+// first-pose errors: 10 degrees, 15 mm across the line of sight and 30 mm along it.
+double rotation_error_deg(const rmtrack::Pose& a, const rmtrack::Pose& b) {
+  return Eigen::AngleAxisd(a.R.transpose() * b.R).angle() * 180 / 3.14159265358979;
+}
+
+// The first-pose errors: 10 degrees, 15 mm across the line of sight and 30 mm along it.
+rmtrack::Pose ten_degrees_off(const rmtrack::Pose& gt) {
+  const double deg = 3.14159265358979 / 180;
+  return offset(gt, 10 * deg * Eigen::Vector3d(0.6, -0.5, 0.62).normalized(), {0.0106, -0.0106, 0.030});
+}
+
+GradientAlignResult gradient_align(const Scene& s, const rmtrack::Pose& start) {
+  GradientAligner aligner(test::device(), s.object.mesh, s.diameter_m(), kWidth, kHeight);
+  const GradientAlignResult r = aligner.align(start, camera(), s.frame);
+  const double rot = rotation_error_deg(r.pose, s.gt), trans_mm = 1e3 * (r.pose.t_m - s.gt.t_m).norm();
+  testing::Test::RecordProperty("rotation_error_deg", std::to_string(rot));
+  testing::Test::RecordProperty("translation_error_mm", std::to_string(trans_mm));
+  EXPECT_LT(r.last_loss, r.first_loss);
+  return r;
+}
+
+TEST(GradientAlign, RecoversThePoseFromTenDegreesAndThreeCentimetres) {
+  const Scene s = make_scene({0.03, -0.02, 0.7});
+  const rmtrack::Pose start = ten_degrees_off(s.gt);
+  ASSERT_NEAR(rotation_error_deg(start, s.gt), 10.0, 1e-6);
+  const GradientAlignResult r = gradient_align(s, start);
+  EXPECT_LT(rotation_error_deg(r.pose, s.gt), 1.0);
+  EXPECT_LT(1e3 * (r.pose.t_m - s.gt.t_m).norm(), 2.0);
+}
+
+// The same drill in plain colours (no surface pattern): uniform faces give optical flow little to follow, the
+// silhouette still moves the gradient. Measured when written (ADD / diameter): start 0.170, gradient alignment
+// 0.035 (1.06 deg, 6.0 mm, nearly all along the line of sight), four steps of flow alignment 0.037 (printed).
+TEST(GradientAlign, BringsTheOneColourObjectWithinATenthOfItsDiameter) {
+  const Scene s = make_scene({0.03, -0.02, 0.7}, false);
+  const rmtrack::Pose start = ten_degrees_off(s.gt);
+  const GradientAlignResult r = gradient_align(s, start);
+  const metrics::Points points = s.points_m();
+  const double add = metrics::add_m(points, s.gt, r.pose), add_start = metrics::add_m(points, s.gt, start);
+  RenderAligner flow(test::device(), s.object.mesh, s.diameter_m());
+  const RenderAlignStep f = flow.align(start, camera(), s.frame, kWidth, kHeight, 4);
+  std::printf("one-colour drill, ADD / diameter: start %.3f, gradient alignment %.3f, flow alignment %.3f\n",
+              add_start / s.diameter_m(), add / s.diameter_m(), metrics::add_m(points, s.gt, f.pose) / s.diameter_m());
+  EXPECT_GT(add_start, 0.1 * s.diameter_m());
+  EXPECT_LT(add, 0.1 * s.diameter_m());
+  EXPECT_LT(rotation_error_deg(r.pose, s.gt), 2.0);
 }
 
 }  // namespace

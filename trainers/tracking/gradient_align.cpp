@@ -1,0 +1,167 @@
+#include "trainers/tracking/gradient_align.h"
+
+#include <cmath>
+#include <numbers>
+
+#include "layers/ops/conv.h"
+#include "layers/ops/crop_resize.h"
+#include "layers/ops/eltwise.h"
+#include "layers/ops/reduce.h"
+#include "layers/ops/shape.h"
+#include "layers/optimizers.h"
+#include "layers/pose_geometry.h"
+#include "render/renderer.h"
+#include "runtime/error.h"
+#include "runtime/graph.h"
+#include "runtime/parameters.h"
+#include "runtime/step.h"
+#include "trainers/tracking/render_align.h"
+
+namespace vkp {
+
+namespace {
+
+// Per-channel Gaussian blur of x [N, 3, H, W] with standard deviation sigma pixels (zero padding), as two 1-D
+// depthwise convolutions.
+Tensor blur(Tensor x, double sigma) {
+  if (sigma <= 0) return x;
+  Graph& g = x.graph();
+  const int radius = std::max(1, int(std::ceil(2.5 * sigma)));
+  const int k = 2 * radius + 1;
+  std::vector<float> taps(static_cast<size_t>(k), 0.0f);
+  double total = 0;
+  for (int i = 0; i < k; ++i) total += taps[size_t(i)] = float(std::exp(-0.5 * (i - radius) * (i - radius) / (sigma * sigma)));
+  for (float& t : taps) t = float(t / total);
+  std::vector<float> wx, wy;
+  for (int c = 0; c < 3; ++c) {
+    wx.insert(wx.end(), taps.begin(), taps.end());
+    wy.insert(wy.end(), taps.begin(), taps.end());
+  }
+  Tensor kx = g.constant(fmt::format("align.blur_x{}", k), {3, 1, 1, k}, wx);
+  Tensor ky = g.constant(fmt::format("align.blur_y{}", k), {3, 1, k, 1}, wy);
+  Tensor h = conv2d(x, kx, Tensor(), {1, 1, 0, radius, 1, 1, 3});
+  return conv2d(h, ky, Tensor(), {1, 1, radius, 0, 1, 1, 3});
+}
+
+}  // namespace
+
+struct GradientAligner::Step {
+  std::unique_ptr<Graph> graph;
+  std::unique_ptr<Optimizer> adam;
+  std::unique_ptr<CompiledStep> step;
+  Tensor r6_start, t_start, intrinsics, crop, frame, loss, rotation_offset, translation_offset;
+};
+
+GradientAligner::GradientAligner(std::shared_ptr<Device> device, Mesh mesh_mm, double diameter_m, int frame_width,
+                                 int frame_height, GradientAlignOptions options)
+    : step_(std::make_unique<Step>()),
+      diameter_m_(diameter_m),
+      width_(frame_width),
+      height_(frame_height),
+      options_(options) {
+  const GradientAlignOptions& o = options_;
+  if (o.render_px < 8) fail("gradient alignment: render_px {} is below 8", o.render_px);
+  if (o.iterations < 1) fail("gradient alignment: {} iterations; at least 1", o.iterations);
+  if (!(diameter_m > 0)) fail("gradient alignment: the object's diameter {} m must be positive", diameter_m);
+  if (frame_width < 1 || frame_height < 1) fail("gradient alignment: frame size {}x{}", frame_width, frame_height);
+  Step& s = *step_;
+  s.graph = std::make_unique<Graph>(device);
+  Graph& g = *s.graph;
+  const int S = o.render_px;
+  MeshLibrary library;
+  library.add(std::move(mesh_mm));
+  MeshTensors meshes = library.to_graph(g);
+
+  s.r6_start = g.input("align.r6_start", {1, 6});
+  s.t_start = g.input("align.t_start", {1, 3});
+  s.intrinsics = g.input("align.intrinsics", {1, 4});
+  s.crop = g.input("align.crop", {1, 4});
+  s.frame = g.input("align.frame", {1, 3, frame_height, frame_width});
+  s.rotation_offset = g.parameter("align.rotation_offset", {1, 6}, Init::zeros());
+  s.translation_offset = g.parameter("align.translation_offset", {1, 3}, Init::zeros());
+
+  Tensor R = rotation_matrix_from_6d(add(s.r6_start, s.rotation_offset));                  // [1, 3, 3]
+  Tensor t = reshape(add(s.t_start, s.translation_offset), {1, 3, 1});
+  Tensor pose = concat({R, t}, 2);                                                          // [1, 3, 4]
+  RenderSettings settings;
+  settings.antialias = true;
+  Tensor ids = g.constant_int("align.mesh_ids", {1}, {0});
+  Tensor window = crop_resize(s.frame, s.crop, S, S);
+  RenderTensors r = render(meshes, ids, pose, s.intrinsics, s.crop, S, S, settings);
+  // The rendering over the window's mean colour, against the window: where the object is not, the loss is the
+  // clutter's spread about its mean whatever the pose, and moving the silhouette over a pixel costs, in
+  // expectation over clutter, the object's colour's distance to that mean, and gains it over the object.
+  Tensor background = expand(mean(window, {2, 3}, true), {1, 3, S, S});
+  Tensor uncovered = scale(expand(r.mask, {1, 3, S, S}), -1.0f, 1.0f);
+  // The frame's lighting differs from the renderer's: the rendering is scaled per channel by the least-squares gain
+  // that best matches it to the window (sum rgb w / sum rgb^2 over the window).
+  Tensor gain = div(sum(mul(r.rgb, window), {2, 3}, true), scale(sum(mul(r.rgb, r.rgb), {2, 3}, true), 1.0f, 1e-6f));
+  Tensor composite = add(mul(expand(gain, {1, 3, S, S}), r.rgb), mul(uncovered, background));
+  // Both blurred (a Gaussian of blur_px, separable, per channel): the loss is smooth at the scale of a pixel, where
+  // sampled silhouettes and texture would make it rough, and its basin is wider.
+  Tensor diff = sub(blur(composite, o.blur_px), blur(window, o.blur_px));
+  s.loss = mean(mul(diff, diff));
+  g.retain(s.loss);
+  g.backward(s.loss);
+  s.adam = std::make_unique<Optimizer>(
+      g, OptimizerConfig{.kind = OptimizerKind::Adam,
+                         .lr = o.rotation_lr,
+                         .groups = {{.parameters = {"align.rotation_offset"}, .lr = o.rotation_lr},
+                                    {.parameters = {"align.translation_offset"}, .lr = o.translation_lr}}});
+  s.step = std::make_unique<CompiledStep>(g.compile());
+}
+
+GradientAligner::~GradientAligner() = default;
+
+GradientAlignResult GradientAligner::align(const rmtrack::Pose& start, const Eigen::Matrix3d& K,
+                                           const std::vector<float>& frame) {
+  const GradientAlignOptions& o = options_;
+  Step& s = *step_;
+  if (frame.size() != size_t(3) * size_t(width_) * size_t(height_))
+    fail("gradient alignment: the frame has {} values, {}x{} RGB needs {}", frame.size(), width_, height_,
+         3 * size_t(width_) * size_t(height_));
+  RenderAlignOptions window_options;
+  window_options.window_scale = o.window_scale;
+  const rmtrack::ViewFieldWindow w = align_window(start, K, diameter_m_, window_options);
+
+  // A fresh start: offsets and Adam's moments at zero, its step count too.
+  ParameterStore& store = s.graph->parameters();
+  for (const char* name : {"align.rotation_offset", "align.translation_offset"}) {
+    int index = store.find(name);
+    store.write_values(index, std::vector<float>(size_t(store.entry(index).numel), 0.0f));
+    for (const std::string& state : store.state_names())
+      store.write_state(state, index, std::vector<float>(size_t(store.entry(index).numel), 0.0f));
+  }
+  s.adam->set_steps(0);
+  s.step->upload(s.r6_start, {float(start.R(0, 0)), float(start.R(1, 0)), float(start.R(2, 0)), float(start.R(0, 1)),
+                              float(start.R(1, 1)), float(start.R(2, 1))});
+  s.step->upload(s.t_start, {float(1e3 * start.t_m.x()), float(1e3 * start.t_m.y()), float(1e3 * start.t_m.z())});
+  s.step->upload(s.intrinsics, {float(K(0, 0)), float(K(1, 1)), float(K(0, 2)), float(K(1, 2))});
+  s.step->upload(s.crop, {float(w.x0), float(w.y0), float(w.width), float(w.height)});
+  s.step->upload(s.frame, frame);
+
+  GradientAlignResult result;
+  for (int i = 0; i < o.iterations; ++i) {
+    double progress = o.iterations > 1 ? double(i) / double(o.iterations - 1) : 1.0;
+    double factor = o.final_lr_fraction + (1 - o.final_lr_fraction) * 0.5 * (1 + std::cos(std::numbers::pi * progress));
+    s.adam->set_group_lr(0, o.rotation_lr * factor);
+    s.adam->set_group_lr(1, o.translation_lr * factor);
+    s.step->run();
+    result.losses.push_back(s.step->read(s.loss)[0]);
+  }
+  result.first_loss = result.losses.front();
+  result.last_loss = result.losses.back();
+  // The final pose: the start plus the offsets, through the same 6-D map (normalize, cross products).
+  std::vector<float> dr = store.read_values(store.find("align.rotation_offset"));
+  std::vector<float> dt = store.read_values(store.find("align.translation_offset"));
+  Eigen::Vector3d a1(start.R(0, 0) + dr[0], start.R(1, 0) + dr[1], start.R(2, 0) + dr[2]);
+  Eigen::Vector3d a2(start.R(0, 1) + dr[3], start.R(1, 1) + dr[4], start.R(2, 1) + dr[5]);
+  Eigen::Vector3d x = a1.normalized(), z = x.cross(a2).normalized(), y = z.cross(x);
+  result.pose.R.col(0) = x;
+  result.pose.R.col(1) = y;
+  result.pose.R.col(2) = z;
+  result.pose.t_m = start.t_m + 1e-3 * Eigen::Vector3d(dt[0], dt[1], dt[2]);
+  return result;
+}
+
+}  // namespace vkp

@@ -1,0 +1,55 @@
+#pragma once
+// Render-and-compare alignment by gradient descent through the differentiable renderer, on the device: the
+// object rendered (antialiased) over a window around the start pose, composited over the frame's window, and the
+// squared colour difference minimized by Adam over the pose, every iteration one replay of one recorded step
+// (render, loss, backward, update; no host work between iterations). Where the flow alignment
+// (render_align.h) needs texture for its flow, this one also works on uniformly coloured objects: the gradient
+// of the colour loss at the silhouette moves the silhouette (docs/differentiable-rendering.md).
+//
+// The pose is parameterized as PoET's 6-D rotation (two columns of R, layers/pose_geometry.h) and a translation,
+// each the start plus an offset that Adam moves from zero.
+#include <Eigen/Core>
+#include <memory>
+#include <vector>
+
+#include "models/rmtrack_geometry.h"
+#include "render/mesh.h"
+
+namespace vkp {
+
+class Device;
+
+struct GradientAlignOptions {
+  int render_px = 128;         // the window's side in rendered (and resampled frame) pixels
+  double window_scale = 1.6;   // the window's side: window_scale * fx * diameter / tz frame pixels
+  double blur_px = 1.0;        // both images blurred by a Gaussian of this many rendered pixels (0: none)
+  int iterations = 150;
+  double rotation_lr = 0.01;   // Adam's step on the 6-D rotation's entries (radians, about)
+  double translation_lr = 3.0; // Adam's step on the translation (mm)
+  // The learning rates decay as a cosine over the iterations to this fraction.
+  double final_lr_fraction = 0.05;
+};
+
+struct GradientAlignResult {
+  rmtrack::Pose pose;
+  double first_loss = 0, last_loss = 0;  // the colour loss at the first and the last iteration
+  std::vector<float> losses;             // every iteration's
+};
+
+class GradientAligner {
+ public:
+  GradientAligner(std::shared_ptr<Device> device, Mesh mesh_mm, double diameter_m, int frame_width, int frame_height,
+                  GradientAlignOptions options = {});
+  ~GradientAligner();
+  // `frame` as planar RGB floats in [0, 1] ([3, height, width] of the size given at construction).
+  GradientAlignResult align(const rmtrack::Pose& start, const Eigen::Matrix3d& K, const std::vector<float>& frame);
+
+ private:
+  struct Step;
+  std::unique_ptr<Step> step_;
+  double diameter_m_;
+  int width_, height_;
+  GradientAlignOptions options_;
+};
+
+}  // namespace vkp
