@@ -10,12 +10,15 @@
 #include <string>
 #include <vector>
 
+#include "layers/ops/eltwise.h"
+#include "layers/ops/reduce.h"
 #include "render/graphics_raster.h"
 #include "render/mesh.h"
 #include "render/renderer.h"
 #include "runtime/device.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
+#include "runtime/parameters.h"
 #include "runtime/random.h"
 #include "runtime/step.h"
 #include "trainers/bench/support.h"
@@ -104,8 +107,11 @@ struct Timing {
   double coverage = 0;  // fraction of output pixels covered, averaged over the batch
 };
 
+// backward: the step also differentiates a loss on the antialiased mask, rgb and depth with respect to the poses
+// (render/renderer.h's gradient), as a render-and-compare refinement does.
 Timing time_compute(const std::shared_ptr<Device>& dev, const Mesh& mesh, const std::vector<RenderItem>& items,
-                    int size_w, int size_h, const RenderSettings& settings, int repeats, bool profile) {
+                    int size_w, int size_h, const RenderSettings& settings, int repeats, bool profile,
+                    bool backward = false) {
   MeshLibrary lib;
   lib.add(mesh);
   Graph g(dev);
@@ -114,8 +120,11 @@ Timing time_compute(const std::shared_ptr<Device>& dev, const Mesh& mesh, const 
   const bool crop = items[0].crop.has_value();
   Tensor ids = g.input("mesh_ids", {B}, DType::I32), poses = g.input("poses", {B, 3, 4}), k = g.input("k", {B, 4});
   Tensor crops = crop ? g.input("crops", {B, 4}) : Tensor();
-  RenderTensors out = render(meshes, ids, poses, k, crops, size_w, size_h, settings);
+  Tensor rendered_poses = poses;
+  if (backward) rendered_poses = add(poses, g.parameter("pose_offsets", {B, 3, 4}, Init::zeros()));
+  RenderTensors out = render(meshes, ids, rendered_poses, k, crops, size_w, size_h, settings);
   g.retain(out.mask);
+  if (backward) g.backward(add(add(mean(out.rgb), mean(out.mask)), scale(mean(out.depth), 1e-3f)));
   CompiledStep step = g.compile(profile);
   std::vector<float> pose_data, k_data, crop_data;
   for (const RenderItem& it : items) {
@@ -151,6 +160,7 @@ struct Options {
   bool profile = false;
   std::vector<int> sizes = {112, 640};
   std::vector<int> batches = {1, 16};
+  bool backward = false;
 };
 
 void run_bench_render(const Options& o) {
@@ -191,6 +201,25 @@ void run_bench_render(const Options& o) {
                    fmt::format("{}x{}", w, h), batch, c.ms.wall_ms, c.ms.cpu_ms / batch, rps, graphics, speedup,
                    100 * c.coverage, c.first_ms);
       }
+  if (o.backward) {
+    // The gradient through the renderer against the antialiased forward alone, the same views.
+    RenderSettings aa = settings;
+    aa.antialias = true;
+    fmt::print("\nforward + backward (antialiased; the gradient of a loss on mask, rgb and depth with respect to the poses)\n");
+    fmt::print("{:<14} {:>9} {:>5} {:>14} {:>14} {:>13} {:>10} {:>9}\n", "mesh", "size", "batch", "forward ms",
+               "fwd+bwd ms", "fwd+bwd r/s", "bwd/fwd", "first ms");
+    for (const Scene& scene : scenes)
+      for (int size : o.sizes)
+        for (int batch : o.batches) {
+          int w = size, h = size == 112 ? 112 : 480;
+          std::vector<RenderItem> items = views(scene.mesh, batch, size == 112, 7);
+          Timing f = time_compute(dev, scene.mesh, items, w, h, aa, o.repeats, false);
+          Timing b = time_compute(dev, scene.mesh, items, w, h, aa, o.repeats, o.profile, true);
+          fmt::print("{:<14} {:>9} {:>5} {:>14.2f} {:>14.2f} {:>13.0f} {:>9.2f}x {:>9.0f}\n", scene.label,
+                     fmt::format("{}x{}", w, h), batch, f.ms.wall_ms, b.ms.wall_ms, batch / (b.ms.wall_ms * 1e-3),
+                     b.ms.wall_ms / f.ms.wall_ms, b.first_ms);
+        }
+  }
   fmt::print(
       "wall ms: median wall time of a replayed step (pose upload, submit, wait); cpu ms/r: median CPU time of\n"
       "all threads per render; renders/s = batch / wall time; graphics: Vulkan's graphics pipeline drawing the same\n"
@@ -215,6 +244,9 @@ void register_bench_render(CLI::App& bench) {
       ->check(CLI::PositiveNumber);
   cmd->add_option("--batches", options.batches, "Batch sizes")->delimiter(',')->check(CLI::PositiveNumber);
   cmd->add_flag("--profile", options.profile, "Print the device time of each render pass (timestamps)");
+  cmd->add_flag("--backward", options.backward,
+                "Also time forward + backward (the gradient with respect to the poses) against the antialiased "
+                "forward alone");
   cmd->callback([] { run_bench_render(options); });
 }
 

@@ -24,6 +24,7 @@ struct TrackOptions {
   uint64_t seed = 0;
   bool overlays = true;
   RmtrackTrackOptions::Solver solver = RmtrackTrackOptions::Solver::Regression;
+  RmtrackTrackOptions::AlignBy align_by = RmtrackTrackOptions::AlignBy::Flow;
 };
 
 // One way of refining, tracked from every start.
@@ -48,6 +49,7 @@ void run_track(const TrackOptions& o) {
       "first frame: ground truth + noise of sigmas {} deg, {} mm across, {} mm along the line of sight; {} "
       "start(s), seeds {}-{}\n",
       o.init_noise[0], 1e3 * o.init_noise[1], 1e3 * o.init_noise[2], o.starts, o.seed, o.seed + o.starts - 1);
+  const bool gradient = o.align_by == RmtrackTrackOptions::AlignBy::RenderGradient;
   std::vector<TrackRow> rows;
   const std::string network = o.solver == RmtrackTrackOptions::Solver::Regression
                                   ? "RMTrack"
@@ -72,6 +74,7 @@ void run_track(const TrackOptions& o) {
       to.seed = o.seed + uint64_t(start);
       to.solver = o.solver;
       to.frame_step = o.frame_step;
+      to.align_by = o.align_by;
       const bool first = &row == &rows.front() && start == 0;  // the run whose poses and overlays are written
       if (first && o.overlays) to.overlays_dir = (fs::path(o.out) / "overlays").string();
       row.runs.push_back(track_rmtrack(device, o.weights, data, o.obj_id, to));
@@ -81,14 +84,14 @@ void run_track(const TrackOptions& o) {
     }
   const RmtrackTrackResult& shown = rows.front().runs.front();
   fmt::print(
-      "scene {} object {}: {} frames{}, {} network iteration(s) per frame (pose from the {}), then {} step(s) of "
-      "alignment by optical flow\n",
+      "scene {} object {}: {} frames{}, {} network iteration(s) per frame (pose from the {}), then {} {} of "
+      "alignment by {}\n",
       o.scene, shown.obj_id, shown.poses.size(), o.frame_step > 1 ? fmt::format(" (one in {})", o.frame_step) : "",
       o.iterations,
       o.solver == RmtrackTrackOptions::Solver::Regression ? "pose head"
       : o.solver == RmtrackTrackOptions::Solver::Flow     ? "flow head by PnP, depth from the pose head"
                                                           : "flow head by PnP",
-      o.align);
+      o.align, gradient ? "iteration(s)" : "step(s)", gradient ? "gradient through the renderer" : "optical flow");
   const std::string csv =
       (fs::path(o.out) / fmt::format("rmtrack_{}-{}.csv", fs::path(o.dataset).filename().string(), o.split)).string();
   bop::write_results_csv(csv, shown.poses);
@@ -141,10 +144,18 @@ void register_track(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--align", o.align,
-                  "Then this many steps per frame of render-and-compare alignment by dense optical flow (DIS, "
-                  "PnP on the rendered model points; not in the paper)")
+                  "Then this many steps per frame of render-and-compare alignment (not in the paper): by dense optical "
+                  "flow (DIS, PnP on the rendered model points), or with --align-by render-gradient this many Adam "
+                  "iterations through the differentiable renderer (tens, not a few)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  const std::map<std::string, RmtrackTrackOptions::AlignBy> align_names = {
+      {"flow", RmtrackTrackOptions::AlignBy::Flow}, {"render-gradient", RmtrackTrackOptions::AlignBy::RenderGradient}};
+  cmd->add_option("--align-by", o.align_by,
+                  "flow (optical flow and PnP on the host) or render-gradient (a colour and silhouette loss against "
+                  "the frame, minimized on the device through the renderer's gradient; for objects without texture)")
+      ->transform(CLI::CheckedTransformer(align_names, CLI::ignore_case))
+      ->capture_default_str();
   cmd->add_option("--init-noise", o.init_noise, "First-frame noise: rotation_deg,xy_m,z_m (DeepIM-style sigmas)")
       ->delimiter(',')
       ->expected(3)

@@ -104,8 +104,15 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
   }
 
   std::unique_ptr<RenderAligner> aligner;
-  if (o.align_steps > 0)
+  std::unique_ptr<GradientAligner> gradient_aligner;
+  if (o.align_steps > 0 && o.align_by == RmtrackTrackOptions::AlignBy::Flow)
     aligner = std::make_unique<RenderAligner>(device, data.meshes().mesh(object.mesh), object.diameter_m, o.align);
+  if (o.align_steps > 0 && o.align_by == RmtrackTrackOptions::AlignBy::RenderGradient) {
+    GradientAlignOptions go = o.gradient_align;
+    go.iterations = o.align_steps;
+    gradient_aligner = std::make_unique<GradientAligner>(device, data.meshes().mesh(object.mesh), object.diameter_m,
+                                                         data.width(), data.height(), go);
+  }
 
   Rng rng(o.seed, "track.init");
   const rmtrack::Pose initial = rmtrack::perturb_pose(frames.front()->gt, o.init_noise, rng);
@@ -147,6 +154,7 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
       r.align_unsolved += !a.solved;
       estimate = a.pose;
     }
+    if (gradient_aligner) estimate = gradient_aligner->align(estimate, s->K, *frame).pose;
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
     r.seconds += seconds;
     bop::PoseEstimate e;

@@ -11,6 +11,7 @@
 #include "models/rmtrack.h"
 #include "models/rmtrack_flow_pose.h"
 #include "models/rmtrack_geometry.h"
+#include "trainers/tracking/gradient_align.h"
 #include "trainers/tracking/render_align.h"
 
 namespace vkp {
@@ -38,6 +39,11 @@ struct RmtrackTrackOptions {
   // (trainers/tracking/render_align.h; not in the paper). 0: none. With iterations = 0 the network is not run at all.
   int align_steps = 0;
   RenderAlignOptions align;
+  // How the alignment steps align: Flow as above, or RenderGradient: align_steps Adam iterations through the
+  // differentiable renderer (trainers/tracking/gradient_align.h), for objects without texture to follow.
+  enum class AlignBy { Flow, RenderGradient };
+  AlignBy align_by = AlignBy::Flow;
+  GradientAlignOptions gradient_align;
   int frame_step = 1;  // track every this many frames (a faster motion between the frames tracked)
 };
 
