@@ -83,6 +83,22 @@ Tensor point_matching_loss(Tensor prediction, const PointMatchingInputs& in, dou
   return mse_loss(moved, in.target_points);
 }
 
+Tensor predicted_pose_mm(Tensor prediction, Tensor source, double translation_output_scale) {
+  const Shape ps = prediction.shape();
+  if (ps.size() != 2 || ps[1] != 6) fail("predicted_pose_mm: prediction {} must be [B, 6]", shape_str(ps));
+  const int64_t B = ps[0];
+  if (source.shape() != Shape{B, 3, 4})
+    fail("predicted_pose_mm: source poses '{}' {} must be [{}, 3, 4]", source.name(), shape_str(source.shape()), B);
+  const Tensor r = reshape(slice(prediction, 1, 0, 3), {B, 1, 3});
+  // exp(r) R_src column by column: the columns of R_src as three points, rotated, are the rows of R^T.
+  const Tensor columns = transpose(slice(source, 2, 0, 3), 1, 2);
+  const Tensor R = transpose(rotate_points_by_vector(r, columns), 1, 2);
+  const Tensor t_src = slice(source, 2, 3, 4);  // [B, 3, 1]
+  const Tensor dt = reshape(scale(slice(prediction, 1, 3, 6), float(1.0 / translation_output_scale)), {B, 3, 1});
+  const Tensor t = add(t_src, mul(expand(slice(t_src, 1, 2, 3), {B, 3, 1}), dt));
+  return concat({R, t}, 2);
+}
+
 std::vector<Eigen::Vector3d> sample_model_points(const Mesh& mesh, int count) {
   const size_t n = mesh.vertex_count();
   if (n == 0) fail("rmtrack: mesh '{}' has no vertices for the point-matching loss", mesh.name);

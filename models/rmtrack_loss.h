@@ -41,6 +41,10 @@ struct PointMatchingInputs {
 // to the target points.
 Tensor point_matching_loss(Tensor prediction, const PointMatchingInputs& inputs, double translation_output_scale);
 
+// The predicted pose as the renderer's [B, 3, 4] (R | t, mm): prediction [B, 6] applied to source_poses_mm
+// [B, 3, 4] as above (R = exp(r) R_src, t = t_src + tz_src * label_t), differentiable in the prediction.
+Tensor predicted_pose_mm(Tensor prediction, Tensor source_poses_mm, double translation_output_scale);
+
 // DeepIM's auxiliary flow loss. The rendering at the source pose carries each object pixel's model point X (the
 // renderer's xyz, mm); the ground truth moves it to K_crop (R_tgt X + t_tgt), so its flow is that projection minus
 // the pixel. Per patch of 8 x 8 crop pixels, the target is the mean flow over the patch's object pixels divided by

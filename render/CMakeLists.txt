@@ -6,6 +6,7 @@ add_library(vkpose_render STATIC
   image_io.cpp
   mesh.cpp
   ply_check.cpp
+  render_compare.cpp
   renderer.cpp
   renderer_api.cpp)
 vkpose_include_root(vkpose_render runtime layers render)

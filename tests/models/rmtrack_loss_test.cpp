@@ -244,6 +244,36 @@ TEST(RmtrackLoss, GraphLossMatchesTheHostErrorOnRealPoses) {
   EXPECT_NEAR(point_matching_error(src, rmtrack::relative_pose_label(src, gt), gt, points, d), 0.0, 1e-20);
 }
 
+// The predicted pose the render-and-compare term renders is the host's apply_pose_label, in millimetres.
+TEST(RmtrackLoss, PredictedPoseIsTheHostsAppliedLabel) {
+  Rng rng(5, "predicted_pose");
+  const int B = 3;
+  std::vector<float> pred, src;
+  std::vector<rmtrack::Pose> want;
+  for (int b = 0; b < B; ++b) {
+    rmtrack::Pose s;
+    s.R = rmtrack::rotation_from_vector(Eigen::Vector3d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)));
+    s.t_m = Eigen::Vector3d(rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(0.4, 0.8));
+    rmtrack::Label label;
+    for (double& v : label) v = rng.uniform(-0.3, 0.3);
+    for (int k = 0; k < 6; ++k) pred.push_back(float(k < 3 ? label[size_t(k)] : label[size_t(k)] * kScale));
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) src.push_back(float(s.R(r, c)));
+      src.push_back(float(1e3 * s.t_m[r]));
+    }
+    want.push_back(rmtrack::apply_pose_label(s, label));
+  }
+  Graph g(device(), Graph::Mode::Eager);
+  const std::vector<float> got =
+      g.read(predicted_pose_mm(g.constant("pred", {B, 6}, pred), g.constant("src", {B, 3, 4}, src), kScale));
+  ASSERT_EQ(got.size(), size_t(12 * B));
+  for (int b = 0; b < B; ++b)
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) EXPECT_NEAR(got[size_t(12 * b + 4 * r + c)], want[size_t(b)].R(r, c), 2e-5);
+      EXPECT_NEAR(got[size_t(12 * b + 4 * r + 3)], 1e3 * want[size_t(b)].t_m[r], 2e-3);
+    }
+}
+
 TEST(RmtrackLoss, NamesParseAndBadShapesAreNamed) {
   for (RmtrackLoss l : {RmtrackLoss::Label, RmtrackLoss::PointMatching, RmtrackLoss::Both})
     EXPECT_EQ(parse_rmtrack_loss(rmtrack_loss_name(l)), l);

@@ -156,6 +156,49 @@ TEST_F(RmtrackTrain, PipelineCropsTheFrameWhereItRendersTheObject) {
   }
 }
 
+// The self-supervised render-and-compare term (--render-loss-weight): the predicted pose rendered through the
+// differentiable renderer against the frame crop. With the pose head at zero the prediction is no change, so the
+// term is small where the source pose is the frame's and larger from a perturbed one; it adds to the head's gradient.
+TEST_F(RmtrackTrain, RenderLossComparesThePredictedPoseWithTheFrame) {
+  write_tiny_dataset(path("bop"), 4);
+  RmtrackDataset data({.root = path("bop")});
+  RmtrackPipelineOptions o;
+  o.batch = 4;
+  o.frame_width = data.width();
+  o.frame_height = data.height();
+  o.training = true;
+  o.loss = RmtrackLoss::PointMatching;
+  o.optimizer.lr = 0.0;  // the same weights for every run
+  std::vector<RmtrackItem> at_gt = items_at_ground_truth(data), perturbed = at_gt;
+  Rng rng(3, "render_loss");
+  for (RmtrackItem& it : perturbed) it.source = rmtrack::perturb_pose(*it.target, {10.0, 0.015, 0.03, 0.5}, rng);
+  auto run = [&](double weight, const std::vector<RmtrackItem>& items) {
+    RmtrackPipelineOptions w = o;
+    w.render_loss_weight = weight;
+    auto store = std::make_shared<ParameterStore>(1);
+    RmtrackPipeline pipeline(device(), store, data.meshes(), config().model, w);
+    // A zero pose head: the prediction is no change, so the rendered prediction is the source pose.
+    const int head = store->find("head.weight"), bias = store->find("head.bias");
+    EXPECT_GE(head, 0);
+    EXPECT_GE(bias, 0);
+    for (int p : {head, bias}) store->write_values(p, std::vector<float>(size_t(store->entry(p).numel), 0.0f));
+    pipeline.run(items);
+    return std::make_pair(pipeline.render_loss(), store->read_grads(head));
+  };
+  const auto [at_gt_loss, with_term] = run(1.0, at_gt);
+  const auto [perturbed_loss, unused] = run(1.0, perturbed);
+  const auto [none, without_term] = run(0.0, at_gt);
+  EXPECT_TRUE(std::isfinite(at_gt_loss) && at_gt_loss > 0);
+  EXPECT_GT(perturbed_loss, 1.5 * at_gt_loss) << "at the ground truth " << at_gt_loss;
+  EXPECT_EQ(none, 0.0f);
+  double differ = 0, scale = 0;
+  for (size_t i = 0; i < with_term.size(); ++i) {
+    differ = std::max(differ, double(std::abs(with_term[i] - without_term[i])));
+    scale = std::max(scale, double(std::abs(without_term[i])));
+  }
+  EXPECT_GT(differ, 1e-3 * scale) << "the term does not reach the pose head's gradient";
+}
+
 // The network learns more than a constant: on the same last fifty batches its loss is below that of predicting "no
 // change" (the zero label; the perturbations are zero-mean, so the best constant is within noise of it) by more
 // than three standard errors of the per-step paired difference and by at least 40% (measured: 6.8 standard errors,

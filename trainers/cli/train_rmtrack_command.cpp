@@ -106,6 +106,11 @@ void add_rmtrack_train_options(CLI::App& cmd, RmtrackTrainOptions& o) {
                  "the paper")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  cmd.add_option("--render-loss-weight", config.render_loss_weight,
+                 "Weight of a self-supervised render-and-compare term (not in the paper): the predicted pose rendered "
+                 "through the differentiable renderer and compared with the frame crop; 0: none")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd.add_option("--min-visib", config.min_visib_fract, "Skip instances less visible than this")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
@@ -125,11 +130,12 @@ void print_rmtrack_train_setup(const RmtrackTrainConfig& config) {
       m.vit.mlp_dim, m.vit.heads, m.pose_from_patches ? "the patch tokens" : "the class token", config.batch,
       config.steps, config.lr);
   fmt::print(
-      "perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}; loss {}{}; synthetic frames {:.0f}%; target of "
+      "perturbation: rotation {} deg, xy {} m, z {} m; crop scale {}; loss {}{}{}; synthetic frames {:.0f}%; target of "
       "symmetric objects: {}\n",
       config.perturbation.rotation_deg, config.perturbation.xy_m, config.perturbation.z_m, config.crop_scale,
       rmtrack_loss_name(config.loss),
       config.flow_loss_weight > 0 ? fmt::format(" + {} x flow", config.flow_loss_weight) : "",
+      config.render_loss_weight > 0 ? fmt::format(" + {} x render-and-compare", config.render_loss_weight) : "",
       100 * config.synthetic_fraction, config.symmetric_target ? "the closest symmetric equivalent" : "as annotated");
 }
 

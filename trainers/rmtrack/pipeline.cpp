@@ -7,6 +7,7 @@
 #include "layers/ops/eltwise.h"
 #include "layers/ops/loss.h"
 #include "layers/ops/shape.h"
+#include "render/render_compare.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
 
@@ -94,8 +95,19 @@ RmtrackPipeline::RmtrackPipeline(std::shared_ptr<Device> device, std::shared_ptr
       g.retain(flow_loss_);
       g.retain(zero_flow_loss_);
     }
-    g.retain(loss_);  // run() returns the pose loss; the flow loss is read on its own
-    g.backward(flow_loss_.valid() ? add(loss_, scale(flow_loss_, float(o.flow_loss_weight))) : loss_);
+    if (o.render_loss_weight != 0) {
+      if (!(o.render_loss_weight > 0)) fail("rmtrack: render loss weight {} must be positive", o.render_loss_weight);
+      RenderSettings antialiased;
+      antialiased.antialias = true;
+      const Tensor pose = predicted_pose_mm(prediction_, poses_, model.translation_output_scale);
+      const RenderTensors predicted = render(mesh_tensors, mesh_ids_, pose, intrinsics_, crops_, int(S), int(S), antialiased);
+      render_loss_ = render_compare_loss(predicted, frame_crop_, 1.0);
+      g.retain(render_loss_);
+    }
+    g.retain(loss_);  // run() returns the pose loss; the flow and render losses are read on their own
+    Tensor total = flow_loss_.valid() ? add(loss_, scale(flow_loss_, float(o.flow_loss_weight))) : loss_;
+    if (render_loss_.valid()) total = add(total, scale(render_loss_, float(o.render_loss_weight)));
+    g.backward(total);
     optimizer_ = std::make_unique<Optimizer>(g, o.optimizer);
   }
   step_ = std::make_unique<CompiledStep>(g.compile(o.profile));
@@ -243,6 +255,10 @@ std::vector<rmtrack::FlowPoseResult> RmtrackPipeline::flow_fits(const std::vecto
                                           rmtrack::crop_intrinsics(items[b].K, window(items[b]), S),
                                           part(flow, b, 2 * cells), part(xyz, b, 3 * plane), part(mask, b, plane), S));
   return out;
+}
+
+float RmtrackPipeline::render_loss() const {
+  return render_loss_.valid() ? step_->read_scalar(render_loss_) : 0.0f;
 }
 
 float RmtrackPipeline::flow_loss() const { return flow_loss_.valid() ? step_->read_scalar(flow_loss_) : 0.0f; }

@@ -35,6 +35,10 @@ struct RmtrackPipelineOptions {
   // Training only: weight of DeepIM's auxiliary flow loss (models/rmtrack_loss.h); needs the model's flow_head.
   // 0: none, the paper's.
   double flow_loss_weight = 0;
+  // Training only: weight of a self-supervised render-and-compare term (not in the paper): the predicted pose
+  // rendered through the differentiable renderer and compared with the frame crop (render/render_compare.h).
+  // 0: none.
+  double render_loss_weight = 0;
 };
 
 // A frame made inside the step: the object rendered at the item's target pose into the same window as the
@@ -82,6 +86,8 @@ class RmtrackPipeline {
   // The last training run's auxiliary flow loss (before its weight), and what predicting no flow would have
   // scored on the same targets; 0 without the flow loss.
   float flow_loss() const;
+  // With render_loss_weight > 0: the last step's render-and-compare loss (before its weight); else 0.
+  float render_loss() const;
   float zero_flow_loss() const;
   // The last run's network inputs, [B, 3, S, S] each (retained: step().read() them).
   Tensor rendered() const { return rendered_; }
@@ -100,6 +106,7 @@ class RmtrackPipeline {
   Tensor target_poses_, background_windows_, light_, synthetic_select_;  // synthetic frames
   PointMatchingInputs point_matching_;
   FlowInputs flow_inputs_;
+  Tensor render_loss_;
   Tensor flow_loss_, zero_flow_loss_, predicted_flow_, rendered_xyz_, rendered_mask_;
   std::vector<std::vector<Eigen::Vector3d>> model_points_m_;  // per mesh id, for the point-matching loss
   std::vector<float> frame_data_;

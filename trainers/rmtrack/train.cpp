@@ -237,6 +237,7 @@ std::string rmtrack_train_config_json(const RmtrackTrainConfig& c) {
       {"loss_points", c.loss_points},
       {"synthetic_fraction", c.synthetic_fraction},
       {"flow_loss_weight", c.flow_loss_weight},
+      {"render_loss_weight", c.render_loss_weight},
       {"seed", c.seed}}
       .dump();
 }
@@ -254,6 +255,7 @@ namespace {
 // Refuses a config that cannot train; a flow loss turns the model's flow head on.
 void check_train_config(RmtrackTrainConfig& c) {
   if (c.flow_loss_weight < 0) fail("rmtrack: flow loss weight {} must not be negative", c.flow_loss_weight);
+  if (c.render_loss_weight < 0) fail("rmtrack: render loss weight {} must not be negative", c.render_loss_weight);
   if (c.flow_loss_weight > 0) c.model.flow_head = true;  // saved with the model config, so the tracker loads it
   if (c.batch < 1) fail("rmtrack: batch {} must be positive", c.batch);
   if (c.steps < 1) fail("rmtrack: steps {} must be positive", c.steps);
@@ -328,6 +330,7 @@ RmtrackPipelineOptions training_pipeline_options(const RmtrackTrainConfig& c, co
   po.loss_points = c.loss_points;
   po.synthetic_frames = c.synthetic_fraction > 0;
   po.flow_loss_weight = c.flow_loss_weight;
+  po.render_loss_weight = c.render_loss_weight;
   return po;
 }
 
@@ -370,6 +373,7 @@ RmtrackTrainResult train_rmtrack(std::shared_ptr<Device> device, const RmtrackTr
     vo.training = false;
     vo.synthetic_frames = false;
     vo.flow_loss_weight = 0;
+    vo.render_loss_weight = 0;
     vo.profile = false;
     vo.frame_width = vdata.width();
     vo.frame_height = vdata.height();

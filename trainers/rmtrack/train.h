@@ -56,6 +56,9 @@ struct RmtrackTrainConfig {
   // DeepIM's auxiliary flow loss (models/rmtrack_loss.h) at this weight; > 0 also gives the model its flow head
   // (model.flow_head). 0: none, the paper's setting.
   double flow_loss_weight = 0.0;
+  // A self-supervised render-and-compare term at this weight (RmtrackPipelineOptions::render_loss_weight; not in
+  // the paper). 0: none.
+  double render_loss_weight = 0.0;
   // The share of samples whose frame is made inside the step (RmtrackSyntheticFrame, trainers/rmtrack/pipeline.h):
   // the sample's object at a uniformly random rotation (its translation kept), lit by a random gain (0.7-1.3)
   // and tint (0.88-1.12) per channel, over a random window of the sample's frame of the crop's size. 0: only

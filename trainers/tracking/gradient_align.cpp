@@ -3,13 +3,13 @@
 #include <cmath>
 #include <numbers>
 
-#include "layers/ops/conv.h"
 #include "layers/ops/crop_resize.h"
 #include "layers/ops/eltwise.h"
 #include "layers/ops/reduce.h"
 #include "layers/ops/shape.h"
 #include "layers/optimizers.h"
 #include "layers/pose_geometry.h"
+#include "render/render_compare.h"
 #include "render/renderer.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
@@ -18,32 +18,6 @@
 #include "trainers/tracking/render_align.h"
 
 namespace vkp {
-
-namespace {
-
-// Per-channel Gaussian blur of x [N, 3, H, W] with standard deviation sigma pixels (zero padding), as two 1-D
-// depthwise convolutions.
-Tensor blur(Tensor x, double sigma) {
-  if (sigma <= 0) return x;
-  Graph& g = x.graph();
-  const int radius = std::max(1, int(std::ceil(2.5 * sigma)));
-  const int k = 2 * radius + 1;
-  std::vector<float> taps(static_cast<size_t>(k), 0.0f);
-  double total = 0;
-  for (int i = 0; i < k; ++i) total += taps[size_t(i)] = float(std::exp(-0.5 * (i - radius) * (i - radius) / (sigma * sigma)));
-  for (float& t : taps) t = float(t / total);
-  std::vector<float> wx, wy;
-  for (int c = 0; c < 3; ++c) {
-    wx.insert(wx.end(), taps.begin(), taps.end());
-    wy.insert(wy.end(), taps.begin(), taps.end());
-  }
-  Tensor kx = g.constant(fmt::format("align.blur_x{}", k), {3, 1, 1, k}, wx);
-  Tensor ky = g.constant(fmt::format("align.blur_y{}", k), {3, 1, k, 1}, wy);
-  Tensor h = conv2d(x, kx, Tensor(), {1, 1, 0, radius, 1, 1, 3});
-  return conv2d(h, ky, Tensor(), {1, 1, radius, 0, 1, 1, 3});
-}
-
-}  // namespace
 
 struct GradientAligner::Step {
   std::unique_ptr<Graph> graph;
@@ -88,19 +62,7 @@ GradientAligner::GradientAligner(std::shared_ptr<Device> device, Mesh mesh_mm, d
   Tensor ids = g.constant_int("align.mesh_ids", {1}, {0});
   Tensor window = crop_resize(s.frame, s.crop, S, S);
   RenderTensors r = render(meshes, ids, pose, s.intrinsics, s.crop, S, S, settings);
-  // The rendering over the window's mean colour, against the window: where the object is not, the loss is the
-  // clutter's spread about its mean whatever the pose, and moving the silhouette over a pixel costs, in
-  // expectation over clutter, the object's colour's distance to that mean, and gains it over the object.
-  Tensor background = expand(mean(window, {2, 3}, true), {1, 3, S, S});
-  Tensor uncovered = scale(expand(r.mask, {1, 3, S, S}), -1.0f, 1.0f);
-  // The frame's lighting differs from the renderer's: the rendering is scaled per channel by the least-squares gain
-  // that best matches it to the window (sum rgb w / sum rgb^2 over the window).
-  Tensor gain = div(sum(mul(r.rgb, window), {2, 3}, true), scale(sum(mul(r.rgb, r.rgb), {2, 3}, true), 1.0f, 1e-6f));
-  Tensor composite = add(mul(expand(gain, {1, 3, S, S}), r.rgb), mul(uncovered, background));
-  // Both blurred (a Gaussian of blur_px, separable, per channel): the loss is smooth at the scale of a pixel, where
-  // sampled silhouettes and texture would make it rough, and its basin is wider.
-  Tensor diff = sub(blur(composite, o.blur_px), blur(window, o.blur_px));
-  s.loss = mean(mul(diff, diff));
+  s.loss = render_compare_loss(r, window, o.blur_px);
   g.retain(s.loss);
   g.backward(s.loss);
   s.adam = std::make_unique<Optimizer>(

@@ -1,7 +1,7 @@
 #pragma once
 // Render-and-compare alignment by gradient descent through the differentiable renderer, on the device: the
-// object rendered (antialiased) over a window around the start pose, composited over the frame's window, and the
-// squared colour difference minimized by Adam over the pose, every iteration one replay of one recorded step
+// object rendered (antialiased) over a window around the start pose, compared with the frame's window by
+// render_compare_loss (render/render_compare.h), minimized by Adam over the pose, every iteration one replay of one recorded step
 // (render, loss, backward, update; no host work between iterations). Where the flow alignment
 // (render_align.h) needs texture for its flow, this one also works on uniformly coloured objects: the gradient
 // of the colour loss at the silhouette moves the silhouette (docs/differentiable-rendering.md).
