@@ -56,28 +56,17 @@ inline ScenePixels rasterize_scene(const std::vector<SceneItem>& items, int widt
     const SceneItem& it = items[b];
     if (!it.mesh) continue;
     const Mesh& mesh = *it.mesh;
-    for (size_t tri = 0; tri < mesh.triangle_count(); ++tri) {
-      Vec3 p[3];
-      for (int i = 0; i < 3; ++i) p[i] = project(it.pose, it.k, &mesh.positions[3 * mesh.indices[3 * tri + size_t(i)]]);
-      RefTriangle t = setup_triangle(p, width, height, o);
-      if (!t.valid) continue;
-      for (int y = t.y0; y <= t.y1; ++y)
-        for (int x = t.x0; x <= t.x1; ++x) {
-          Vec3 w;
-          double z;
-          if (!covers(t, x, y, o, w, z)) continue;
-          size_t i = size_t(y) * size_t(width) + size_t(x);
-          if (!(z < s.depth[i])) continue;
-          s.depth[i] = z;
-          s.item[i] = int(b);
-          s.triangle[i] = int64_t(tri);
-          for (int c = 0; c < 3; ++c) {
-            double v = 0;
-            for (int j = 0; j < 3; ++j) v += w[size_t(j)] * mesh.positions[3 * mesh.indices[3 * tri + size_t(j)] + size_t(c)];
-            s.xyz[size_t(c) * hw + i] = v;
-          }
-        }
-    }
+    for_each_covered(mesh, it.pose, it.k, width, height, o, [&](size_t tri, size_t i, const Vec3& w, double z) {
+      if (!(z < s.depth[i])) return;
+      s.depth[i] = z;
+      s.item[i] = int(b);
+      s.triangle[i] = int64_t(tri);
+      for (int c = 0; c < 3; ++c) {
+        double v = 0;
+        for (int j = 0; j < 3; ++j) v += w[size_t(j)] * mesh.positions[3 * mesh.indices[3 * tri + size_t(j)] + size_t(c)];
+        s.xyz[size_t(c) * hw + i] = v;
+      }
+    });
   }
   for (size_t i = 0; i < hw; ++i) {
     if (s.item[i] < 0) s.depth[i] = 0;

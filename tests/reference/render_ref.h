@@ -135,6 +135,24 @@ inline std::array<double, 3> sample_texture(const Texture& tex, double u, double
   return out;
 }
 
+// Calls fn(triangle, pixel index, barycentrics, depth) for every pixel each triangle of `mesh` at `pose` covers.
+template <typename Fn>
+void for_each_covered(const Mesh& mesh, const std::array<double, 12>& pose, const RenderCamera& k, int width,
+                      int height, const RenderOptions& o, Fn&& fn) {
+  for (size_t tri = 0; tri < mesh.triangle_count(); ++tri) {
+    Vec3 p[3];
+    for (int i = 0; i < 3; ++i) p[i] = project(pose, k, &mesh.positions[3 * mesh.indices[3 * tri + size_t(i)]]);
+    RefTriangle t = setup_triangle(p, width, height, o);
+    if (!t.valid) continue;
+    for (int y = t.y0; y <= t.y1; ++y)
+      for (int x = t.x0; x <= t.x1; ++x) {
+        Vec3 w;
+        double z;
+        if (covers(t, x, y, o, w, z)) fn(tri, size_t(y) * size_t(width) + size_t(x), w, z);
+      }
+  }
+}
+
 inline RenderImage render(const Mesh& mesh, const std::array<double, 12>& pose, const RenderCamera& k, int width,
                           int height, const RenderOptions& o = {}) {
   RenderImage im;
@@ -145,25 +163,14 @@ inline RenderImage render(const Mesh& mesh, const std::array<double, 12>& pose, 
   im.triangle.assign(hw, -1);
   im.coverage.assign(hw, 0);
   std::vector<Vec3> bary(hw);
-  for (size_t tri = 0; tri < mesh.triangle_count(); ++tri) {
-    Vec3 p[3];
-    for (int i = 0; i < 3; ++i) p[i] = project(pose, k, &mesh.positions[3 * mesh.indices[3 * tri + size_t(i)]]);
-    RefTriangle t = setup_triangle(p, width, height, o);
-    if (!t.valid) continue;
-    for (int y = t.y0; y <= t.y1; ++y)
-      for (int x = t.x0; x <= t.x1; ++x) {
-        Vec3 w;
-        double z;
-        if (!covers(t, x, y, o, w, z)) continue;
-        size_t i = size_t(y) * size_t(width) + size_t(x);
-        im.coverage[i]++;
-        if (z < im.depth[i] || (z == im.depth[i] && int64_t(tri) < im.triangle[i])) {
-          im.depth[i] = z;
-          im.triangle[i] = int64_t(tri);
-          bary[i] = w;
-        }
-      }
-  }
+  for_each_covered(mesh, pose, k, width, height, o, [&](size_t tri, size_t i, const Vec3& w, double z) {
+    im.coverage[i]++;
+    if (z < im.depth[i] || (z == im.depth[i] && int64_t(tri) < im.triangle[i])) {
+      im.depth[i] = z;
+      im.triangle[i] = int64_t(tri);
+      bary[i] = w;
+    }
+  });
   im.rgb.assign(3 * hw, 0);
   im.xyz.assign(3 * hw, 0);
   im.normals.assign(3 * hw, 0);

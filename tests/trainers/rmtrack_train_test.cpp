@@ -103,6 +103,16 @@ class RmtrackTrain : public TempDirTest {
     return it;
   }
 
+  // A pipeline over `data`'s frames, batch 4, training or not.
+  static RmtrackPipelineOptions pipeline_options(const RmtrackDataset& data, bool training) {
+    RmtrackPipelineOptions o;
+    o.batch = 4;
+    o.frame_width = data.width();
+    o.frame_height = data.height();
+    o.training = training;
+    return o;
+  }
+
   RmtrackTrainConfig config() {
     RmtrackTrainConfig c;
     c.dataset = path("bop");
@@ -128,10 +138,7 @@ TEST_F(RmtrackTrain, PipelineCropsTheFrameWhereItRendersTheObject) {
   write_tiny_dataset(path("bop"), 4);
   RmtrackDataset data({.root = path("bop")});
   RmtrackConfig model = config().model;
-  RmtrackPipelineOptions o;
-  o.batch = 4;
-  o.frame_width = data.width();
-  o.frame_height = data.height();
+  RmtrackPipelineOptions o = pipeline_options(data, false);
   RmtrackPipeline pipeline(device(), std::make_shared<ParameterStore>(1), data.meshes(), model, o);
   const std::vector<RmtrackItem> items = items_at_ground_truth(data);
   ASSERT_EQ(items.size(), 4u);
@@ -162,11 +169,7 @@ TEST_F(RmtrackTrain, PipelineCropsTheFrameWhereItRendersTheObject) {
 TEST_F(RmtrackTrain, RenderLossComparesThePredictedPoseWithTheFrame) {
   write_tiny_dataset(path("bop"), 4);
   RmtrackDataset data({.root = path("bop")});
-  RmtrackPipelineOptions o;
-  o.batch = 4;
-  o.frame_width = data.width();
-  o.frame_height = data.height();
-  o.training = true;
+  RmtrackPipelineOptions o = pipeline_options(data, true);
   o.loss = RmtrackLoss::PointMatching;
   o.optimizer.lr = 0.0;  // the same weights for every run
   std::vector<RmtrackItem> at_gt = items_at_ground_truth(data), perturbed = at_gt;
@@ -264,11 +267,7 @@ TEST_F(RmtrackTrain, PointMatchingLossOnTheDeviceMatchesTheHostFormula) {
   RmtrackDataset data({.root = path("bop")});
   Rng rng(3, "pm-test");
   for (RmtrackLoss kind : {RmtrackLoss::Label, RmtrackLoss::PointMatching, RmtrackLoss::Both}) {
-    RmtrackPipelineOptions o;
-    o.batch = 4;
-    o.frame_width = data.width();
-    o.frame_height = data.height();
-    o.training = true;
+    RmtrackPipelineOptions o = pipeline_options(data, true);
     o.loss = kind;
     o.loss_points = 17;
     RmtrackPipeline pipeline(device(), std::make_shared<ParameterStore>(1), data.meshes(), config().model, o);
@@ -305,11 +304,7 @@ TEST_F(RmtrackTrain, PointMatchingLossOnTheDeviceMatchesTheHostFormula) {
 TEST_F(RmtrackTrain, SyntheticFramesRenderTheTargetOverTheBackgroundCrop) {
   write_tiny_dataset(path("bop"), 4);
   RmtrackDataset data({.root = path("bop")});
-  RmtrackPipelineOptions o;
-  o.batch = 4;
-  o.frame_width = data.width();
-  o.frame_height = data.height();
-  o.training = true;
+  RmtrackPipelineOptions o = pipeline_options(data, true);
   o.synthetic_frames = true;
   const RmtrackConfig model = config().model;
   RmtrackPipeline pipeline(device(), std::make_shared<ParameterStore>(1), data.meshes(), model, o);
