@@ -369,13 +369,22 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
   Tensor crop_or_any = crops.valid() ? crops : intrinsics;  // bound, unread without a crop
   const std::array<uint32_t, 3> pixel_groups = {uint32_t((hw + 63) / 64), uint32_t(N), 1};
   const Tensor raw_mask = result.mask, raw_rgb = result.rgb;
+  Tensor edge_pixels;  // with antialiasing: per image, the pixels with a neighbour showing another triangle
   if (settings.antialias) {
     Tensor mask = g.temporary("render.mask_antialiased", {N, 1, height, width});
     Tensor rgb = g.temporary("render.rgb_antialiased", {N, 3, height, width});
+    edge_pixels = g.temporary("render.edge_pixels", {N * int64_t(hw)}, DType::U32);
+    Node listing = make_node("render.edge_list", "render/edge_list",
+                             {in(keys), out(edge_pixels), inout(counters), in(result.mask), in(result.rgb), out(mask),
+                              out(rgb)},
+                             pixel_groups);
+    listing.set_push(push);
+    g.dispatch(std::move(listing));
     Node aa = make_node("render.antialias", "render/antialias",
                         {in(keys), in(setup), in(meshes.indices), in(meshes.positions), in(meshes.neighbours),
-                         in(intrinsics), in(crop_or_any), in(result.mask), in(result.rgb), out(mask), out(rgb)},
-                        pixel_groups, {has_crop});
+                         in(intrinsics), in(crop_or_any), in(result.mask), in(result.rgb), inout(mask), inout(rgb),
+                         in(edge_pixels), in(counters)},
+                        {shading_groups, uint32_t(N), 1}, {has_crop});
     aa.set_push(push);
     g.dispatch(std::move(aa));
     result.mask = mask;
@@ -410,14 +419,30 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
              Tensor partials = g.temporary("render_backward.partials", {N, 3, 16, height, width});
              Tensor slots = g.temporary("render_backward.slots", {N, 3, height, width}, DType::I32);
              auto or_any = [&](const Tensor& t) { return t.valid() ? t : raw_mask; };
-             Node n = make_node("render_backward", "render/render_backward",
-                                {in(keys), in(setup), in(meshes.indices), in(meshes.positions), in(meshes.neighbours),
-                                 in(intrinsics), in(crop_or_any), in(raw_mask), in(or_any(gy[0])), in(or_any(gy[1])),
-                                 in(or_any(gy[2])), out(partials), out(slots), in(raw_rgb), in(or_any(gy[3])),
-                                 in(meshes.attributes)},
-                                pixel_groups,
-                                {has_crop, gy[0].valid() ? 1u : 0u, gy[1].valid() ? 1u : 0u, gy[2].valid() ? 1u : 0u,
-                                 gy[3].valid() ? 1u : 0u, antialias ? 1u : 0u});
+             // The pairs' work only where a loss reaches the antialiased mask or colour.
+             const bool pairs = antialias && (gy[0].valid() || gy[3].valid());
+             const std::vector<uint32_t> spec = {has_crop,
+                                                 gy[0].valid() ? 1u : 0u,
+                                                 gy[1].valid() ? 1u : 0u,
+                                                 gy[2].valid() ? 1u : 0u,
+                                                 gy[3].valid() ? 1u : 0u,
+                                                 pairs ? 1u : 0u};
+             Tensor moved = pairs ? g.temporary("render_backward.rgb_grad_moved", {N, 3, height, width}) : raw_rgb;
+             std::vector<Binding> bindings = {
+                 in(keys),         in(setup),        in(meshes.indices),    in(meshes.positions), in(meshes.neighbours),
+                 in(intrinsics),   in(crop_or_any),  in(raw_mask),          in(or_any(gy[0])),    in(or_any(gy[1])),
+                 in(or_any(gy[2])), out(partials),   out(slots),            in(raw_rgb),          in(or_any(gy[3])),
+                 in(meshes.attributes), out(moved),  in(pairs ? edge_pixels : raw_mask), in(counters)};
+             if (pairs) {
+               Node edges = make_node("render_backward.edges", "render/render_backward_edges", bindings,
+                                      {shading_groups, uint32_t(N), 1}, spec);
+               edges.set_push(push);
+               g.dispatch(std::move(edges));
+             }
+             bindings[11] = inout(partials);
+             bindings[12] = inout(slots);
+             bindings[16] = in(moved);
+             Node n = make_node("render_backward", "render/render_backward", bindings, pixel_groups, spec);
              n.set_push(push);
              g.dispatch(std::move(n));
              Tensor pose_grad = g.temporary("render_backward.poses", {B, 3, 4});

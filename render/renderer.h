@@ -96,7 +96,7 @@ struct RenderTensors {
   Tensor normals;    // [N, 3, H, W] camera-frame unit normals facing the camera (when settings.normals)
   Tensor instances;  // [N, 1, H, W] i32: 0 empty, else slot + 1 (when instance ids are on)
   // [N, 4] u32: large triangles found (those past large_triangle_capacity were dropped), 1 where the tile pass ran
-  // out of loop budget (lavapipe), covered pixels, 0.
+  // out of loop budget (lavapipe), covered pixels, and with antialiasing the pixels on an edge (else 0).
   Tensor stats;
   uint32_t large_triangle_capacity = 0;
 };

@@ -1,7 +1,8 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
-// Antialiasing of the mask and the colour image at silhouette edges (render/edges.glsl), one invocation per
-// pixel: each pixel looks at its four neighbours and moves towards those whose pair's edge covers part of it.
+// Antialiasing of the mask and the colour image at silhouette edges (render/edges.glsl), over the pixels that
+// render/edge_list.comp listed (it copied every pixel's value first): each looks at its four neighbours and moves
+// towards those whose pair's edge covers part of it. A few workgroups per image walk its list.
 #define SETUPS_BINDING 1
 #include "render_common.glsl"
 layout(local_size_x = 64) in;
@@ -17,6 +18,8 @@ layout(std430, binding = 7) readonly buffer MaskIn { float mask_in[]; };   // [i
 layout(std430, binding = 8) readonly buffer RgbIn { float rgb_in[]; };     // [images, 3, H, W]
 layout(std430, binding = 9) writeonly buffer MaskOut { float mask_out[]; };
 layout(std430, binding = 10) writeonly buffer RgbOut { float rgb_out[]; };
+layout(std430, binding = 11) readonly buffer List { uint list[]; };        // [images, H * W] edge pixels
+layout(std430, binding = 12) readonly buffer Counters { uint counters[]; };  // [images, 4]: word 3 = list length
 #include "edges.glsl"
 
 vec4 value(uint image, uint hw, uint p) {
@@ -24,36 +27,54 @@ vec4 value(uint image, uint hw, uint p) {
   return vec4(mask_in[image * hw + p], rgb_in[plane], rgb_in[plane + hw], rgb_in[plane + 2u * hw]);
 }
 
+// Row and column of pixel p without an integer division (lavapipe does those one lane at a time).
+uvec2 row_column(uint p) {
+  uint row = uint((float(p) + 0.5) / float(pc.width));
+  row = row * pc.width > p ? row - 1u : ((row + 1u) * pc.width <= p ? row + 1u : row);
+  return uvec2(row, p - row * pc.width);
+}
+
 void main() {
   uint hw = pc.width * pc.height;
-  uint x = gl_GlobalInvocationID.x, image = gl_WorkGroupID.y;
-  if (x >= hw) return;
-  uint row = x / pc.width, column = x - row * pc.width;
-  vec2 here = vec2(int(column) - pc.origin_x, int(row) - pc.origin_y);
-  uint id = keys[image * hw + x].x;
-  vec4 own = value(image, hw, x), result = own;
-  // Neighbours left, right, up, down; the pair is always (left or upper pixel, right or lower pixel).
-  for (uint d = 0u; d < 4u; ++d) {
-    bool horizontal = d < 2u, first = (d & 1u) == 0u;  // first: the neighbour is the pair's p
-    if (horizontal ? (first ? column == 0u : column + 1u == pc.width) : (first ? row == 0u : row + 1u == pc.height))
-      continue;
-    uint y = horizontal ? (first ? x - 1u : x + 1u) : (first ? x - pc.width : x + pc.width);
-    uint id_y = keys[image * hw + y].x;
-    if (id_y == id) continue;
-    vec2 there = here + (horizontal ? vec2(first ? -1.0 : 1.0, 0.0) : vec2(0.0, first ? -1.0 : 1.0));
-    PairEdge e = first ? pair_edge(image, id_y, id, there, here, horizontal)
-                       : pair_edge(image, id, id_y, here, there, horizontal);
-    if (!e.found) continue;
-    bool moves_other;
-    float w = pair_weight(e, moves_other);
-    // The pixel that moves: the other one (not the front's) when moves_other. Is it this one?
-    bool front_is_here = e.front_is_q == first;
-    bool this_moves = moves_other ? !front_is_here : front_is_here;
-    if (this_moves) result += w * (value(image, hw, y) - own);
-  }
-  uint plane = image * 3u * hw + x;
-  mask_out[image * hw + x] = result.x;
-  rgb_out[plane] = result.y;
-  rgb_out[plane + hw] = result.z;
-  rgb_out[plane + 2u * hw] = result.w;
+  uint image = gl_WorkGroupID.y;
+  load_first_item(image);
+  uint count = counters[4 * image + 3];
+  uint stride = gl_NumWorkGroups.x * gl_WorkGroupSize.x;
+  uint i = gl_GlobalInvocationID.x;
+  do {  // do-while: lavapipe runs a for loop's body once more than needed
+    bool live = i < count;
+    uint x = live ? list[image * hw + i] : 0u;
+    uvec2 rc = row_column(x);
+    uint row = rc.x, column = rc.y;
+    vec2 here = vec2(int(column) - pc.origin_x, int(row) - pc.origin_y);
+    uint id = keys[image * hw + x].x;
+    vec4 own = value(image, hw, x), result = own;
+    // Neighbours left, right, up, down; the pair is always (left or upper pixel, right or lower pixel).
+    for (uint d = 0u; d < 4u; ++d) {
+      bool horizontal = d < 2u, first = (d & 1u) == 0u;  // first: the neighbour is the pair's p
+      if (horizontal ? (first ? column == 0u : column + 1u == pc.width) : (first ? row == 0u : row + 1u == pc.height))
+        continue;
+      uint y = horizontal ? (first ? x - 1u : x + 1u) : (first ? x - pc.width : x + pc.width);
+      uint id_y = keys[image * hw + y].x;
+      if (id_y == id) continue;
+      vec2 there = here + (horizontal ? vec2(first ? -1.0 : 1.0, 0.0) : vec2(0.0, first ? -1.0 : 1.0));
+      PairEdge e = first ? pair_edge(image, id_y, id, there, here, horizontal)
+                         : pair_edge(image, id, id_y, here, there, horizontal);
+      if (!e.found) continue;
+      bool moves_other;
+      float w = pair_weight(e, moves_other);
+      // The pixel that moves: the other one (not the front's) when moves_other. Is it this one?
+      bool front_is_here = e.front_is_q == first;
+      bool this_moves = moves_other ? !front_is_here : front_is_here;
+      if (this_moves) result += w * (value(image, hw, y) - own);
+    }
+    if (live) {
+      uint plane = image * 3u * hw + x;
+      mask_out[image * hw + x] = result.x;
+      rgb_out[plane] = result.y;
+      rgb_out[plane + hw] = result.z;
+      rgb_out[plane + 2u * hw] = result.w;
+    }
+    i += stride;
+  } while (i < count);
 }

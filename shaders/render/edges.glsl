@@ -15,7 +15,7 @@
 // derivative through t is what moves the silhouette in the gradient.
 //
 // Needs: render_common.glsl with SETUPS_BINDING, the Indices, Positions, Neighbours, Intrinsics and Crops
-// buffers and the HAS_CROP constant.
+// buffers and the HAS_CROP constant; kernels call load_first_item first.
 #ifndef VKPOSE_RENDER_EDGES_GLSL
 #define VKPOSE_RENDER_EDGES_GLSL
 
@@ -44,13 +44,32 @@ struct PixelTriangle {
   vec3 x0, x1, x2;  // camera frame (mm)
 };
 
+// The image's first item (every item of a one-item image), loaded once per subgroup by load_first_item: the
+// records most pixels need, without a per-lane load of each (lavapipe's costly kind).
+ItemSetup first_setup;
+vec4 first_k;
+
+// Call where all lanes of the subgroup are active and work on the same image.
+void load_first_item(uint image) {
+  uint item = image * pc.items_per_image;
+  first_setup = shared_setup(item, true);
+  vec4 k = vec4(0.0);
+  if (gl_SubgroupInvocationID == 0u)
+    k = adjusted_intrinsics(intrinsics[item], HAS_CROP ? crops[item] : vec4(1.0), HAS_CROP);
+  first_k = subgroupBroadcast(k, 0u);
+}
+
 PixelTriangle pixel_triangle(uint image, uint id) {
   PixelTriangle pt;
   uint slot = id >> TRIANGLE_BITS;
   pt.triangle = id & TRIANGLE_MASK;
   pt.item = image * pc.items_per_image + slot;
-  pt.s = setups[pt.item];
-  pt.k = adjusted_intrinsics(intrinsics[pt.item], HAS_CROP ? crops[pt.item] : vec4(1.0), HAS_CROP);
+  pt.s = first_setup;
+  pt.k = first_k;
+  if (slot != 0u) {
+    pt.s = setups[pt.item];
+    pt.k = adjusted_intrinsics(intrinsics[pt.item], HAS_CROP ? crops[pt.item] : vec4(1.0), HAS_CROP);
+  }
   uvec4 idx = indices[pt.s.mesh.x + pt.triangle];
   pt.x0 = corner(pt.s, idx.x);
   pt.x1 = corner(pt.s, idx.y);
