@@ -432,26 +432,39 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
                  in(keys),         in(setup),        in(meshes.indices),    in(meshes.positions), in(meshes.neighbours),
                  in(intrinsics),   in(crop_or_any),  in(raw_mask),          in(or_any(gy[0])),    in(or_any(gy[1])),
                  in(or_any(gy[2])), out(partials),   out(slots),            in(raw_rgb),          in(or_any(gy[3])),
-                 in(meshes.attributes), out(moved),  in(pairs ? edge_pixels : raw_mask), in(counters)};
+                 in(meshes.attributes), out(moved),  in(pairs ? edge_pixels : list), in(counters)};
+             Node clear = make_node("render_backward.clear", "render/render_backward_clear", {out(slots)}, pixel_groups);
+             clear.set_push(push);
+             g.dispatch(std::move(clear));
+             bindings[11] = out(partials);
+             bindings[12] = inout(slots);
              if (pairs) {
                Node edges = make_node("render_backward.edges", "render/render_backward_edges", bindings,
                                       {shading_groups, uint32_t(N), 1}, spec);
                edges.set_push(push);
                g.dispatch(std::move(edges));
+               bindings[11] = inout(partials);
              }
-             bindings[11] = inout(partials);
-             bindings[12] = inout(slots);
              bindings[16] = in(moved);
-             Node n = make_node("render_backward", "render/render_backward", bindings, pixel_groups, spec);
+             bindings[17] = in(list);  // the covered pixels
+             Node n = make_node("render_backward", "render/render_backward", bindings,
+                                {shading_groups, uint32_t(N), 1}, spec);
              n.set_push(push);
              g.dispatch(std::move(n));
              Tensor pose_grad = g.temporary("render_backward.poses", {B, 3, 4});
              Tensor k_grad = g.temporary("render_backward.intrinsics", {B, 4});
+             constexpr uint32_t kChunk = 4096;  // pixels a summing workgroup walks (CHUNK in render_grad_sum.comp)
+             const uint32_t chunks = uint32_t((hw + kChunk - 1) / kChunk);
+             Tensor chunk_sums = g.temporary("render_backward.chunk_sums", {B, int64_t(chunks), 16});
              Node sum = make_node("render_backward.sum", "render/render_grad_sum",
-                                  {in(partials), in(slots), in(crop_or_any), out(pose_grad), out(k_grad)},
-                                  {16, uint32_t(B), 1}, {has_crop});
+                                  {in(partials), in(slots), out(chunk_sums)}, {chunks, uint32_t(B), 1}, {kChunk});
              sum.set_push(push);
              g.dispatch(std::move(sum));
+             Node finish = make_node("render_backward.finish", "render/render_grad_finish",
+                                     {in(chunk_sums), in(crop_or_any), out(pose_grad), out(k_grad)},
+                                     grid_1d(16 * B, 64), {has_crop, chunks});
+             finish.set_push(push);
+             g.dispatch(std::move(finish));
              return {poses.requires_grad() ? pose_grad : Tensor(), intrinsics.requires_grad() ? k_grad : Tensor()};
            });
   return result;

@@ -168,7 +168,10 @@ Tensor expand(Tensor x, const Shape& shape) {
   if (target != shape) fail("expand: '{}' of shape {} does not broadcast to {}", x.name(), shape_str(x.shape()), shape_str(shape));
   if (x.shape() == shape) return x;
   Tensor y = g.temporary("expand", shape);
-  Node n = make_node("expand", "eltwise/expand", {in(x), out(y)}, grid_1d(y.numel(), 256));
+  const bool scalar = x.numel() == 1, blocks = scalar && elementwise_blocks(g, y.numel());
+  Node n = make_node("expand", "eltwise/expand", {in(x), out(y)},
+                     grid_1d(blocks ? elementwise_invocations(g, y.numel()) : y.numel(), 256),
+                     {scalar ? 1u : 0u, blocks ? 1u : 0u});
   n.set_push(broadcast_push("expand", x.shape(), x.shape(), shape));
   g.dispatch(std::move(n));
   g.record("expand", {x}, {y}, [x](const GradList& gy) -> GradList { return {sum_to(gy[0], x.shape())}; });

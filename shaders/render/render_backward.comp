@@ -1,17 +1,29 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
-// The render node's gradient, one invocation per pixel: the surface seen at the pixel (contribution 0, see
-// render/render_backward.glsl), and empty pair contributions where the pixel is on no edge.
+// The render node's gradient at the covered pixels (render/resolve_list.comp's list, a few workgroups per image
+// walking it): the surface seen at the pixel (contribution 0, see render/render_backward.glsl).
 #include "render_backward.glsl"
+
+uvec2 row_column(uint p) {
+  uint row = uint((float(p) + 0.5) / float(pc.width));
+  row = row * pc.width > p ? row - 1u : ((row + 1u) * pc.width <= p ? row + 1u : row);
+  return uvec2(row, p - row * pc.width);
+}
 
 void main() {
   uint hw = pc.width * pc.height;
-  uint x = gl_GlobalInvocationID.x, image = gl_WorkGroupID.y;
+  uint image = gl_WorkGroupID.y;
   load_first_item(image);
-  if (x >= hw) return;
-  uint row = x / pc.width, column = x - row * pc.width;
+  uint count = counters[4 * image + 2];
+  uint stride = gl_NumWorkGroups.x * gl_WorkGroupSize.x;
+  uint i = gl_GlobalInvocationID.x;
+  do {  // do-while: lavapipe runs a for loop's body once more than needed
+  bool live = i < count;
+  uint x = live ? list[image * hw + i] : 0u;
+  uvec2 rc = row_column(x);
+  uint row = rc.x, column = rc.y;
   vec2 here = vec2(int(column) - pc.origin_x, int(row) - pc.origin_y);
-  uint id = keys[image * hw + x].x;
+  uint id = live ? keys[image * hw + x].x : EMPTY_ID;
 
   // The colour's gradient: at edge pixels (with antialiasing) as render/render_backward_edges.comp moved it.
   bool edge = ANTIALIAS && on_an_edge(image, hw, x, row, column);
@@ -111,11 +123,7 @@ void main() {
     g.k += vec4(-g_r.x * r.x / k.x, -g_r.y * r.y / k.y, -g_r.x / k.x, -g_r.y / k.y);
     slot = int(pt.item - image * pc.items_per_image);
   }
-  store(image, hw, 0u, x, slot, g);
-
-  // 1, 2: the pairs, which render/render_backward_edges.comp wrote at edge pixels.
-  if (!edge) {
-    store(image, hw, 1u, x, -1, zero_partials());
-    store(image, hw, 2u, x, -1, zero_partials());
-  }
+  if (live) store(image, hw, 0u, x, slot, g);
+  i += stride;
+  } while (i < count);
 }

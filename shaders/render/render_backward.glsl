@@ -44,8 +44,9 @@ layout(std430, binding = 16) writeonly buffer GradRgbMoved { float g_rgb_moved[]
 #else
 layout(std430, binding = 16) readonly buffer GradRgbMoved { float g_rgb_moved[]; };
 #endif
-layout(std430, binding = 17) readonly buffer List { uint list[]; };          // [images, H * W] edge pixels
-layout(std430, binding = 18) readonly buffer Counters { uint counters[]; };  // [images, 4]: word 3 = list length
+// [images, H * W]: the edge pixels (render/render_backward_edges.comp) or the covered ones (render_backward.comp)
+layout(std430, binding = 17) readonly buffer List { uint list[]; };
+layout(std430, binding = 18) readonly buffer Counters { uint counters[]; };  // [images, 4]: words 2, 3 = their counts
 #include "edges.glsl"
 
 // 16 partials: [R | t] row-major (12), then K' (fx, fy, cx, cy).

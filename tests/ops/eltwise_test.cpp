@@ -121,6 +121,19 @@ VKPOSE_OP_CASES(eltwise) {
   cases.push_back(reduce_case("mean", {5, 3, 11}, {1}, false, true));
   cases.push_back(reduce_case("mean", {4, 9}, {}, false, true));
   cases.push_back(reduce_case("mean", {2, 3, 97}, {0, 1, 2}, true, true));
+  // A mean over everything of 520 elements: its backward fills them from one value in blocks of eight.
+  cases.push_back(reduce_case("mean", {5, 8, 13}, {}, false, true));
+  // expand: from one element (a fill; blocks of eight at 520) and the general broadcast.
+  for (auto [from, to] : std::vector<std::pair<Shape, Shape>>{{{1}, {3, 5, 7}}, {{1}, {5, 8, 13}}, {{3, 1, 7}, {2, 3, 5, 7}}}) {
+    OpCase c;
+    c.name = "expand/" + shape_str(from) + "to" + shape_str(to);
+    c.input_shapes = {from};
+    c.build = [to](Graph&, const std::vector<Tensor>& x) { return expand(x[0], to); };
+    c.reference = [from, to](const std::vector<Values>& x) {
+      return ref::binary(x[0], from, Values(size_t(numel(to)), 0.0), to, [](double a, double) { return a; });
+    };
+    cases.push_back(c);
+  }
   return cases;
 }
 
