@@ -397,10 +397,7 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
   const bool antialias = settings.antialias;
   g.record("render", {poses, intrinsics}, outputs,
            [=, &g](const GradList& gy) -> GradList {
-             if (gy.size() > 4 && gy[4].valid())
-               fail(
-                   "render: a loss depends on the rendered normals, whose gradient is not implemented; differentiate "
-                   "through the mask (RenderSettings::antialias), depth, xyz or rgb");
+             const Tensor g_normals = gy.size() > 4 ? gy[4] : Tensor();
              if (gy[3].valid() && meshes.textured)
                fail(
                    "render: a loss depends on the rgb image of a library with a textured mesh; the gradient through "
@@ -426,13 +423,15 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
                                                  gy[1].valid() ? 1u : 0u,
                                                  gy[2].valid() ? 1u : 0u,
                                                  gy[3].valid() ? 1u : 0u,
-                                                 pairs ? 1u : 0u};
+                                                 pairs ? 1u : 0u,
+                                                 g_normals.valid() ? 1u : 0u};
              Tensor moved = pairs ? g.temporary("render_backward.rgb_grad_moved", {N, 3, height, width}) : raw_rgb;
              std::vector<Binding> bindings = {
                  in(keys),         in(setup),        in(meshes.indices),    in(meshes.positions), in(meshes.neighbours),
                  in(intrinsics),   in(crop_or_any),  in(raw_mask),          in(or_any(gy[0])),    in(or_any(gy[1])),
                  in(or_any(gy[2])), out(partials),   out(slots),            in(raw_rgb),          in(or_any(gy[3])),
-                 in(meshes.attributes), out(moved),  in(pairs ? edge_pixels : list), in(counters)};
+                 in(meshes.attributes), out(moved),  in(pairs ? edge_pixels : list), in(counters),
+                 in(or_any(g_normals))};
              Node clear = make_node("render_backward.clear", "render/render_backward_clear", {out(slots)}, pixel_groups);
              clear.set_push(push);
              g.dispatch(std::move(clear));

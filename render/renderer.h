@@ -3,8 +3,8 @@
 // compute shaders on the training device (shaders/render/). Two ways in:
 // - render(): a graph node. Its inputs (mesh ids, poses, intrinsics, crop windows) are graph tensors, host inputs
 //   or computed on the device; its outputs are graph tensors, so it runs inside a compiled (recorded once,
-//   replayed) step with fresh poses every replay. Depth, object coordinates, colour and (with antialiasing) the
-//   mask are differentiable with respect to the poses and intrinsics (docs/differentiable-rendering.md).
+//   replayed) step with fresh poses every replay. Depth, object coordinates, normals, colour and (with
+//   antialiasing) the mask are differentiable with respect to the poses and intrinsics (docs/differentiable-rendering.md).
 // - Renderer: a plain API for tools (host poses in, host images out), which compiles one step per batch shape.
 //
 // Conventions: OpenCV's camera frame (x right, y down, z forward), poses map model -> camera, translations and
@@ -85,9 +85,9 @@ class MeshLibrary {
 };
 
 // Gradients: with respect to `poses` (all 12 entries of [R | t], not only rotations) and `intrinsics`, from depth,
-// xyz and rgb (the surface seen at each pixel: its position, interpolated colour and normal, the shading) and, with
-// settings.antialias, from the mask and rgb at silhouette edges. A loss on normals, or on rgb with a textured mesh
-// in the library, fails at backward() (not differentiated yet); crops, mesh ids and meshes get none.
+// xyz, normals and rgb (the surface seen at each pixel: its position, interpolated colour and normal, the shading)
+// and, with settings.antialias, from the mask and rgb at silhouette edges. A loss on rgb with a textured mesh in
+// the library fails at backward() (not differentiated yet); crops, mesh ids and meshes get none.
 struct RenderTensors {
   Tensor rgb;        // [N, 3, H, W] in [0, 1] (antialiased with settings.antialias)
   Tensor depth;      // [N, 1, H, W] camera z in mm, 0 where empty

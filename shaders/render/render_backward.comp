@@ -37,7 +37,7 @@ void main() {
   // 0: the surface.
   Partials16 g = zero_partials();
   int slot = -1;
-  if ((HAS_GDEPTH || HAS_GXYZ || HAS_GRGB) && id != EMPTY_ID) {
+  if ((HAS_GDEPTH || HAS_GXYZ || HAS_GRGB || HAS_GNORMALS) && id != EMPTY_ID) {
     PixelTriangle pt = pixel_triangle(image, id);
     uvec4 idx = indices[pt.s.mesh.x + pt.triangle];
     vec3 v0 = positions[idx.x].xyz, v1 = positions[idx.y].xyz, v2 = positions[idx.z].xyz;
@@ -66,7 +66,7 @@ void main() {
       vec3 go = vec3(g_xyz[plane], g_xyz[plane + hw], g_xyz[plane + 2u * hw]);
       gw += vec3(dot(go, v0), dot(go, v1), dot(go, v2));
     }
-    if (HAS_GRGB) {
+    if (HAS_GRGB || HAS_GNORMALS) {
       // The forward of render/resolve.comp again, then back through it.
       uint flags = pt.s.mesh.z;
       vec4 a0 = attributes[2 * idx.x], a1 = attributes[2 * idx.x + 1];
@@ -88,14 +88,22 @@ void main() {
       vec3 albedo = coloured ? w.x * vec3(a0.w, a1.xy) + w.y * vec3(b0.w, b1.xy) + w.z * vec3(d0.w, d1.xy)
                              : vec3(pc.default_r, pc.default_g, pc.default_b);
       float light = pc.ambient + pc.diffuse * ndl;
-      vec3 unclamped = albedo * light + pc.specular * highlight;
-      vec3 gc = g_colour * vec3(greaterThanEqual(unclamped, vec3(0.0))) * vec3(lessThanEqual(unclamped, vec3(1.0)));
-      vec3 g_albedo = gc * light;
-      float g_ndl = pc.diffuse * dot(gc, albedo);
-      if (ndl > 0.0 && rdv > 0.0) g_ndl += pc.specular * (gc.x + gc.y + gc.z) * pc.shininess * pow(rdv, pc.shininess - 1.0) * 4.0 * ndl;
-      if (raw_ndl <= 0.0) g_ndl = 0.0;
-      vec3 g_normal = g_ndl * view, g_view = g_ndl * normal;
-      vec3 g_p = -normalize_backward(p, g_view);
+      vec3 g_albedo = vec3(0.0), g_normal = vec3(0.0), g_p = vec3(0.0);
+      if (HAS_GRGB) {
+        vec3 unclamped = albedo * light + pc.specular * highlight;
+        vec3 gc = g_colour * vec3(greaterThanEqual(unclamped, vec3(0.0))) * vec3(lessThanEqual(unclamped, vec3(1.0)));
+        g_albedo = gc * light;
+        float g_ndl = pc.diffuse * dot(gc, albedo);
+        if (ndl > 0.0 && rdv > 0.0)
+          g_ndl += pc.specular * (gc.x + gc.y + gc.z) * pc.shininess * pow(rdv, pc.shininess - 1.0) * 4.0 * ndl;
+        if (raw_ndl <= 0.0) g_ndl = 0.0;
+        g_normal = g_ndl * view;
+        g_p = -normalize_backward(p, g_ndl * normal);
+      }
+      if (HAS_GNORMALS) {  // the normals output itself (not antialiased)
+        uint plane = image * 3u * hw + x;
+        g_normal += vec3(g_normals[plane], g_normals[plane + hw], g_normals[plane + 2u * hw]);
+      }
       vec3 g_m = flip * normalize_backward(m, g_normal);
       // p = R object + t, m = R n_model: into the pose's entries directly, and back into the model frame.
       g.r[0] += g_p * object.x + g_m * n_model.x;
@@ -107,7 +115,7 @@ void main() {
       if (smooth_normals) gw += vec3(dot(g_n_model, a0.xyz), dot(g_n_model, b0.xyz), dot(g_n_model, d0.xyz));
       if (coloured) gw += vec3(dot(g_albedo, vec3(a0.w, a1.xy)), dot(g_albedo, vec3(b0.w, b1.xy)), dot(g_albedo, vec3(d0.w, d1.xy)));
     }
-    if (HAS_GXYZ || HAS_GRGB) {
+    if (HAS_GXYZ || HAS_GRGB || HAS_GNORMALS) {
       // w_i = E_i / sum(E), E_i = r.c_i: dE_i = (gw_i - w.gw) / sum.
       vec3 ge = (gw - dot(w, gw)) / sum;
       g_r += ge.x * c0 + ge.y * c1 + ge.z * c2;

@@ -7,7 +7,8 @@
 // 0. the surface seen at the pixel: depth, object coordinates and the shaded colour as functions of the triangle's
 //    camera-frame corners X_i = R v_i + t and the pixel's ray r = ((u - cx) / fx, (v - cy) / fy, 1): depth
 //    z = n.X_0 / n.r with n = (X_1 - X_0) x (X_2 - X_0), barycentrics w_i = r.(X_j x X_k) / r.n, the object point
-//    sum_i w_i v_i, and the colour through the interpolated albedo and normal and the Phong terms of
+//    sum_i w_i v_i, the normal (R times the interpolated or face normal, normalized, turned to the camera), and
+//    the colour through the interpolated albedo and normal and the Phong terms of
 //    render/resolve.comp (the colour's gradient being the antialiased image's, moved between the pixels of each
 //    blended pair as the forward moved the values);
 // 1, 2. the antialiased mask's and colour's pairs with the right and the lower neighbour (render/edges.glsl):
@@ -20,6 +21,7 @@ layout(constant_id = 1) const bool HAS_GMASK = false;
 layout(constant_id = 2) const bool HAS_GDEPTH = false;
 layout(constant_id = 3) const bool HAS_GXYZ = false;
 layout(constant_id = 4) const bool HAS_GRGB = false;
+layout(constant_id = 6) const bool HAS_GNORMALS = false;
 layout(constant_id = 5) const bool ANTIALIAS = false;  // the forward antialiased mask and colour (else no pairs)
 
 layout(std430, binding = 0) readonly buffer Keys { uvec2 keys[]; };
@@ -47,6 +49,7 @@ layout(std430, binding = 16) readonly buffer GradRgbMoved { float g_rgb_moved[];
 // [images, H * W]: the edge pixels (render/render_backward_edges.comp) or the covered ones (render_backward.comp)
 layout(std430, binding = 17) readonly buffer List { uint list[]; };
 layout(std430, binding = 18) readonly buffer Counters { uint counters[]; };  // [images, 4]: words 2, 3 = their counts
+layout(std430, binding = 19) readonly buffer GradNormals { float g_normals[]; };  // [images, 3, H, W]
 #include "edges.glsl"
 
 // 16 partials: [R | t] row-major (12), then K' (fx, fy, cx, cy).

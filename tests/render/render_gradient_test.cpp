@@ -24,7 +24,7 @@
 namespace vkp::test {
 namespace {
 
-enum class Output { Mask, Depth, Xyz, Rgb, Composite };
+enum class Output { Mask, Depth, Xyz, Rgb, Composite, Normals };
 
 // The composite a render-and-compare loss compares: rgb - mask * 0.5, gradients reaching the render node from the
 // mask and the colour at once.
@@ -111,7 +111,9 @@ Values scene_reference(const SceneCase& c, const std::vector<Values>& x) {
     }
     ref::ScenePixels s = ref::rasterize_scene(items, c.width, c.height);
     Values image;
-    if (c.output == Output::Rgb || c.output == Output::Composite) {  // one item per image: the single-mesh reference shades it
+    if (c.output == Output::Normals) {  // one item per image; not antialiased
+      image = ref::render(*items[0].mesh, items[0].pose, items[0].k, c.width, c.height).normals;
+    } else if (c.output == Output::Rgb || c.output == Output::Composite) {  // one item per image: the single-mesh reference shades it
       ref::RenderImage shaded = ref::render(*items[0].mesh, items[0].pose, items[0].k, c.width, c.height);
       image = ref::antialiased(items, s, shaded.rgb, 3);
       if (c.output == Output::Composite) {
@@ -152,6 +154,7 @@ OpCase scene_case(const SceneCase& c) {
     RenderSettings settings;
     settings.antialias = true;
     settings.items_per_image = c.items_per_image;
+    settings.normals = c.output == Output::Normals;
     Tensor mesh_ids = g.constant_int("mesh_ids", {B}, ids);
     RenderTensors r = render(library.to_graph(g), mesh_ids, x[0], x[1], c.crop ? x[2] : Tensor(), c.width, c.height,
                              settings);
@@ -160,6 +163,7 @@ OpCase scene_case(const SceneCase& c) {
       case Output::Depth: return r.depth;
       case Output::Xyz: return r.xyz;
       case Output::Rgb: return r.rgb;
+      case Output::Normals: return r.normals;
       case Output::Composite: {
         Tensor grey = g.constant("grey", {B, 3, c.height, c.width},
                                  std::vector<float>(size_t(B * 3 * c.height * c.width), float(kCompositeGrey)));
@@ -168,6 +172,8 @@ OpCase scene_case(const SceneCase& c) {
     }
     return Tensor();
   };
+  // Normals do not depend on the intrinsics (only which triangle a pixel shows does): no gradient to check there.
+  if (c.output == Output::Normals) op.no_grad.push_back(1);
   op.reference = [c](const std::vector<Values>& x) { return scene_reference(c, x); };
   op.adjust_input = [c](int i, std::vector<float>& v) { adjust(c, i, v); };
   op.forward_tolerance = 2e-4;
@@ -194,6 +200,11 @@ const std::vector<SceneCase>& scene_cases() {
                  {{1, -1, 350}}});
     v.push_back({"composite/box_crop_23x17_batch2", Output::Composite, 23, 17, 1, {box, box},
                  {{0.4, 0.5, 0.2}, {-0.3, 0.9, -0.4}}, {{3, -2, 420}, {-4, 3, 380}}, true});
+    // Normals: interpolated on the sphere, per face on the box (the rotation alone moves them there).
+    v.push_back({"normals/sphere_17x15", Output::Normals, 17, 15, 1, {&sphere_mesh()}, {{0.2, -0.4, 0.3}},
+                 {{1, -1, 350}}});
+    v.push_back({"normals/box_23x17_batch2", Output::Normals, 23, 17, 1, {box, box},
+                 {{0.4, 0.5, 0.2}, {-0.3, 0.9, -0.4}}, {{3, -2, 420}, {-4, 3, 380}}});
     // Two boxes in one image, the second partly behind the first.
     for (Output o : {Output::Mask, Output::Depth}) {
       std::string what = o == Output::Mask ? "mask_antialiased" : "depth";
