@@ -27,13 +27,6 @@ vec4 value(uint image, uint hw, uint p) {
   return vec4(mask_in[image * hw + p], rgb_in[plane], rgb_in[plane + hw], rgb_in[plane + 2u * hw]);
 }
 
-// Row and column of pixel p without an integer division (lavapipe does those one lane at a time).
-uvec2 row_column(uint p) {
-  uint row = uint((float(p) + 0.5) / float(pc.width));
-  row = row * pc.width > p ? row - 1u : ((row + 1u) * pc.width <= p ? row + 1u : row);
-  return uvec2(row, p - row * pc.width);
-}
-
 void main() {
   uint hw = pc.width * pc.height;
   uint image = gl_WorkGroupID.y;

@@ -16,16 +16,7 @@ layout(std430, binding = 4) readonly buffer RgbIn { float rgb_in[]; };
 layout(std430, binding = 5) writeonly buffer MaskOut { float mask_out[]; };
 layout(std430, binding = 6) writeonly buffer RgbOut { float rgb_out[]; };
 
-// Whether pixel x (row, column) of `image` has a neighbour showing another triangle.
-bool on_an_edge(uint image, uint hw, uint x, uint row, uint column) {
-  uint id = keys[image * hw + x].x;
-  bool edge = false;
-  if (column > 0u) edge = edge || keys[image * hw + x - 1u].x != id;
-  if (column + 1u < pc.width) edge = edge || keys[image * hw + x + 1u].x != id;
-  if (row > 0u) edge = edge || keys[image * hw + x - pc.width].x != id;
-  if (row + 1u < pc.height) edge = edge || keys[image * hw + x + pc.width].x != id;
-  return edge;
-}
+#include "edge_pixels.glsl"
 
 void main() {
   uint hw = pc.width * pc.height;

@@ -144,15 +144,6 @@ vec3 normalize_backward(vec3 a, vec3 g_unit) {
 }
 
 
-// Whether pixel x (row, column) of `image` has a neighbour showing another triangle (render/edge_list.comp's test).
-bool on_an_edge(uint image, uint hw, uint x, uint row, uint column) {
-  uint id = keys[image * hw + x].x;
-  bool edge = false;
-  if (column > 0u) edge = edge || keys[image * hw + x - 1u].x != id;
-  if (column + 1u < pc.width) edge = edge || keys[image * hw + x + 1u].x != id;
-  if (row > 0u) edge = edge || keys[image * hw + x - pc.width].x != id;
-  if (row + 1u < pc.height) edge = edge || keys[image * hw + x + pc.width].x != id;
-  return edge;
-}
+#include "edge_pixels.glsl"
 
 #endif

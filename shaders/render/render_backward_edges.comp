@@ -7,12 +7,6 @@
 #define MOVED_GRADIENT_WRITER
 #include "render_backward.glsl"
 
-uvec2 row_column(uint p) {
-  uint row = uint((float(p) + 0.5) / float(pc.width));
-  row = row * pc.width > p ? row - 1u : ((row + 1u) * pc.width <= p ? row + 1u : row);
-  return uvec2(row, p - row * pc.width);
-}
-
 void main() {
   uint hw = pc.width * pc.height;
   uint image = gl_WorkGroupID.y;

@@ -102,6 +102,13 @@ vec4 adjusted_intrinsics(vec4 k, vec4 crop, bool has_crop) {
   return vec4(fx, fy, cx, cy);
 }
 
+// Row and column of pixel p without an integer division (lavapipe does those one lane at a time).
+uvec2 row_column(uint p) {
+  uint row = uint((float(p) + 0.5) / float(pc.width));
+  row = row * pc.width > p ? row - 1u : ((row + 1u) * pc.width <= p ? row + 1u : row);
+  return uvec2(row, p - row * pc.width);
+}
+
 vec3 project(ItemSetup s, vec3 x) {
   precise vec3 p;
   p.x = ((s.m0.x * x.x + s.m0.y * x.y) + s.m0.z * x.z) + s.m0.w;

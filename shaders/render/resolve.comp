@@ -65,10 +65,8 @@ void main() {
     vec4 b0 = attributes[2 * idx.y], b1 = attributes[2 * idx.y + 1];
     vec4 c0 = attributes[2 * idx.z], c1 = attributes[2 * idx.z + 1];
 
-    // Row and column without an integer division (lavapipe does those one lane at a time).
-    uint row = uint((float(p) + 0.5) / float(pc.width));
-    row = row * pc.width > p ? row - 1u : ((row + 1u) * pc.width <= p ? row + 1u : row);
-    uint column = p - row * pc.width;
+    uvec2 rc = row_column(p);
+    uint row = rc.x, column = rc.y;
     vec2 q = vec2(int(column) - pc.origin_x, int(row) - pc.origin_y);
     vec3 w = barycentrics(project(s, a), project(s, b), project(s, c), q);
     vec3 object = w.x * a + w.y * b + w.z * c;

@@ -5,7 +5,6 @@
 
 #include "layers/ops/crop_resize.h"
 #include "layers/ops/eltwise.h"
-#include "layers/ops/reduce.h"
 #include "layers/ops/shape.h"
 #include "layers/optimizers.h"
 #include "layers/pose_geometry.h"
