@@ -105,6 +105,25 @@ uint32_t MeshLibrary::max_triangles() const {
   return uint32_t(most);
 }
 
+size_t MeshLibrary::vertex_count() const {
+  size_t total = 0;
+  for (const Mesh& m : meshes_) total += m.vertex_count();
+  return total;
+}
+
+std::vector<float> MeshLibrary::vertex_colors(const std::array<float, 3>& fallback) const {
+  std::vector<float> out;
+  out.reserve(3 * vertex_count());
+  for (const Mesh& m : meshes_) {
+    if (!m.colors.empty()) {
+      out.insert(out.end(), m.colors.begin(), m.colors.end());
+      continue;
+    }
+    for (size_t v = 0; v < m.vertex_count(); ++v) out.insert(out.end(), fallback.begin(), fallback.end());
+  }
+  return out;
+}
+
 MeshTensors MeshLibrary::to_graph(Graph& graph) const {
   if (meshes_.empty()) fail("mesh library: add a mesh before rendering");
   uint64_t vertices = 0, triangles = 0, texels = 0;
@@ -176,6 +195,7 @@ MeshTensors MeshLibrary::to_graph(Graph& graph) const {
   if (texel_data.empty()) texel_data.push_back(0);
   MeshTensors out;
   out.mesh_count = size();
+  out.vertex_count = int64_t(vertices);
   out.max_triangles = max_triangles();
   out.textured = textured;
   out.table = graph.constant_int("render.mesh_table", {int64_t(meshes_.size()), 8}, as_ints(table));
@@ -233,6 +253,16 @@ void check_render_inputs(Graph& g, const MeshTensors& meshes, Tensor mesh_ids, T
   if (G > 255) fail("render: {} items per image exceed the renderer's 255", G);
 
   if (B > 65535) fail("render: {} items exceed one dispatch", B);
+  if (meshes.colors.valid()) {
+    require_f32(op, meshes.colors);
+    if (meshes.colors.shape() != Shape{meshes.vertex_count, 3})
+      fail("render: vertex colours '{}' must have shape {} (the library's vertices, r g b), have {}",
+           meshes.colors.name(), shape_str({meshes.vertex_count, 3}), shape_str(meshes.colors.shape()));
+    if (meshes.textured)
+      fail("render: vertex colours '{}' are given for a library with a textured mesh; textures and a colour tensor "
+           "do not combine",
+           meshes.colors.name());
+  }
 }
 
 // The push constants every render kernel reads.
@@ -264,7 +294,7 @@ RenderPush render_push(const RenderSettings& settings, const MeshTensors& meshes
 RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, Tensor intrinsics, Tensor crops,
                      int width, int height, const RenderSettings& settings) {
   const char* op = "render";
-  Graph& g = graph_of(op, {mesh_ids, poses, intrinsics, crops, meshes.table});
+  Graph& g = graph_of(op, {mesh_ids, poses, intrinsics, crops, meshes.table, meshes.colors});
   check_render_inputs(g, meshes, mesh_ids, poses, intrinsics, crops, width, height, settings);
   const int64_t B = mesh_ids.dim(0);
   const int G = settings.items_per_image;
@@ -354,14 +384,17 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
                            {uint32_t((lanes + 63) / 64), uint32_t(N), 1}, {normals_on, inst, 0u, lanes % 64 ? 1u : 0u});
   listing.set_push(push);
   g.dispatch(std::move(listing));
+  const bool has_colors = meshes.colors.valid();
+  const Tensor colors_or_any = has_colors ? meshes.colors : meshes.positions;  // bound, unread without colours
   // Up to 64 covered pixels a lane: few workgroups, since each runs at least one (masked) round on lavapipe.
   const uint32_t shading_groups = uint32_t(std::clamp<uint64_t>((hw + 4095) / 4096, 1, 65535));
   Node shade =
       make_node("render.shade", "render/resolve",
                 {in(keys), in(setup), in(meshes.indices), in(meshes.positions), in(meshes.attributes),
                  in(meshes.texels), out(result.rgb), out(result.depth), out(result.mask), out(result.xyz),
-                 out(unused_normals), out(unused_instances), in(list), in(counters)},
-                {shading_groups, uint32_t(N), 1}, {normals_on, inst, meshes.textured ? 1u : 0u, 0u, G > 1 ? 1u : 0u});
+                 out(unused_normals), out(unused_instances), in(list), in(counters), in(colors_or_any)},
+                {shading_groups, uint32_t(N), 1},
+                {normals_on, inst, meshes.textured ? 1u : 0u, 0u, G > 1 ? 1u : 0u, has_colors ? 1u : 0u});
   shade.set_push(push);
   g.dispatch(std::move(shade));
 
@@ -395,7 +428,8 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
   std::vector<Tensor> outputs = {result.mask, result.depth, result.xyz, result.rgb};
   if (result.normals.valid()) outputs.push_back(result.normals);
   const bool antialias = settings.antialias;
-  g.record("render", {poses, intrinsics}, outputs,
+  const Tensor colors = meshes.colors;
+  g.record("render", {poses, intrinsics, colors}, outputs,
            [=, &g](const GradList& gy) -> GradList {
              const Tensor g_normals = gy.size() > 4 ? gy[4] : Tensor();
              if (gy[3].valid() && meshes.textured)
@@ -418,35 +452,52 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
              auto or_any = [&](const Tensor& t) { return t.valid() ? t : raw_mask; };
              // The pairs' work only where a loss reaches the antialiased mask or colour.
              const bool pairs = antialias && (gy[0].valid() || gy[3].valid());
+             // The colours' gradient where they require it and a loss reaches rgb (else it is zero).
+             const bool colour_grad = has_colors && colors.requires_grad() && gy[3].valid();
              const std::vector<uint32_t> spec = {has_crop,
                                                  gy[0].valid() ? 1u : 0u,
                                                  gy[1].valid() ? 1u : 0u,
                                                  gy[2].valid() ? 1u : 0u,
                                                  gy[3].valid() ? 1u : 0u,
                                                  pairs ? 1u : 0u,
-                                                 g_normals.valid() ? 1u : 0u};
+                                                 g_normals.valid() ? 1u : 0u,
+                                                 has_colors ? 1u : 0u,
+                                                 colour_grad ? 1u : 0u};
              Tensor moved = pairs ? g.temporary("render_backward.rgb_grad_moved", {N, 3, height, width}) : raw_rgb;
-             std::vector<Binding> bindings = {
-                 in(keys),         in(setup),        in(meshes.indices),    in(meshes.positions), in(meshes.neighbours),
-                 in(intrinsics),   in(crop_or_any),  in(raw_mask),          in(or_any(gy[0])),    in(or_any(gy[1])),
-                 in(or_any(gy[2])), out(partials),   out(slots),            in(raw_rgb),          in(or_any(gy[3])),
-                 in(meshes.attributes), out(moved),  in(pairs ? edge_pixels : list), in(counters),
-                 in(or_any(g_normals))};
-             Node clear = make_node("render_backward.clear", "render/render_backward_clear", {out(slots)}, pixel_groups);
+             // The colour gradient's fixed-point words and the largest |dL/d rgb| (colour_fixed_point.glsl).
+             const int64_t colour_values = colour_grad ? meshes.vertex_count * 3 : 1;
+             Tensor accumulator = g.temporary("render_backward.colour_words", {colour_values, 2}, DType::U32);
+             Tensor largest = g.temporary("render_backward.largest_rgb_grad", {1}, DType::U32);
+             if (colour_grad) {
+               Node clear = make_node("render_backward.colour_clear", "render/colour_grad_clear",
+                                      {out(accumulator), out(largest)}, grid_1d(2 * colour_values, 64),
+                                      {uint32_t(2 * colour_values)});
+               g.dispatch(std::move(clear));
+             }
+             Node clear = make_node("render_backward.clear", "render/render_backward_clear",
+                                    {out(slots), in(or_any(gy[3])), colour_grad ? inout(largest) : in(largest)},
+                                    pixel_groups, {colour_grad ? 1u : 0u});
              clear.set_push(push);
              g.dispatch(std::move(clear));
-             bindings[11] = out(partials);
-             bindings[12] = inout(slots);
+             // The edge pixels' pass writes the pairs' partials and the moved colour gradient; the covered pixels'
+             // pass reads that and adds the surface's partials and the colours' gradient.
+             auto bindings = [&](bool edges) -> std::vector<Binding> {
+               return {in(keys),           in(setup),         in(meshes.indices),
+                       in(meshes.positions), in(meshes.neighbours), in(intrinsics),
+                       in(crop_or_any),    in(raw_mask),      in(or_any(gy[0])),
+                       in(or_any(gy[1])),  in(or_any(gy[2])), edges || !pairs ? out(partials) : inout(partials),
+                       inout(slots),       in(raw_rgb),       in(or_any(gy[3])),
+                       in(meshes.attributes), edges ? out(moved) : in(moved), in(edges ? edge_pixels : list),
+                       in(counters),       in(or_any(g_normals)), in(colors_or_any),
+                       edges || !colour_grad ? in(accumulator) : inout(accumulator), in(largest)};
+             };
              if (pairs) {
-               Node edges = make_node("render_backward.edges", "render/render_backward_edges", bindings,
+               Node edges = make_node("render_backward.edges", "render/render_backward_edges", bindings(true),
                                       {shading_groups, uint32_t(N), 1}, spec);
                edges.set_push(push);
                g.dispatch(std::move(edges));
-               bindings[11] = inout(partials);
              }
-             bindings[16] = in(moved);
-             bindings[17] = in(list);  // the covered pixels
-             Node n = make_node("render_backward", "render/render_backward", bindings,
+             Node n = make_node("render_backward", "render/render_backward", bindings(false),
                                 {shading_groups, uint32_t(N), 1}, spec);
              n.set_push(push);
              g.dispatch(std::move(n));
@@ -464,7 +515,17 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
                                      grid_1d(16 * B, 64), {has_crop, chunks});
              finish.set_push(push);
              g.dispatch(std::move(finish));
-             return {poses.requires_grad() ? pose_grad : Tensor(), intrinsics.requires_grad() ? k_grad : Tensor()};
+             Tensor colour_gradient;
+             if (colour_grad) {
+               colour_gradient = g.temporary("render_backward.colors", {meshes.vertex_count, 3});
+               Node to_float = make_node("render_backward.colour_finish", "render/colour_grad_finish",
+                                         {in(accumulator), in(largest), out(colour_gradient)},
+                                         grid_1d(colour_values, 64), {uint32_t(colour_values)});
+               to_float.set_push(push);
+               g.dispatch(std::move(to_float));
+             }
+             return {poses.requires_grad() ? pose_grad : Tensor(), intrinsics.requires_grad() ? k_grad : Tensor(),
+                     colour_gradient};
            });
   return result;
 }

@@ -64,7 +64,13 @@ struct MeshTensors {
   // [triangles, 4] i32: the triangle of the same mesh across edge i (opposite corner i), matched by the corners'
   // positions; -1 on a boundary or where more than two triangles meet. For the silhouette edges.
   Tensor neighbours;
+  // Optional [vertices of the library, 3] r g b per vertex, in the order of MeshLibrary::add (MeshLibrary::
+  // vertex_colors gives starting values). Left invalid, each mesh shows its own colours or the default colour;
+  // set, every mesh shows these instead, and with requires_grad (a parameter or a computed tensor) a loss on rgb
+  // gets their gradient. Not with textured meshes in the library.
+  Tensor colors;
   int mesh_count = 0;
+  int64_t vertex_count = 0;
   uint32_t max_triangles = 0;
   bool textured = false;
 };
@@ -76,6 +82,10 @@ class MeshLibrary {
   int size() const { return int(meshes_.size()); }
   const Mesh& mesh(int id) const;
   uint32_t max_triangles() const;
+  size_t vertex_count() const;  // over all meshes
+  // Per vertex of the library (meshes in order), its colour or `fallback` where a mesh has none: the values
+  // MeshTensors::colors starts from.
+  std::vector<float> vertex_colors(const std::array<float, 3>& fallback) const;
   // Adds the library to `graph` as constants. Fails with a message naming the meshes when one array would not
   // fit in one storage binding (maxStorageBufferRange).
   MeshTensors to_graph(Graph& graph) const;
@@ -86,8 +96,9 @@ class MeshLibrary {
 
 // Gradients: with respect to `poses` (all 12 entries of [R | t], not only rotations) and `intrinsics`, from depth,
 // xyz, normals and rgb (the surface seen at each pixel: its position, interpolated colour and normal, the shading)
-// and, with settings.antialias, from the mask and rgb at silhouette edges. A loss on rgb with a textured mesh in
-// the library fails at backward() (not differentiated yet); crops, mesh ids and meshes get none.
+// and, with settings.antialias, from the mask and rgb at silhouette edges; with respect to MeshTensors::colors
+// from rgb (summed per vertex in 64-bit fixed point, so deterministic). A loss on rgb with a textured mesh in the
+// library fails at backward() (not differentiated yet); crops, mesh ids and mesh geometry get none.
 struct RenderTensors {
   Tensor rgb;        // [N, 3, H, W] in [0, 1] (antialiased with settings.antialias)
   Tensor depth;      // [N, 1, H, W] camera z in mm, 0 where empty

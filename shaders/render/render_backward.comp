@@ -66,7 +66,11 @@ void main() {
       vec4 a0 = attributes[2 * idx.x], a1 = attributes[2 * idx.x + 1];
       vec4 b0 = attributes[2 * idx.y], b1 = attributes[2 * idx.y + 1];
       vec4 d0 = attributes[2 * idx.z], d1 = attributes[2 * idx.z + 1];
-      bool smooth_normals = (flags & MESH_HAS_NORMALS) != 0u, coloured = (flags & MESH_HAS_COLORS) != 0u;
+      bool smooth_normals = (flags & MESH_HAS_NORMALS) != 0u;
+      bool coloured = COLOR_TENSOR || (flags & MESH_HAS_COLORS) != 0u;
+      vec3 col0 = COLOR_TENSOR ? vertex_color(idx.x) : vec3(a0.w, a1.xy);
+      vec3 col1 = COLOR_TENSOR ? vertex_color(idx.y) : vec3(b0.w, b1.xy);
+      vec3 col2 = COLOR_TENSOR ? vertex_color(idx.z) : vec3(d0.w, d1.xy);
       vec3 object = w.x * v0 + w.y * v1 + w.z * v2;
       vec3 n_model = smooth_normals ? w.x * a0.xyz + w.y * b0.xyz + w.z * d0.xyz : cross(v1 - v0, v2 - v0);
       mat3 rot = transpose(mat3(pt.s.r0.xyz, pt.s.r1.xyz, pt.s.r2.xyz));
@@ -79,8 +83,7 @@ void main() {
       float ndl = max(raw_ndl, 0.0);
       float rdv = max(2.0 * ndl * ndl - 1.0, 0.0);
       float highlight = ndl > 0.0 ? pow(rdv, pc.shininess) : 0.0;
-      vec3 albedo = coloured ? w.x * vec3(a0.w, a1.xy) + w.y * vec3(b0.w, b1.xy) + w.z * vec3(d0.w, d1.xy)
-                             : vec3(pc.default_r, pc.default_g, pc.default_b);
+      vec3 albedo = coloured ? w.x * col0 + w.y * col1 + w.z * col2 : vec3(pc.default_r, pc.default_g, pc.default_b);
       float light = pc.ambient + pc.diffuse * ndl;
       vec3 g_albedo = vec3(0.0), g_normal = vec3(0.0), g_p = vec3(0.0);
       if (HAS_GRGB) {
@@ -107,7 +110,15 @@ void main() {
       vec3 g_object = transpose(rot) * g_p, g_n_model = transpose(rot) * g_m;
       gw += vec3(dot(g_object, v0), dot(g_object, v1), dot(g_object, v2));
       if (smooth_normals) gw += vec3(dot(g_n_model, a0.xyz), dot(g_n_model, b0.xyz), dot(g_n_model, d0.xyz));
-      if (coloured) gw += vec3(dot(g_albedo, vec3(a0.w, a1.xy)), dot(g_albedo, vec3(b0.w, b1.xy)), dot(g_albedo, vec3(d0.w, d1.xy)));
+      if (coloured) gw += vec3(dot(g_albedo, col0), dot(g_albedo, col1), dot(g_albedo, col2));
+      if (COLOUR_GRAD && live) {  // albedo = sum_i w_i c_i: vertex i's colour gets w_i g_albedo
+        int e = colour_exponent(uintBitsToFloat(largest[0]));
+        for (uint c = 0u; c < 3u; ++c) {
+          add_fixed(3u * idx.x + c, w.x * g_albedo[c], e);
+          add_fixed(3u * idx.y + c, w.y * g_albedo[c], e);
+          add_fixed(3u * idx.z + c, w.z * g_albedo[c], e);
+        }
+      }
     }
     if (HAS_GXYZ || HAS_GRGB || HAS_GNORMALS) {
       // w_i = E_i / sum(E), E_i = r.c_i: dE_i = (gw_i - w.gw) / sum.

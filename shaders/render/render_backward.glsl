@@ -23,6 +23,8 @@ layout(constant_id = 3) const bool HAS_GXYZ = false;
 layout(constant_id = 4) const bool HAS_GRGB = false;
 layout(constant_id = 6) const bool HAS_GNORMALS = false;
 layout(constant_id = 5) const bool ANTIALIAS = false;  // the forward antialiased mask and colour (else no pairs)
+layout(constant_id = 7) const bool COLOR_TENSOR = false;  // the albedo from the Colors binding (MeshTensors::colors)
+layout(constant_id = 8) const bool COLOUR_GRAD = false;   // and the gradient with respect to it
 
 layout(std430, binding = 0) readonly buffer Keys { uvec2 keys[]; };
 layout(std430, binding = 2) readonly buffer Indices { uvec4 indices[]; };
@@ -50,6 +52,14 @@ layout(std430, binding = 16) readonly buffer GradRgbMoved { float g_rgb_moved[];
 layout(std430, binding = 17) readonly buffer List { uint list[]; };
 layout(std430, binding = 18) readonly buffer Counters { uint counters[]; };  // [images, 4]: words 2, 3 = their counts
 layout(std430, binding = 19) readonly buffer GradNormals { float g_normals[]; };  // [images, 3, H, W]
+layout(std430, binding = 20) readonly buffer Colors { float colors[]; };  // [library vertices, 3]
+// The colour gradient's fixed-point words [vertices, 3, 2] and the largest |dL/d rgb| (colour_fixed_point.glsl).
+layout(std430, binding = 21) buffer ColourAccumulator { uint colour_accumulator[]; };
+layout(std430, binding = 22) readonly buffer Largest { uint largest[]; };
+#define COLOUR_ACCUMULATOR colour_accumulator
+#include "colour_fixed_point.glsl"
+
+vec3 vertex_color(uint v) { return vec3(colors[3u * v], colors[3u * v + 1u], colors[3u * v + 2u]); }
 #include "edges.glsl"
 
 // 16 partials: [R | t] row-major (12), then K' (fx, fy, cx, cy).

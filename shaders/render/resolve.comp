@@ -12,6 +12,7 @@ layout(constant_id = 0) const bool NORMALS = false;
 layout(constant_id = 1) const bool INSTANCES = false;
 layout(constant_id = 2) const bool TEXTURES = false;  // some mesh of the library has a texture
 layout(constant_id = 4) const bool SCENES = false;  // several items per image
+layout(constant_id = 5) const bool COLOR_TENSOR = false;  // albedo from the Colors binding for every mesh
 
 layout(std430, binding = 0) readonly buffer Keys { uvec2 keys[]; };  // (id, depth bits) per pixel
 layout(std430, binding = 2) readonly buffer Indices { uvec4 indices[]; };
@@ -26,6 +27,9 @@ layout(std430, binding = 10) writeonly buffer Normals { float normals[]; };  // 
 layout(std430, binding = 11) writeonly buffer Instances { int instances[]; };  // [images, 1, H, W]
 layout(std430, binding = 12) readonly buffer List { uint list[]; };        // [images, H * W] covered pixels
 layout(std430, binding = 13) readonly buffer Counters { uint counters[]; };  // [images, 4]: word 2 = list length
+layout(std430, binding = 14) readonly buffer Colors { float colors[]; };  // [library vertices, 3] (COLOR_TENSOR)
+
+vec3 vertex_color(uint v) { return vec3(colors[3u * v], colors[3u * v + 1u], colors[3u * v + 2u]); }
 
 vec3 texel(uint first, uint w, int x, int y) { return unpackUnorm4x8(texels[first + uint(y) * w + uint(x)]).rgb; }
 
@@ -81,6 +85,8 @@ void main() {
     vec3 albedo = (flags & MESH_HAS_COLORS) != 0u
                       ? w.x * vec3(a0.w, a1.xy) + w.y * vec3(b0.w, b1.xy) + w.z * vec3(c0.w, c1.xy)
                       : vec3(pc.default_r, pc.default_g, pc.default_b);
+    if (COLOR_TENSOR)
+      albedo = w.x * vertex_color(idx.x) + w.y * vertex_color(idx.y) + w.z * vertex_color(idx.z);
     if (TEXTURES && (flags & MESH_HAS_TEXTURE) != 0u)
       albedo = sample_texture(s, w.x * a1.zw + w.y * b1.zw + w.z * c1.zw);
     // Light and viewer at the camera: L = V, and R . V = 2 (N . L)^2 - 1.

@@ -31,6 +31,9 @@ struct RenderOptions {
   bool cull_back = false;
   double ambient = 0.3, diffuse = 0.7, specular = 0.15, shininess = 20;
   std::array<double, 3> background = {0, 0, 0}, default_color = {0.8, 0.8, 0.8};
+  // Per-vertex r g b in float64 in place of mesh.colors (finite differences of the colours need more than float's
+  // precision), or null.
+  const std::vector<double>* colors = nullptr;
 };
 
 struct RenderImage {
@@ -182,7 +185,7 @@ inline RenderImage render(const Mesh& mesh, const std::array<double, 12>& pose, 
     }
     const uint32_t* idx = &mesh.indices[3 * size_t(im.triangle[i])];
     const Vec3& w = bary[i];
-    auto interp = [&](const std::vector<float>& attr, int stride, int c) {
+    auto interp = [&](const auto& attr, int stride, int c) {
       double v = 0;
       for (int j = 0; j < 3; ++j) v += w[size_t(j)] * attr[size_t(stride) * idx[j] + size_t(c)];
       return v;
@@ -209,7 +212,9 @@ inline RenderImage render(const Mesh& mesh, const std::array<double, 12>& pose, 
     nc = len > 0 ? Vec3{nc[0] / len, nc[1] / len, nc[2] / len} : Vec3{0, 0, -1};
     if (dot(nc, cam) > 0) nc = {-nc[0], -nc[1], -nc[2]};
     std::array<double, 3> albedo = o.default_color;
-    if (!mesh.colors.empty())
+    if (o.colors)
+      albedo = {interp(*o.colors, 3, 0), interp(*o.colors, 3, 1), interp(*o.colors, 3, 2)};
+    else if (!mesh.colors.empty())
       albedo = {interp(mesh.colors, 3, 0), interp(mesh.colors, 3, 1), interp(mesh.colors, 3, 2)};
     if (!mesh.texture.empty()) albedo = sample_texture(mesh.texture, interp(mesh.uvs, 2, 0), interp(mesh.uvs, 2, 1));
     double cam_len = std::sqrt(dot(cam, cam));

@@ -4,6 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <cmath>
+#include <cstring>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -14,6 +17,7 @@
 #include "render/renderer.h"
 #include "render_test_support.h"
 #include "layers/ops/reduce.h"
+#include "layers/optimizers.h"
 #include "layers/ops/shape.h"
 #include "layers/pose_geometry.h"
 #include "runtime/error.h"
@@ -61,7 +65,11 @@ struct SceneCase {
   std::vector<std::array<double, 3>> axis_angles;  // per item
   std::vector<std::array<double, 3>> translations;
   bool crop = false;
+  // The library's colours as an input (MeshTensors::colors, one mesh per case), checked like the pose.
+  bool colours = false;
 };
+
+int colours_input(const SceneCase& c) { return c.crop ? 3 : 2; }
 
 // Item b's intrinsics around (100, 100, 11.3, 8.4) and pose around its base, moved by the harness's draws so
 // that every case's geometry is generic (no pixel centre on an edge); R need not stay a rotation.
@@ -84,6 +92,8 @@ void adjust(const SceneCase& c, int input, std::vector<float>& v) {
       const float base[4] = {100, 104, 11.3f, 8.4f};
       for (int j = 0; j < 4; ++j) v[4 * b + size_t(j)] = base[j] + (j < 2 ? 3.0f : 0.5f) * v[4 * b + size_t(j)];
     }
+  } else if (c.colours && input == colours_input(c)) {  // colours in [0.15, 0.85]: no clamp nearby
+    for (float& x : v) x = 0.5f + 0.35f * x;
   } else {  // crop windows: x0, y0 near the origin, 1.2x the output size
     for (size_t b = 0; b < B; ++b) {
       v[4 * b] = -1.5f + 0.3f * v[4 * b];
@@ -97,7 +107,8 @@ void adjust(const SceneCase& c, int input, std::vector<float>& v) {
 Values scene_reference(const SceneCase& c, const std::vector<Values>& x) {
   const size_t B = c.meshes.size(), G = size_t(c.items_per_image);
   Values out;
-  std::vector<Values> planes(3);
+  ref::RenderOptions options;
+  if (c.colours) options.colors = &x[size_t(colours_input(c))];  // one mesh: the library's vertices are its
   for (size_t n = 0; n < B / G; ++n) {
     std::vector<ref::SceneItem> items(G);
     for (size_t k = 0; k < G; ++k) {
@@ -112,9 +123,9 @@ Values scene_reference(const SceneCase& c, const std::vector<Values>& x) {
     ref::ScenePixels s = ref::rasterize_scene(items, c.width, c.height);
     Values image;
     if (c.output == Output::Normals) {  // one item per image; not antialiased
-      image = ref::render(*items[0].mesh, items[0].pose, items[0].k, c.width, c.height).normals;
+      image = ref::render(*items[0].mesh, items[0].pose, items[0].k, c.width, c.height, options).normals;
     } else if (c.output == Output::Rgb || c.output == Output::Composite) {  // one item per image: the single-mesh reference shades it
-      ref::RenderImage shaded = ref::render(*items[0].mesh, items[0].pose, items[0].k, c.width, c.height);
+      ref::RenderImage shaded = ref::render(*items[0].mesh, items[0].pose, items[0].k, c.width, c.height, options);
       image = ref::antialiased(items, s, shaded.rgb, 3);
       if (c.output == Output::Composite) {
         Values mask = ref::antialiased_mask(items, s);
@@ -138,6 +149,7 @@ OpCase scene_case(const SceneCase& c) {
     op.input_shapes.push_back({B, 4});
     op.no_grad = {2};
   }
+  if (c.colours) op.input_shapes.push_back({int64_t(c.meshes[0]->vertex_count()), 3});
   op.build = [c, B](Graph& g, const std::vector<Tensor>& x) {
     MeshLibrary library;
     std::vector<int32_t> ids;
@@ -156,7 +168,9 @@ OpCase scene_case(const SceneCase& c) {
     settings.items_per_image = c.items_per_image;
     settings.normals = c.output == Output::Normals;
     Tensor mesh_ids = g.constant_int("mesh_ids", {B}, ids);
-    RenderTensors r = render(library.to_graph(g), mesh_ids, x[0], x[1], c.crop ? x[2] : Tensor(), c.width, c.height,
+    MeshTensors meshes = library.to_graph(g);
+    if (c.colours) meshes.colors = x[size_t(colours_input(c))];
+    RenderTensors r = render(meshes, mesh_ids, x[0], x[1], c.crop ? x[2] : Tensor(), c.width, c.height,
                              settings);
     switch (c.output) {
       case Output::Mask: return r.mask;
@@ -198,6 +212,12 @@ const std::vector<SceneCase>& scene_cases() {
     // Interpolated normals and colours (a bumpy sphere of 320 triangles): shading varies inside each triangle.
     v.push_back({"rgb_antialiased/sphere_17x15", Output::Rgb, 17, 15, 1, {&sphere_mesh()}, {{0.2, -0.4, 0.3}},
                  {{1, -1, 350}}});
+    // The colours as an input: their gradient through the shading and the edges' blending, per vertex (the
+    // box's faces have vertices of their own), over two images of one mesh.
+    v.push_back({"rgb_antialiased_colours/box_23x17_batch2", Output::Rgb, 23, 17, 1, {box, box},
+                 {{0.4, 0.5, 0.2}, {-0.3, 0.9, -0.4}}, {{3, -2, 420}, {-4, 3, 380}}, false, true});
+    v.push_back({"composite_colours/sphere_crop_17x15", Output::Composite, 17, 15, 1, {&sphere_mesh()},
+                 {{0.2, -0.4, 0.3}}, {{1, -1, 350}}, true, true});
     v.push_back({"composite/box_crop_23x17_batch2", Output::Composite, 23, 17, 1, {box, box},
                  {{0.4, 0.5, 0.2}, {-0.3, 0.9, -0.4}}, {{3, -2, 420}, {-4, 3, 380}}, true});
     // Normals: interpolated on the sphere, per face on the box (the rotation alone moves them there).
@@ -271,6 +291,162 @@ TEST(RenderGradient, CompiledStepMatchesEager) {
   for (float v : eager) scale = std::max(scale, double(std::abs(v)));
   ASSERT_GT(scale, 0);
   for (size_t i = 0; i < 3; ++i) EXPECT_NEAR(compiled[i], eager[i], 1e-4 * scale) << "entry " << i;
+}
+
+}  // namespace
+}  // namespace vkp::test
+
+namespace vkp::test {
+namespace {
+
+// Three views of the bumpy sphere (its own colours vary per vertex), 40 x 40, the poses and intrinsics constant.
+struct ColourScene {
+  static constexpr int kViews = 3, kSize = 40;
+  Mesh mesh = make_bumpy_sphere(2, 30, 0.1, 7);
+  std::vector<float> poses, intrinsics;
+  ColourScene() {
+    const std::array<std::array<double, 3>, kViews> axis_angles = {{{0.2, -0.4, 0.3}, {0.1, 2.2, -0.2}, {1.6, 0.3, 0.4}}};
+    for (const auto& aa : axis_angles) {
+      std::array<double, 9> r = rotation(aa);
+      for (int row = 0; row < 3; ++row) {
+        for (int c = 0; c < 3; ++c) poses.push_back(float(r[size_t(3 * row + c)]));
+        poses.push_back(row == 2 ? 160.0f : 0.0f);
+      }
+      intrinsics.insert(intrinsics.end(), {90, 90, 19.5, 19.5});
+    }
+  }
+  // The rgb images with `colours` as MeshTensors::colors, in graph g.
+  Tensor render_rgb(Graph& g, Tensor colours) const {
+    MeshLibrary library;
+    library.add(mesh);
+    MeshTensors meshes = library.to_graph(g);
+    meshes.colors = colours;
+    RenderSettings settings;
+    settings.antialias = true;
+    return render(meshes, g.constant_int("ids", {kViews}, std::vector<int32_t>(kViews, 0)),
+                  g.constant("poses", {kViews, 3, 4}, poses), g.constant("k", {kViews, 4}, intrinsics), Tensor(),
+                  kSize, kSize, settings)
+        .rgb;
+  }
+};
+
+// The colours' gradient is summed in fixed point: every replay gives the same bits (a float atomic sum would not,
+// pixels landing in another order), and a NaN in dL/d rgb comes out as NaN rather than as a number.
+TEST(RenderGradient, ColourGradientIsTheSameEveryReplay) {
+  const ColourScene scene;
+  const int64_t V = int64_t(scene.mesh.vertex_count());
+  Graph g(device(), Graph::Mode::Capture);
+  Tensor colours = g.parameter("colours", {V, 3}, Init::constant(0.5f));
+  Tensor rgb = scene.render_rgb(g, colours);
+  Tensor target = g.input("target", rgb.shape());
+  Tensor diff = sub(rgb, target);
+  g.backward(mean(mul(diff, diff)));
+  CompiledStep step = g.compile();
+  const size_t n = size_t(rgb.numel());
+  std::vector<float> noise(n);
+  for (size_t i = 0; i < n; ++i) noise[i] = float((i * 7919 % 1000) / 1000.0);
+  step.upload(target, noise);
+  ParameterStore& store = g.parameters();
+  const int index = store.find("colours");
+  std::vector<std::vector<float>> grads;
+  for (int run = 0; run < 3; ++run) {
+    step.run();
+    grads.push_back(store.read_grads(index));
+  }
+  double largest = 0;
+  size_t nonzero = 0;
+  for (float v : grads[0]) {
+    largest = std::max(largest, double(std::abs(v)));
+    nonzero += v != 0.0f;
+  }
+  EXPECT_GT(largest, 0.0);
+  EXPECT_GT(nonzero, grads[0].size() / 2) << "most vertices are seen in one of the three views";
+  for (int run = 1; run < 3; ++run)
+    EXPECT_EQ(0, std::memcmp(grads[0].data(), grads[size_t(run)].data(), grads[0].size() * 4)) << "replay " << run;
+
+  noise[n / 2] = std::numeric_limits<float>::quiet_NaN();
+  step.upload(target, noise);
+  step.run();
+  for (float v : store.read_grads(index)) ASSERT_TRUE(std::isnan(v));
+}
+
+// The use the gradient is for: colours learned from images. Starting grey, Adam over MeshTensors::colors against
+// renderings of the mesh's own colours recovers the colours of the vertices the views see.
+TEST(RenderGradient, VertexColoursAreLearnedFromRenderings) {
+  const ColourScene scene;
+  const int64_t V = int64_t(scene.mesh.vertex_count());
+  std::vector<float> targets;
+  {
+    Graph g(device(), Graph::Mode::Capture);
+    Tensor rgb = scene.render_rgb(g, g.constant("true_colours", {V, 3}, scene.mesh.colors));
+    g.retain(rgb);
+    CompiledStep step = g.compile();
+    step.run();
+    targets = step.read(rgb);
+  }
+  Graph g(device(), Graph::Mode::Capture);
+  Tensor colours = g.parameter("colours", {V, 3}, Init::constant(0.5f));
+  Tensor rgb = scene.render_rgb(g, colours);
+  Tensor diff = sub(rgb, g.constant("target", rgb.shape(), targets));
+  Tensor loss = mean(mul(diff, diff));
+  g.retain(loss);
+  g.backward(loss);
+  Optimizer adam(g, OptimizerConfig{.kind = OptimizerKind::Adam, .lr = 0.02});
+  CompiledStep step = g.compile();
+  ParameterStore& store = g.parameters();
+  const int index = store.find("colours");
+  step.run();
+  const float first_loss = step.read(loss)[0];
+  std::vector<float> first_grad = store.read_grads(index);
+  float last_loss = first_loss;
+  for (int i = 0; i < 150; ++i) {
+    step.run();
+    last_loss = step.read(loss)[0];
+  }
+  std::vector<float> learned = store.read_values(index);
+  // Over the vertices the views see (those with a gradient at the start): the colour error before and after.
+  double before = 0, after = 0;
+  size_t seen = 0;
+  for (size_t v = 0; v < size_t(V); ++v) {
+    if (first_grad[3 * v] == 0 && first_grad[3 * v + 1] == 0 && first_grad[3 * v + 2] == 0) continue;
+    ++seen;
+    for (size_t c = 0; c < 3; ++c) {
+      double truth = scene.mesh.colors[3 * v + c];
+      before += (0.5 - truth) * (0.5 - truth);
+      after += (learned[3 * v + c] - truth) * (learned[3 * v + c] - truth);
+    }
+  }
+  ASSERT_GT(seen, size_t(V) / 2);
+  before = std::sqrt(before / double(3 * seen));
+  after = std::sqrt(after / double(3 * seen));
+  RecordProperty("colour_rmse_before", std::to_string(before));
+  RecordProperty("colour_rmse_after", std::to_string(after));
+  EXPECT_LT(last_loss, 0.02f * first_loss) << "first " << first_loss;
+  EXPECT_LT(after, 0.25 * before) << "colour RMSE over " << seen << " seen vertices, from " << before;
+}
+
+TEST(RenderGradient, ColourTensorErrorsNameTheProblem) {
+  MeshLibrary lib;
+  lib.add(make_box(10, 10, 10));
+  Graph g(device());
+  MeshTensors m = lib.to_graph(g);
+  Tensor ids = g.input("ids", {1}, DType::I32), poses = g.input("poses", {1, 3, 4}), k = g.input("k", {1, 4});
+  m.colors = g.input("my_colours", {int64_t(lib.vertex_count()) + 1, 3});
+  expect_error([&] { render(m, ids, poses, k, Tensor(), 16, 16); }, {"my_colours", "[24, 3]"});
+  m.colors = g.input("int_colours", {int64_t(lib.vertex_count()), 3}, DType::I32);
+  expect_error([&] { render(m, ids, poses, k, Tensor(), 16, 16); }, {"int_colours"});
+  Mesh quad;
+  quad.name = "quad";
+  quad.positions = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  quad.indices = {0, 1, 2};
+  quad.uvs = {0, 0, 1, 0, 0, 1};
+  quad.texture.width = quad.texture.height = 1;
+  quad.texture.rgba = {0xffffffffu};
+  MeshLibrary textured;
+  textured.add(quad);
+  MeshTensors t = textured.to_graph(g);
+  t.colors = g.input("quad_colours", {3, 3});
+  expect_error([&] { render(t, ids, poses, k, Tensor(), 16, 16); }, {"quad_colours", "textured"});
 }
 
 }  // namespace
