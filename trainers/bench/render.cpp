@@ -107,15 +107,20 @@ struct Timing {
   double coverage = 0;  // fraction of output pixels covered, averaged over the batch
 };
 
-// backward: the step also differentiates a loss on the antialiased mask, rgb and depth with respect to the poses
-// (render/renderer.h's gradient), as a render-and-compare refinement does.
+// What the step differentiates: nothing, or a loss on the antialiased mask, rgb and depth with respect to the
+// poses (render/renderer.h's gradient), as a render-and-compare refinement does, or also the per-vertex colours.
+enum class Gradient { None, Poses, PosesAndColours };
+
 Timing time_compute(const std::shared_ptr<Device>& dev, const Mesh& mesh, const std::vector<RenderItem>& items,
                     int size_w, int size_h, const RenderSettings& settings, int repeats, bool profile,
-                    bool backward = false) {
+                    Gradient gradient = Gradient::None) {
+  const bool backward = gradient != Gradient::None;
   MeshLibrary lib;
   lib.add(mesh);
   Graph g(dev);
   MeshTensors meshes = lib.to_graph(g);
+  if (gradient == Gradient::PosesAndColours)
+    meshes.colors = g.parameter("colours", {meshes.vertex_count, 3}, Init::from(lib.vertex_colors(settings.default_color)));
   const int64_t B = int64_t(items.size());
   const bool crop = items[0].crop.has_value();
   Tensor ids = g.input("mesh_ids", {B}, DType::I32), poses = g.input("poses", {B, 3, 4}), k = g.input("k", {B, 4});
@@ -205,9 +210,11 @@ void run_bench_render(const Options& o) {
     // The gradient through the renderer against the antialiased forward alone, the same views.
     RenderSettings aa = settings;
     aa.antialias = true;
-    fmt::print("\nforward + backward (antialiased; the gradient of a loss on mask, rgb and depth with respect to the poses)\n");
-    fmt::print("{:<14} {:>9} {:>5} {:>14} {:>14} {:>13} {:>10} {:>9}\n", "mesh", "size", "batch", "forward ms",
-               "fwd+bwd ms", "fwd+bwd r/s", "bwd/fwd", "first ms");
+    fmt::print(
+        "\nforward + backward (antialiased; the gradient of a loss on mask, rgb and depth with respect to the poses, "
+        "and also to the vertex colours)\n");
+    fmt::print("{:<14} {:>9} {:>5} {:>14} {:>14} {:>13} {:>10} {:>16} {:>9}\n", "mesh", "size", "batch", "forward ms",
+               "fwd+bwd ms", "fwd+bwd r/s", "bwd/fwd", "+colours ms", "first ms");
     for (const Scene& scene : scenes)
       for (int size : o.sizes)
         for (int batch : o.batches) {
@@ -220,10 +227,11 @@ void run_bench_render(const Options& o) {
             continue;
           }
           Timing f = time_compute(dev, scene.mesh, items, w, h, aa, o.repeats, false);
-          Timing b = time_compute(dev, scene.mesh, items, w, h, aa, o.repeats, o.profile, true);
-          fmt::print("{:<14} {:>9} {:>5} {:>14.2f} {:>14.2f} {:>13.0f} {:>9.2f}x {:>9.0f}\n", scene.label,
+          Timing b = time_compute(dev, scene.mesh, items, w, h, aa, o.repeats, o.profile, Gradient::Poses);
+          Timing c = time_compute(dev, scene.mesh, items, w, h, aa, o.repeats, false, Gradient::PosesAndColours);
+          fmt::print("{:<14} {:>9} {:>5} {:>14.2f} {:>14.2f} {:>13.0f} {:>9.2f}x {:>16.2f} {:>9.0f}\n", scene.label,
                      fmt::format("{}x{}", w, h), batch, f.ms.wall_ms, b.ms.wall_ms, batch / (b.ms.wall_ms * 1e-3),
-                     b.ms.wall_ms / f.ms.wall_ms, b.first_ms);
+                     b.ms.wall_ms / f.ms.wall_ms, c.ms.wall_ms, b.first_ms);
         }
   }
   fmt::print(
@@ -251,8 +259,8 @@ void register_bench_render(CLI::App& bench) {
   cmd->add_option("--batches", options.batches, "Batch sizes")->delimiter(',')->check(CLI::PositiveNumber);
   cmd->add_flag("--profile", options.profile, "Print the device time of each render pass (timestamps)");
   cmd->add_flag("--backward", options.backward,
-                "Also time forward + backward (the gradient with respect to the poses) against the antialiased "
-                "forward alone");
+                "Also time forward + backward (the gradient with respect to the poses, then also to the vertex "
+                "colours) against the antialiased forward alone");
   cmd->callback([] { run_bench_render(options); });
 }
 
