@@ -5,6 +5,7 @@
 #include "layers/ops/conv.h"
 #include "layers/ops/eltwise.h"
 #include "layers/ops/reduce.h"
+#include "layers/ops/shape.h"
 #include "runtime/error.h"
 
 namespace vkp {
@@ -41,6 +42,23 @@ Tensor render_compare_loss(const RenderTensors& r, Tensor window, double blur_px
   Tensor composite = add(mul(expand(gain, s), r.rgb), mul(uncovered, background));
   Tensor diff = sub(gaussian_blur(composite, blur_px), gaussian_blur(window, blur_px));
   return mean(mul(diff, diff));
+}
+
+Tensor render_depth_loss(const RenderTensors& r, Tensor observed, double scale_mm) {
+  if (!r.depth.valid() || !r.coverage.valid() || !observed.valid())
+    fail("render_depth_loss: missing rendering or observed depth");
+  const Shape s = r.depth.shape();
+  if (observed.shape() != Shape{s[0], 2, s[2], s[3]})
+    fail("render_depth_loss: observed '{}' {} must be [B, 2, H, W] (depth, indicator) of the rendering's {}",
+         observed.name(), shape_str(observed.shape()), shape_str(s));
+  if (!(scale_mm > 0)) fail("render_depth_loss: scale {} mm must be positive", scale_mm);
+  Tensor depth = slice(observed, 1, 0, 1), valid = slice(observed, 1, 1, 2);
+  Tensor weight = mul(r.coverage, valid);  // no gradient: which pixels count
+  Tensor observed_mm = div(depth, scale(valid, 1.0f, 1e-6f));
+  Tensor x = scale(sub(r.depth, observed_mm), float(1.0 / scale_mm));
+  Tensor x2 = mul(x, x);
+  Tensor rho = div(x2, scale(x2, 1.0f, 1.0f));
+  return div(sum(mul(weight, rho)), scale(sum(weight), 1.0f, 1.0f));
 }
 
 }  // namespace vkp

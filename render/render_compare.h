@@ -20,6 +20,14 @@ namespace vkp {
 // pixels (0: none). Returns the scalar loss.
 Tensor render_compare_loss(const RenderTensors& rendering, Tensor window, double blur_px);
 
+// The depth term beside it, for frames with depth: over the pixels the rendering covers (RenderTensors::coverage)
+// where the frame has a depth, the mean of rho(x) = x^2 / (x^2 + 1) of x = (rendered - observed) / scale_mm, which
+// counts a residual of scale_mm half and stops growing beyond a few (occluders, wrong depth). The rendered depth's
+// gradient moves the surface along the line of sight, the direction a colour loss fixes worst. observed [B, 2, S, S]:
+// the frame's depth in mm (0: none) and its indicator (1 where it has depth, 0 where not), both resampled over the
+// window (crop_resize): their ratio undoes the bilinear blend with pixels without depth.
+Tensor render_depth_loss(const RenderTensors& rendering, Tensor observed, double scale_mm);
+
 // Per-channel Gaussian blur of x [N, 3, H, W] (standard deviation sigma pixels, zero padding), as two 1-D
 // depthwise convolutions.
 Tensor gaussian_blur(Tensor x, double sigma);

@@ -103,6 +103,7 @@ struct RenderTensors {
   Tensor rgb;        // [N, 3, H, W] in [0, 1] (antialiased with settings.antialias)
   Tensor depth;      // [N, 1, H, W] camera z in mm, 0 where empty
   Tensor mask;       // [N, 1, H, W] 1 where an object is, else 0 (fractional at edges with settings.antialias)
+  Tensor coverage;   // [N, 1, H, W] 1 where a triangle covers the pixel's centre, else 0; never antialiased, no gradient
   Tensor xyz;        // [N, 3, H, W] model-frame coordinates (mm) of the visible surface, 0 where empty
   Tensor normals;    // [N, 3, H, W] camera-frame unit normals facing the camera (when settings.normals)
   Tensor instances;  // [N, 1, H, W] i32: 0 empty, else slot + 1 (when instance ids are on)

@@ -25,6 +25,7 @@ struct TrackOptions {
   bool overlays = true;
   RmtrackTrackOptions::Solver solver = RmtrackTrackOptions::Solver::Regression;
   RmtrackTrackOptions::AlignBy align_by = RmtrackTrackOptions::AlignBy::Flow;
+  double align_depth_weight = 0;
 };
 
 // One way of refining, tracked from every start.
@@ -50,6 +51,8 @@ void run_track(const TrackOptions& o) {
       "start(s), seeds {}-{}\n",
       o.init_noise[0], 1e3 * o.init_noise[1], 1e3 * o.init_noise[2], o.starts, o.seed, o.seed + o.starts - 1);
   const bool gradient = o.align_by == RmtrackTrackOptions::AlignBy::RenderGradient;
+  if (o.align_depth_weight > 0 && !gradient)
+    fail("track: --align-depth-weight is a term of --align-by render-gradient's loss, not of the flow alignment");
   std::vector<TrackRow> rows;
   const std::string network = o.solver == RmtrackTrackOptions::Solver::Regression
                                   ? "RMTrack"
@@ -75,6 +78,7 @@ void run_track(const TrackOptions& o) {
       to.solver = o.solver;
       to.frame_step = o.frame_step;
       to.align_by = o.align_by;
+      to.gradient_align.depth_weight = o.align_depth_weight;
       const bool first = &row == &rows.front() && start == 0;  // the run whose poses and overlays are written
       if (first && o.overlays) to.overlays_dir = (fs::path(o.out) / "overlays").string();
       row.runs.push_back(track_rmtrack(device, o.weights, data, o.obj_id, to));
@@ -91,7 +95,10 @@ void run_track(const TrackOptions& o) {
       o.solver == RmtrackTrackOptions::Solver::Regression ? "pose head"
       : o.solver == RmtrackTrackOptions::Solver::Flow     ? "flow head by PnP, depth from the pose head"
                                                           : "flow head by PnP",
-      o.align, gradient ? "iteration(s)" : "step(s)", gradient ? "gradient through the renderer" : "optical flow");
+      o.align, gradient ? "iteration(s)" : "step(s)",
+      !gradient                    ? "optical flow"
+      : o.align_depth_weight > 0 ? fmt::format("gradient through the renderer, with depth (weight {})", o.align_depth_weight)
+                                   : "gradient through the renderer");
   const std::string csv =
       (fs::path(o.out) / fmt::format("rmtrack_{}-{}.csv", fs::path(o.dataset).filename().string(), o.split)).string();
   bop::write_results_csv(csv, shown.poses);
@@ -156,6 +163,12 @@ void register_track(CLI::App& app) {
                   "the frame, minimized on the device through the renderer's gradient; for objects without texture)")
       ->transform(CLI::CheckedTransformer(align_names, CLI::ignore_case))
       ->capture_default_str();
+  cmd->add_option("--align-depth-weight", o.align_depth_weight,
+                  "With --align-by render-gradient: also compare the rendered depth with the frame's depth image "
+                  "(BOP depth/), this weight times a robust depth term beside the colour loss (0.1 is a good start; "
+                  "0: colour and silhouette only)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--init-noise", o.init_noise, "First-frame noise: rotation_deg,xy_m,z_m (DeepIM-style sigmas)")
       ->delimiter(',')
       ->expected(3)

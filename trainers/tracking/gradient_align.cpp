@@ -22,7 +22,7 @@ struct GradientAligner::Step {
   std::unique_ptr<Graph> graph;
   std::unique_ptr<Optimizer> adam;
   std::unique_ptr<CompiledStep> step;
-  Tensor r6_start, t_start, intrinsics, crop, frame, loss, rotation_offset, translation_offset;
+  Tensor r6_start, t_start, intrinsics, crop, frame, depth, loss, rotation_offset, translation_offset;
 };
 
 GradientAligner::GradientAligner(std::shared_ptr<Device> device, Mesh mesh_mm, double diameter_m, int frame_width,
@@ -36,6 +36,9 @@ GradientAligner::GradientAligner(std::shared_ptr<Device> device, Mesh mesh_mm, d
   if (o.render_px < 8) fail("gradient alignment: render_px {} is below 8", o.render_px);
   if (o.iterations < 1) fail("gradient alignment: {} iterations; at least 1", o.iterations);
   if (!(diameter_m > 0)) fail("gradient alignment: the object's diameter {} m must be positive", diameter_m);
+  if (o.depth_weight < 0 || !(o.depth_scale > 0))
+    fail("gradient alignment: depth weight {} must be at least 0 and depth scale {} positive", o.depth_weight,
+         o.depth_scale);
   if (frame_width < 1 || frame_height < 1) fail("gradient alignment: frame size {}x{}", frame_width, frame_height);
   Step& s = *step_;
   s.graph = std::make_unique<Graph>(device);
@@ -62,6 +65,11 @@ GradientAligner::GradientAligner(std::shared_ptr<Device> device, Mesh mesh_mm, d
   Tensor window = crop_resize(s.frame, s.crop, S, S);
   RenderTensors r = render(meshes, ids, pose, s.intrinsics, s.crop, S, S, settings);
   s.loss = render_compare_loss(r, window, o.blur_px);
+  if (o.depth_weight > 0) {
+    s.depth = g.input("align.depth", {1, 2, frame_height, frame_width});  // depth (mm), indicator
+    Tensor depth_loss = render_depth_loss(r, crop_resize(s.depth, s.crop, S, S), o.depth_scale * 1e3 * diameter_m);
+    s.loss = add(s.loss, scale(depth_loss, float(o.depth_weight)));
+  }
   g.retain(s.loss);
   g.backward(s.loss);
   s.adam = std::make_unique<Optimizer>(
@@ -75,12 +83,15 @@ GradientAligner::GradientAligner(std::shared_ptr<Device> device, Mesh mesh_mm, d
 GradientAligner::~GradientAligner() = default;
 
 GradientAlignResult GradientAligner::align(const rmtrack::Pose& start, const Eigen::Matrix3d& K,
-                                           const std::vector<float>& frame) {
+                                           const std::vector<float>& frame, const std::vector<float>& depth_mm) {
   const GradientAlignOptions& o = options_;
   Step& s = *step_;
-  if (frame.size() != size_t(3) * size_t(width_) * size_t(height_))
-    fail("gradient alignment: the frame has {} values, {}x{} RGB needs {}", frame.size(), width_, height_,
-         3 * size_t(width_) * size_t(height_));
+  const size_t hw = size_t(width_) * size_t(height_);
+  if (frame.size() != 3 * hw)
+    fail("gradient alignment: the frame has {} values, {}x{} RGB needs {}", frame.size(), width_, height_, 3 * hw);
+  if (o.depth_weight > 0 && depth_mm.size() != hw)
+    fail("gradient alignment: a depth weight of {} needs the frame's depth, {}x{} values; got {}", o.depth_weight,
+         width_, height_, depth_mm.size());
   RenderAlignOptions window_options;
   window_options.window_scale = o.window_scale;
   const rmtrack::ViewFieldWindow w = align_window(start, K, diameter_m_, window_options);
@@ -100,6 +111,15 @@ GradientAlignResult GradientAligner::align(const rmtrack::Pose& start, const Eig
   s.step->upload(s.intrinsics, {float(K(0, 0)), float(K(1, 1)), float(K(0, 2)), float(K(1, 2))});
   s.step->upload(s.crop, {float(w.x0), float(w.y0), float(w.width), float(w.height)});
   s.step->upload(s.frame, frame);
+  if (o.depth_weight > 0) {
+    std::vector<float> observed(2 * hw);
+    for (size_t i = 0; i < hw; ++i) {
+      const bool has = depth_mm[i] > 0 && std::isfinite(depth_mm[i]);
+      observed[i] = has ? depth_mm[i] : 0.0f;
+      observed[hw + i] = has ? 1.0f : 0.0f;
+    }
+    s.step->upload(s.depth, observed);
+  }
 
   GradientAlignResult result;
   for (int i = 0; i < o.iterations; ++i) {

@@ -28,11 +28,15 @@ struct GradientAlignOptions {
   double translation_lr = 3.0; // Adam's step on the translation (mm)
   // The learning rates decay as a cosine over the iterations to this fraction.
   double final_lr_fraction = 0.05;
+  // With frames that have depth: the loss adds depth_weight times render_depth_loss (render/render_compare.h), its
+  // residuals in units of depth_scale * the object's diameter. 0: colour only (align() then takes no depth).
+  double depth_weight = 0;
+  double depth_scale = 0.05;
 };
 
 struct GradientAlignResult {
   rmtrack::Pose pose;
-  double first_loss = 0, last_loss = 0;  // the colour loss at the first and the last iteration
+  double first_loss = 0, last_loss = 0;  // the loss (colour, plus depth when weighted) at the first and last iteration
   std::vector<float> losses;             // every iteration's
 };
 
@@ -41,8 +45,10 @@ class GradientAligner {
   GradientAligner(std::shared_ptr<Device> device, Mesh mesh_mm, double diameter_m, int frame_width, int frame_height,
                   GradientAlignOptions options = {});
   ~GradientAligner();
-  // `frame` as planar RGB floats in [0, 1] ([3, height, width] of the size given at construction).
-  GradientAlignResult align(const rmtrack::Pose& start, const Eigen::Matrix3d& K, const std::vector<float>& frame);
+  // `frame` as planar RGB floats in [0, 1] ([3, height, width] of the size given at construction); `depth_mm`
+  // [height, width] (0 where none), needed when options.depth_weight > 0 and unused otherwise.
+  GradientAlignResult align(const rmtrack::Pose& start, const Eigen::Matrix3d& K, const std::vector<float>& frame,
+                            const std::vector<float>& depth_mm = {});
 
  private:
   struct Step;

@@ -154,7 +154,20 @@ RmtrackTrackResult track_rmtrack(std::shared_ptr<Device> device, const std::stri
       r.align_unsolved += !a.solved;
       estimate = a.pose;
     }
-    if (gradient_aligner) estimate = gradient_aligner->align(estimate, s->K, *frame).pose;
+    if (gradient_aligner) {
+      std::vector<float> depth_mm;
+      if (o.gradient_align.depth_weight > 0) {
+        if (!fs::exists(s->depth_path))
+          fail("track: --align-depth-weight needs depth images; frame {} has none at '{}'", s->im_id, s->depth_path);
+        const data::ImageF32 depth_m = bop::read_depth(s->depth_path, s->depth_scale);
+        if (depth_m.width != data.width() || depth_m.height != data.height())
+          fail("track: depth image '{}' is {}x{}, its frame {}x{}", s->depth_path, depth_m.width, depth_m.height,
+               data.width(), data.height());
+        depth_mm.resize(depth_m.pixels.size());
+        for (size_t i = 0; i < depth_mm.size(); ++i) depth_mm[i] = 1e3f * depth_m.pixels[i];
+      }
+      estimate = gradient_aligner->align(estimate, s->K, *frame, depth_mm).pose;
+    }
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
     r.seconds += seconds;
     bop::PoseEstimate e;
