@@ -433,10 +433,6 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
   g.record("render", {poses, intrinsics, colors}, outputs,
            [=, &g](const GradList& gy) -> GradList {
              const Tensor g_normals = gy.size() > 4 ? gy[4] : Tensor();
-             if (gy[3].valid() && meshes.textured)
-               fail(
-                   "render: a loss depends on the rgb image of a library with a textured mesh; the gradient through "
-                   "texture lookups is not implemented (vertex colours and the default colour are)");
              if (gy[0].valid() && !antialias)
                fail(
                    "render: a loss depends on the mask, which has no gradient without RenderSettings::antialias "
@@ -463,7 +459,8 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
                                                  pairs ? 1u : 0u,
                                                  g_normals.valid() ? 1u : 0u,
                                                  has_colors ? 1u : 0u,
-                                                 colour_grad ? 1u : 0u};
+                                                 colour_grad ? 1u : 0u,
+                                                 meshes.textured ? 1u : 0u};
              Tensor moved = pairs ? g.temporary("render_backward.rgb_grad_moved", {N, 3, height, width}) : raw_rgb;
              // The colour gradient's fixed-point words and the largest |dL/d rgb| (colour_fixed_point.glsl).
              const int64_t colour_values = colour_grad ? meshes.vertex_count * 3 : 1;
@@ -490,7 +487,8 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
                        inout(slots),       in(raw_rgb),       in(or_any(gy[3])),
                        in(meshes.attributes), edges ? out(moved) : in(moved), in(edges ? edge_pixels : list),
                        in(counters),       in(or_any(g_normals)), in(colors_or_any),
-                       edges || !colour_grad ? in(accumulator) : inout(accumulator), in(largest)};
+                       edges || !colour_grad ? in(accumulator) : inout(accumulator), in(largest),
+                       in(meshes.texels)};
              };
              if (pairs) {
                Node edges = make_node("render_backward.edges", "render/render_backward_edges", bindings(true),

@@ -97,8 +97,9 @@ class MeshLibrary {
 // Gradients: with respect to `poses` (all 12 entries of [R | t], not only rotations) and `intrinsics`, from depth,
 // xyz, normals and rgb (the surface seen at each pixel: its position, interpolated colour and normal, the shading)
 // and, with settings.antialias, from the mask and rgb at silhouette edges; with respect to MeshTensors::colors
-// from rgb (summed per vertex in 64-bit fixed point, so deterministic). A loss on rgb with a textured mesh in the
-// library fails at backward() (not differentiated yet); crops, mesh ids and mesh geometry get none.
+// from rgb (summed per vertex in 64-bit fixed point, so deterministic). Textured meshes pass the rgb's gradient
+// through the bilinear lookup's derivative to the pose (the texels themselves get none); crops, mesh ids and mesh
+// geometry get none.
 struct RenderTensors {
   Tensor rgb;        // [N, 3, H, W] in [0, 1] (antialiased with settings.antialias)
   Tensor depth;      // [N, 1, H, W] camera z in mm, 0 where empty

@@ -84,6 +84,10 @@ void main() {
       float rdv = max(2.0 * ndl * ndl - 1.0, 0.0);
       float highlight = ndl > 0.0 ? pow(rdv, pc.shininess) : 0.0;
       vec3 albedo = coloured ? w.x * col0 + w.y * col1 + w.z * col2 : vec3(pc.default_r, pc.default_g, pc.default_b);
+      // A texture replaces the colour: albedo = T(sum_i w_i uv_i), d albedo / d w_i = dT/du u_i + dT/dv v_i.
+      bool textured = TEXTURES && (flags & MESH_HAS_TEXTURE) != 0u;
+      vec3 d_du = vec3(0.0), d_dv = vec3(0.0);
+      if (textured) albedo = sample_texture_grad(pt.s, w.x * a1.zw + w.y * b1.zw + w.z * d1.zw, d_du, d_dv);
       float light = pc.ambient + pc.diffuse * ndl;
       vec3 g_albedo = vec3(0.0), g_normal = vec3(0.0), g_p = vec3(0.0);
       if (HAS_GRGB) {
@@ -110,7 +114,10 @@ void main() {
       vec3 g_object = transpose(rot) * g_p, g_n_model = transpose(rot) * g_m;
       gw += vec3(dot(g_object, v0), dot(g_object, v1), dot(g_object, v2));
       if (smooth_normals) gw += vec3(dot(g_n_model, a0.xyz), dot(g_n_model, b0.xyz), dot(g_n_model, d0.xyz));
-      if (coloured) gw += vec3(dot(g_albedo, col0), dot(g_albedo, col1), dot(g_albedo, col2));
+      if (textured)
+        gw += dot(g_albedo, d_du) * vec3(a1.z, b1.z, d1.z) + dot(g_albedo, d_dv) * vec3(a1.w, b1.w, d1.w);
+      else if (coloured)
+        gw += vec3(dot(g_albedo, col0), dot(g_albedo, col1), dot(g_albedo, col2));
       if (COLOUR_GRAD && live) {  // albedo = sum_i w_i c_i: vertex i's colour gets w_i g_albedo
         int e = colour_exponent(uintBitsToFloat(largest[0]));
         for (uint c = 0u; c < 3u; ++c) {

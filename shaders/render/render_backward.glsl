@@ -25,6 +25,7 @@ layout(constant_id = 6) const bool HAS_GNORMALS = false;
 layout(constant_id = 5) const bool ANTIALIAS = false;  // the forward antialiased mask and colour (else no pairs)
 layout(constant_id = 7) const bool COLOR_TENSOR = false;  // the albedo from the Colors binding (MeshTensors::colors)
 layout(constant_id = 8) const bool COLOUR_GRAD = false;   // and the gradient with respect to it
+layout(constant_id = 9) const bool TEXTURES = false;      // some mesh of the library has a texture
 
 layout(std430, binding = 0) readonly buffer Keys { uvec2 keys[]; };
 layout(std430, binding = 2) readonly buffer Indices { uvec4 indices[]; };
@@ -56,11 +57,13 @@ layout(std430, binding = 20) readonly buffer Colors { float colors[]; };  // [li
 // The colour gradient's fixed-point words [vertices, 3, 2] and the largest |dL/d rgb| (colour_fixed_point.glsl).
 layout(std430, binding = 21) buffer ColourAccumulator { uint colour_accumulator[]; };
 layout(std430, binding = 22) readonly buffer Largest { uint largest[]; };
+layout(std430, binding = 23) readonly buffer Texels { uint texels[]; };  // RGBA8 (render/resolve.comp's)
 #define COLOUR_ACCUMULATOR colour_accumulator
 #include "colour_fixed_point.glsl"
 
 vec3 vertex_color(uint v) { return vec3(colors[3u * v], colors[3u * v + 1u], colors[3u * v + 2u]); }
 #include "edges.glsl"
+#include "texture.glsl"
 
 // 16 partials: [R | t] row-major (12), then K' (fx, fy, cx, cy).
 struct Partials16 {

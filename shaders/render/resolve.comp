@@ -31,21 +31,7 @@ layout(std430, binding = 14) readonly buffer Colors { float colors[]; };  // [li
 
 vec3 vertex_color(uint v) { return vec3(colors[3u * v], colors[3u * v + 1u], colors[3u * v + 2u]); }
 
-vec3 texel(uint first, uint w, int x, int y) { return unpackUnorm4x8(texels[first + uint(y) * w + uint(x)]).rgb; }
-
-// Bilinear, repeating; v = 0 is the bottom row of the image.
-vec3 sample_texture(ItemSetup s, vec2 uv) {
-  uint w = s.extra.x, h = s.extra.y;
-  vec2 f = vec2(fract(uv.x) * float(w), (1.0 - fract(uv.y)) * float(h)) - 0.5;
-  vec2 i0 = floor(f);
-  vec2 a = f - i0;
-  int x0 = int(i0.x), y0 = int(i0.y);
-  int xa = (x0 + int(w)) % int(w), xb = (x0 + 1) % int(w);
-  int ya = (y0 + int(h)) % int(h), yb = (y0 + 1) % int(h);
-  vec3 top = mix(texel(s.mesh.w, w, xa, ya), texel(s.mesh.w, w, xb, ya), a.x);
-  vec3 bottom = mix(texel(s.mesh.w, w, xa, yb), texel(s.mesh.w, w, xb, yb), a.x);
-  return mix(top, bottom, a.y);
-}
+#include "texture.glsl"
 
 void main() {
   uint hw = pc.width * pc.height;

@@ -44,6 +44,25 @@ const Mesh& sphere_mesh() {
   return m;
 }
 
+// `m` with a 13 x 11 texture of smooth colour waves, mapped by a planar projection of its positions (texture
+// coordinates beyond [0, 1] repeat): the texture's derivative moves the colour with the pose.
+Mesh textured(Mesh m) {
+  m.texture.width = 13;
+  m.texture.height = 11;
+  for (int y = 0; y < m.texture.height; ++y)
+    for (int x = 0; x < m.texture.width; ++x) {
+      auto channel = [&](double phase) { return uint32_t(127.5 + 100 * std::sin(0.9 * x + 1.3 * y + phase)); };
+      m.texture.rgba.push_back(channel(0) | channel(2) << 8 | channel(4) << 16 | 255u << 24);
+    }
+  m.uvs.clear();
+  for (size_t v = 0; v < m.vertex_count(); ++v) {
+    const float* p = &m.positions[3 * v];
+    m.uvs.push_back(0.5f + (p[0] + 0.7f * p[1]) / 45.0f);
+    m.uvs.push_back(0.5f + (p[2] - 0.3f * p[1]) / 35.0f);
+  }
+  return m;
+}
+
 // An open mesh (boundary edges): a bent strip of four triangles.
 const Mesh& strip_mesh() {
   static const Mesh m = [] {
@@ -218,6 +237,12 @@ const std::vector<SceneCase>& scene_cases() {
                  {{0.4, 0.5, 0.2}, {-0.3, 0.9, -0.4}}, {{3, -2, 420}, {-4, 3, 380}}, false, true});
     v.push_back({"composite_colours/sphere_crop_17x15", Output::Composite, 17, 15, 1, {&sphere_mesh()},
                  {{0.2, -0.4, 0.3}}, {{1, -1, 350}}, true, true});
+    // Textures: the colour's gradient through the bilinear lookup into the pose.
+    static const Mesh textured_box = textured(box_mesh()), textured_sphere = textured(sphere_mesh());
+    v.push_back({"rgb_antialiased_textured/box_23x17_batch2", Output::Rgb, 23, 17, 1, {&textured_box, &textured_box},
+                 {{0.4, 0.5, 0.2}, {-0.3, 0.9, -0.4}}, {{3, -2, 420}, {-4, 3, 380}}});
+    v.push_back({"composite_textured/sphere_crop_17x15", Output::Composite, 17, 15, 1, {&textured_sphere},
+                 {{0.2, -0.4, 0.3}}, {{1, -1, 350}}, true});
     v.push_back({"composite/box_crop_23x17_batch2", Output::Composite, 23, 17, 1, {box, box},
                  {{0.4, 0.5, 0.2}, {-0.3, 0.9, -0.4}}, {{3, -2, 420}, {-4, 3, 380}}, true});
     // Normals: interpolated on the sphere, per face on the box (the rotation alone moves them there).
