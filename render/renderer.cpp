@@ -437,18 +437,25 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
                fail(
                    "render: a loss depends on the mask, which has no gradient without RenderSettings::antialias "
                    "(a binary mask is flat almost everywhere)");
-             const uint64_t partial_bytes = uint64_t(N) * 48 * hw * 4;
-             if (partial_bytes > g.device().profile().max_storage_buffer_range)
-               fail(
-                   "render: the gradient of {} images of {}x{} needs {:.0f} MiB of per-pixel partials in one binding, "
-                   "more than the {} MiB of '{}'; render fewer or smaller images per node",
-                   N, width, height, partial_bytes / 1048576.0, g.device().profile().max_storage_buffer_range >> 20,
-                   g.device().profile().name);
-             Tensor partials = g.temporary("render_backward.partials", {N, 3, 16, height, width});
-             Tensor slots = g.temporary("render_backward.slots", {N, 3, height, width}, DType::I32);
-             auto or_any = [&](const Tensor& t) { return t.valid() ? t : raw_mask; };
              // The pairs' work only where a loss reaches the antialiased mask or colour.
              const bool pairs = antialias && (gy[0].valid() || gy[3].valid());
+             // One item per image: the kernels sum their contributions per workgroup (REDUCE in
+             // render_backward.glsl). Scenes of several items keep a contribution per pixel with the item it
+             // belongs to (its slot), summed per item by render/render_grad_sum.comp.
+             const bool reduce = G == 1;
+             const uint32_t parts = pairs ? 2 : 1;
+             const uint64_t partial_bytes = uint64_t(N) * 48 * hw * 4;
+             if (!reduce && partial_bytes > g.device().profile().max_storage_buffer_range)
+               fail(
+                   "render: the gradient of {} scenes of {} items in {}x{} needs {:.0f} MiB of per-pixel partials in "
+                   "one binding, more than the {} MiB of '{}'; render fewer or smaller images per node",
+                   N, G, width, height, partial_bytes / 1048576.0, g.device().profile().max_storage_buffer_range >> 20,
+                   g.device().profile().name);
+             Tensor partials = reduce ? g.temporary("render_backward.group_sums", {N, parts, shading_groups, 16})
+                                      : g.temporary("render_backward.partials", {N, 3, 16, height, width});
+             Tensor slots = reduce ? g.temporary("render_backward.no_slots", {1}, DType::I32)
+                                   : g.temporary("render_backward.slots", {N, 3, height, width}, DType::I32);
+             auto or_any = [&](const Tensor& t) { return t.valid() ? t : raw_mask; };
              // The colours' gradient where they require it and a loss reaches rgb (else it is zero).
              const bool colour_grad = has_colors && colors.requires_grad() && gy[3].valid();
              const std::vector<uint32_t> spec = {has_crop,
@@ -460,7 +467,9 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
                                                  g_normals.valid() ? 1u : 0u,
                                                  has_colors ? 1u : 0u,
                                                  colour_grad ? 1u : 0u,
-                                                 meshes.textured ? 1u : 0u};
+                                                 meshes.textured ? 1u : 0u,
+                                                 reduce ? 1u : 0u,
+                                                 parts};
              Tensor moved = pairs ? g.temporary("render_backward.rgb_grad_moved", {N, 3, height, width}) : raw_rgb;
              // The colour gradient's fixed-point words and the largest |dL/d rgb| (colour_fixed_point.glsl).
              const int64_t colour_values = colour_grad ? meshes.vertex_count * 3 : 1;
@@ -472,19 +481,22 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
                                       {uint32_t(2 * colour_values)});
                g.dispatch(std::move(clear));
              }
-             Node clear = make_node("render_backward.clear", "render/render_backward_clear",
-                                    {out(slots), in(or_any(gy[3])), colour_grad ? inout(largest) : in(largest)},
-                                    pixel_groups, {colour_grad ? 1u : 0u});
-             clear.set_push(push);
-             g.dispatch(std::move(clear));
+             if (!reduce || colour_grad) {
+               Node clear = make_node("render_backward.clear", "render/render_backward_clear",
+                                      {out(slots), in(or_any(gy[3])), colour_grad ? inout(largest) : in(largest)},
+                                      pixel_groups, {colour_grad ? 1u : 0u, reduce ? 0u : 1u});
+               clear.set_push(push);
+               g.dispatch(std::move(clear));
+             }
              // The edge pixels' pass writes the pairs' partials and the moved colour gradient; the covered pixels'
              // pass reads that and adds the surface's partials and the colours' gradient.
              auto bindings = [&](bool edges) -> std::vector<Binding> {
                return {in(keys),           in(setup),         in(meshes.indices),
                        in(meshes.positions), in(meshes.neighbours), in(intrinsics),
                        in(crop_or_any),    in(raw_mask),      in(or_any(gy[0])),
-                       in(or_any(gy[1])),  in(or_any(gy[2])), edges || !pairs ? out(partials) : inout(partials),
-                       inout(slots),       in(raw_rgb),       in(or_any(gy[3])),
+                       in(or_any(gy[1])),  in(or_any(gy[2])),
+                       edges || !pairs ? out(partials) : inout(partials),
+                       reduce ? in(slots) : inout(slots), in(raw_rgb), in(or_any(gy[3])),
                        in(meshes.attributes), edges ? out(moved) : in(moved), in(edges ? edge_pixels : list),
                        in(counters),       in(or_any(g_normals)), in(colors_or_any),
                        edges || !colour_grad ? in(accumulator) : inout(accumulator), in(largest),
@@ -503,12 +515,18 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
              Tensor pose_grad = g.temporary("render_backward.poses", {B, 3, 4});
              Tensor k_grad = g.temporary("render_backward.intrinsics", {B, 4});
              constexpr uint32_t kChunk = 4096;  // pixels a summing workgroup walks (CHUNK in render_grad_sum.comp)
-             const uint32_t chunks = uint32_t((hw + kChunk - 1) / kChunk);
-             Tensor chunk_sums = g.temporary("render_backward.chunk_sums", {B, int64_t(chunks), 16});
-             Node sum = make_node("render_backward.sum", "render/render_grad_sum",
-                                  {in(partials), in(slots), out(chunk_sums)}, {chunks, uint32_t(B), 1}, {kChunk});
-             sum.set_push(push);
-             g.dispatch(std::move(sum));
+             // Per item, the records render/render_grad_finish.comp adds up in order: the workgroups' sums, or
+             // with a contribution per pixel the sums over chunks of pixels.
+             uint32_t chunks = parts * shading_groups;
+             Tensor chunk_sums = partials;
+             if (!reduce) {
+               chunks = uint32_t((hw + kChunk - 1) / kChunk);
+               chunk_sums = g.temporary("render_backward.chunk_sums", {B, int64_t(chunks), 16});
+               Node sum = make_node("render_backward.sum", "render/render_grad_sum",
+                                    {in(partials), in(slots), out(chunk_sums)}, {chunks, uint32_t(B), 1}, {kChunk});
+               sum.set_push(push);
+               g.dispatch(std::move(sum));
+             }
              Node finish = make_node("render_backward.finish", "render/render_grad_finish",
                                      {in(chunk_sums), in(crop_or_any), out(pose_grad), out(k_grad)},
                                      grid_1d(16 * B, 64), {has_crop, chunks});

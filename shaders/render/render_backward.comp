@@ -146,4 +146,5 @@ void main() {
   if (live) store(image, hw, 0u, x, slot, g);
   i += stride;
   } while (i < count);
+  write_group_sum(image, 0u);
 }

@@ -26,6 +26,11 @@ layout(constant_id = 5) const bool ANTIALIAS = false;  // the forward antialiase
 layout(constant_id = 7) const bool COLOR_TENSOR = false;  // the albedo from the Colors binding (MeshTensors::colors)
 layout(constant_id = 8) const bool COLOUR_GRAD = false;   // and the gradient with respect to it
 layout(constant_id = 9) const bool TEXTURES = false;      // some mesh of the library has a texture
+// One item per image: every contribution is the image's item's, so each lane sums its pixels' and each workgroup
+// its lanes' (fixed orders), and the Partials binding holds one record per workgroup, [images, PARTS, groups, 16]
+// (part 0 render/render_backward.comp's, part 1 render/render_backward_edges.comp's), not one per pixel.
+layout(constant_id = 10) const bool REDUCE = false;
+layout(constant_id = 11) const uint PARTS = 1;
 
 layout(std430, binding = 0) readonly buffer Keys { uvec2 keys[]; };
 layout(std430, binding = 2) readonly buffer Indices { uvec4 indices[]; };
@@ -37,8 +42,9 @@ layout(std430, binding = 7) readonly buffer Mask { float mask[]; };        // [i
 layout(std430, binding = 8) readonly buffer GradMask { float g_mask[]; };  // of the antialiased mask
 layout(std430, binding = 9) readonly buffer GradDepth { float g_depth[]; };
 layout(std430, binding = 10) readonly buffer GradXyz { float g_xyz[]; };   // [images, 3, H, W]
-layout(std430, binding = 11) writeonly buffer Partials { float partials[]; };  // [images, 3, 16, H, W]
-layout(std430, binding = 12) writeonly buffer Slots { int slots[]; };          // [images, 3, H, W], -1: none
+// [images, 3, 16, H, W], or with REDUCE [images, PARTS, groups, 16]
+layout(std430, binding = 11) writeonly buffer Partials { float partials[]; };
+layout(std430, binding = 12) writeonly buffer Slots { int slots[]; };  // [images, 3, H, W], -1: none (not REDUCE)
 layout(std430, binding = 13) readonly buffer Rgb { float rgb[]; };            // [images, 3, H, W] before antialiasing
 layout(std430, binding = 14) readonly buffer GradRgb { float g_rgb[]; };      // of the antialiased image
 layout(std430, binding = 15) readonly buffer Attributes { vec4 attributes[]; };  // (n, r), (g, b, u, v) per vertex
@@ -86,7 +92,25 @@ vec3 screen_backward(vec2 g_u, vec3 x, vec4 k, inout vec4 g_k) {
   return vec3(g_u.x * k.x * iz, g_u.y * k.y * iz, -(g_u.x * k.x * x.x + g_u.y * k.y * x.y) * iz * iz);
 }
 
+Partials16 zero_partials() {
+  Partials16 g;
+  g.r = mat3(0.0);
+  g.t = vec3(0.0);
+  g.k = vec4(0.0);
+  return g;
+}
+
+Partials16 lane_sum = Partials16(mat3(0.0), vec3(0.0), vec4(0.0));  // REDUCE: this lane's contributions so far
+
 void store(uint image, uint hw, uint kind, uint p, int slot, Partials16 g) {
+  if (REDUCE) {
+    if (slot >= 0) {
+      lane_sum.r += g.r;
+      lane_sum.t += g.t;
+      lane_sum.k += g.k;
+    }
+    return;
+  }
   uint base = (image * 3u + kind) * 16u * hw + p;
   for (uint row = 0u; row < 3u; ++row) {
     for (uint c = 0u; c < 3u; ++c) partials[base + (4u * row + c) * hw] = g.r[c][row];
@@ -96,12 +120,26 @@ void store(uint image, uint hw, uint kind, uint p, int slot, Partials16 g) {
   slots[(image * 3u + kind) * hw + p] = slot;
 }
 
-Partials16 zero_partials() {
-  Partials16 g;
-  g.r = mat3(0.0);
-  g.t = vec3(0.0);
-  g.k = vec4(0.0);
-  return g;
+shared float group_sums[16][64];
+
+// REDUCE: the workgroup's sum of its lanes' (a fixed tree), written as its record of part `part`. Call it where
+// every lane of the workgroup arrives (after the pixel loop).
+void write_group_sum(uint image, uint part) {
+  if (!REDUCE) return;
+  uint lane = gl_LocalInvocationID.x;
+  for (uint row = 0u; row < 3u; ++row) {
+    for (uint c = 0u; c < 3u; ++c) group_sums[4u * row + c][lane] = lane_sum.r[c][row];
+    group_sums[4u * row + 3u][lane] = lane_sum.t[row];
+  }
+  for (uint j = 0u; j < 4u; ++j) group_sums[12u + j][lane] = lane_sum.k[j];
+  barrier();
+  for (uint half_size = 32u; half_size > 0u; half_size >>= 1u) {
+    if (lane < half_size)
+      for (uint j = 0u; j < 16u; ++j) group_sums[j][lane] += group_sums[j][lane + half_size];
+    barrier();
+  }
+  if (lane < 16u)
+    partials[((image * PARTS + part) * gl_NumWorkGroups.x + gl_WorkGroupID.x) * 16u + lane] = group_sums[lane][0];
 }
 
 vec3 colour(uint image, uint hw, uint p) {

@@ -8,6 +8,7 @@
 #include "render_common.glsl"
 layout(local_size_x = 64) in;
 layout(constant_id = 0) const bool COLOUR_GRAD = false;
+layout(constant_id = 1) const bool SLOTS = true;  // false: the gradient sums per workgroup (REDUCE), no slots
 
 layout(std430, binding = 0) writeonly buffer Slots { int slots[]; };  // [images, 3, H, W]
 layout(std430, binding = 1) readonly buffer GradRgb { float g_rgb[]; };  // [images, 3, H, W]
@@ -19,7 +20,7 @@ void main() {
   uint hw = pc.width * pc.height;
   uint x = gl_GlobalInvocationID.x, image = gl_WorkGroupID.y, lane = gl_LocalInvocationID.x;
   bool live = x < hw;
-  if (live)
+  if (SLOTS && live)
     for (uint kind = 0u; kind < 3u; ++kind) slots[(image * 3u + kind) * hw + x] = -1;
   if (COLOUR_GRAD) {
     uint bits = 0u;

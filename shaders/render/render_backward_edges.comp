@@ -73,4 +73,5 @@ void main() {
     }
     i += stride;
   } while (i < count);
+  write_group_sum(image, 1u);
 }

@@ -220,12 +220,6 @@ void run_bench_render(const Options& o) {
         for (int batch : o.batches) {
           int w = size, h = size == 112 ? 112 : 480;
           std::vector<RenderItem> items = views(scene.mesh, batch, size == 112, 7);
-          // The gradient's per-pixel partials (48 floats a pixel) must fit one storage binding.
-          if (uint64_t(batch) * uint64_t(w) * uint64_t(h) * 48 * 4 > dev->profile().max_storage_buffer_range) {
-            fmt::print("{:<14} {:>9} {:>5}   skipped: the gradient's per-pixel partials exceed one storage binding\n",
-                       scene.label, fmt::format("{}x{}", w, h), batch);
-            continue;
-          }
           Timing f = time_compute(dev, scene.mesh, items, w, h, aa, o.repeats, false);
           Timing b = time_compute(dev, scene.mesh, items, w, h, aa, o.repeats, o.profile, Gradient::Poses);
           Timing c = time_compute(dev, scene.mesh, items, w, h, aa, o.repeats, false, Gradient::PosesAndColours);
