@@ -42,24 +42,9 @@ void main() {
     vec2 here = vec2(int(column) - pc.origin_x, int(row) - pc.origin_y);
     uint id = keys[image * hw + x].x;
     vec4 own = value(image, hw, x), result = own;
-    // Neighbours left, right, up, down; the pair is always (left or upper pixel, right or lower pixel).
     for (uint d = 0u; d < 4u; ++d) {
-      bool horizontal = d < 2u, first = (d & 1u) == 0u;  // first: the neighbour is the pair's p
-      if (horizontal ? (first ? column == 0u : column + 1u == pc.width) : (first ? row == 0u : row + 1u == pc.height))
-        continue;
-      uint y = horizontal ? (first ? x - 1u : x + 1u) : (first ? x - pc.width : x + pc.width);
-      uint id_y = keys[image * hw + y].x;
-      if (id_y == id) continue;
-      vec2 there = here + (horizontal ? vec2(first ? -1.0 : 1.0, 0.0) : vec2(0.0, first ? -1.0 : 1.0));
-      PairEdge e = first ? pair_edge(image, id_y, id, there, here, horizontal)
-                         : pair_edge(image, id, id_y, here, there, horizontal);
-      if (!e.found) continue;
-      bool moves_other;
-      float w = pair_weight(e, moves_other);
-      // The pixel that moves: the other one (not the front's) when moves_other. Is it this one?
-      bool front_is_here = e.front_is_q == first;
-      bool this_moves = moves_other ? !front_is_here : front_is_here;
-      if (this_moves) result += w * (value(image, hw, y) - own);
+      Neighbour n = neighbour(image, hw, x, row, column, here, id, d);
+      if (n.e.found && n.this_moves) result += n.w * (value(image, hw, n.y) - own);
     }
     if (live) {
       uint plane = image * 3u * hw + x;

@@ -155,4 +155,36 @@ float pair_weight(PairEdge e, out bool moves_other) {
   return moves_other ? e.t - 0.5 : 0.5 - e.t;
 }
 
+// Pixel x's neighbour d (0 left, 1 right, 2 up, 3 down) and their pair, which is always (left or upper pixel,
+// right or lower pixel), as the antialiasing (render/antialias.comp) and its gradient
+// (render/render_backward_edges.comp) walk them.
+struct Neighbour {
+  bool inside;      // in the image (else nothing else is set)
+  uint y, id;       // its pixel and the triangle id it shows
+  vec2 at;          // its position relative to the origin
+  PairEdge e;       // the pair's edge; e.found false when the pair blends nothing
+  bool this_moves;  // with e.found: the antialiasing moves pixel x towards y (else y towards x)
+  float w;          // with e.found: by this weight
+};
+
+Neighbour neighbour(uint image, uint hw, uint x, uint row, uint column, vec2 here, uint id, uint d) {
+  Neighbour n;
+  n.e.found = false;
+  bool horizontal = d < 2u, first = (d & 1u) == 0u;  // first: the neighbour is the pair's p
+  n.inside = !(horizontal ? (first ? column == 0u : column + 1u == pc.width)
+                          : (first ? row == 0u : row + 1u == pc.height));
+  if (!n.inside) return n;
+  n.y = horizontal ? (first ? x - 1u : x + 1u) : (first ? x - pc.width : x + pc.width);
+  n.id = keys[image * hw + n.y].x;
+  n.at = here + (horizontal ? vec2(first ? -1.0 : 1.0, 0.0) : vec2(0.0, first ? -1.0 : 1.0));
+  if (n.id == id) return n;
+  n.e = first ? pair_edge(image, n.id, id, n.at, here, horizontal) : pair_edge(image, id, n.id, here, n.at, horizontal);
+  if (!n.e.found) return n;
+  bool moves_other;
+  n.w = pair_weight(n.e, moves_other);
+  bool front_is_here = n.e.front_is_q == first;
+  n.this_moves = moves_other ? !front_is_here : front_is_here;
+  return n;
+}
+
 #endif

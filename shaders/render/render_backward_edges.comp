@@ -32,28 +32,15 @@ void main() {
     owned_ids[0] = EMPTY_ID;
     owned_ids[1] = EMPTY_ID;
     for (uint d = 0u; d < 4u; ++d) {
-      bool horizontal = d < 2u, first = (d & 1u) == 0u;  // first: the neighbour is the pair's p
-      if (horizontal ? (first ? column == 0u : column + 1u == pc.width) : (first ? row == 0u : row + 1u == pc.height))
-        continue;
-      uint y = horizontal ? (first ? x - 1u : x + 1u) : (first ? x - pc.width : x + pc.width);
-      uint id_y = keys[image * hw + y].x;
-      vec2 there = here + (horizontal ? vec2(first ? -1.0 : 1.0, 0.0) : vec2(0.0, first ? -1.0 : 1.0));
-      PairEdge e;
-      e.found = false;
-      if (ANTIALIAS && id_y != id)
-        e = first ? pair_edge(image, id_y, id, there, here, horizontal) : pair_edge(image, id, id_y, here, there, horizontal);
-      if (!first) {
-        owned[horizontal ? 0 : 1] = e;
-        owned_ids[horizontal ? 0 : 1] = id_y;
+      Neighbour n = neighbour(image, hw, x, row, column, here, id, d);
+      if (d == 1u || d == 3u) {  // the pairs this pixel owns
+        owned[d == 1u ? 0 : 1] = n.e;
+        owned_ids[d == 1u ? 0 : 1] = n.inside ? n.id : EMPTY_ID;
       }
-      if (!HAS_GRGB || !e.found) continue;
-      bool moves_other;
-      float w = pair_weight(e, moves_other);
-      bool front_is_here = e.front_is_q == first;
-      bool this_moves = moves_other ? !front_is_here : front_is_here;
+      if (!HAS_GRGB || !n.e.found) continue;
       // out_moved = c_moved + w (c_other - c_moved): c_moved keeps 1 - w of the moved pixel's gradient, c_other gets w.
-      if (this_moves) g_colour -= w * g_own;
-      else g_colour += w * colour_grad(image, hw, y);
+      if (n.this_moves) g_colour -= n.w * g_own;
+      else g_colour += n.w * colour_grad(image, hw, n.y);
     }
     if (live && HAS_GRGB) {
       uint plane = image * 3u * hw + x;
