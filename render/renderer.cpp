@@ -402,7 +402,7 @@ RenderTensors render(const MeshTensors& meshes, Tensor mesh_ids, Tensor poses, T
   Tensor crop_or_any = crops.valid() ? crops : intrinsics;  // bound, unread without a crop
   const std::array<uint32_t, 3> pixel_groups = {uint32_t((hw + 63) / 64), uint32_t(N), 1};
   const Tensor raw_mask = result.mask, raw_rgb = result.rgb;
-  result.coverage = raw_mask;
+  result.coverage = g.view(raw_mask, raw_mask.shape());  // the same bytes, outside the gradient
   Tensor edge_pixels;  // with antialiasing: per image, the pixels with a neighbour showing another triangle
   if (settings.antialias) {
     Tensor mask = g.temporary("render.mask_antialiased", {N, 1, height, width});

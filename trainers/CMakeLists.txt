@@ -6,7 +6,7 @@
 #   tracking/        the tracking loop and render-and-compare alignment
 #   bop_pose/        BOP pose training shared by PoseLecTr and STPose
 #   relocalization/  camera pose (VGG19 + LSA) and event-camera pose
-#   tools/           running a torchvision model, sweeps, the MLP example
+#   tools/           running a torchvision model, sweeps, the MLP example, fitting a model's vertex colours
 add_library(vkpose_trainers STATIC
   io/checkpoint.cpp
   io/safetensors.cpp
@@ -26,6 +26,7 @@ add_library(vkpose_trainers STATIC
   bop_pose/stpose.cpp
   relocalization/camera_pose.cpp
   relocalization/event_pose.cpp
+  tools/fit_colours.cpp
   tools/mlp_example.cpp
   tools/run_model.cpp
   tools/sweep.cpp)
@@ -38,6 +39,7 @@ add_executable(vkpose_cli
   cli/ablate_command.cpp
   cli/commands.cpp
   cli/eval_command.cpp
+  cli/fit_colours_command.cpp
   cli/eval_rmtrack_command.cpp
   cli/label_command.cpp
   cli/main.cpp

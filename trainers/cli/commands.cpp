@@ -17,6 +17,7 @@ void register_train_camera_pose(CLI::App& train);
 void register_train_event_pose(CLI::App& train);
 void register_train_rmtrack(CLI::App& train);
 void register_track(CLI::App& app);
+void register_fit_colours(CLI::App& app);
 void register_run(CLI::App& app);
 void register_render(CLI::App& app);
 void register_synth(CLI::App& app);
@@ -35,6 +36,7 @@ void register_commands(CLI::App& app) {
   register_ablate(app);
   register_sweep(app);
   register_track(app);
+  register_fit_colours(app);
   register_label(app);
   auto* train = app.add_subcommand("train", "Train a model");
   train->require_subcommand(1);

@@ -45,6 +45,7 @@ RmtrackDataset::RmtrackDataset(const RmtrackDatasetOptions& o) : options_(o) {
         s.gt_index = int(k);
         s.rgb_path = bop::rgb_path(scene.dir, im_id);
         s.depth_path = bop::depth_path(scene.dir, im_id);
+        s.mask_visib_path = bop::mask_visib_path(scene.dir, im_id, int(k));
         s.depth_scale = camera.depth_scale;
         s.gt.R = instances[k].R_m2c;
         s.gt.t_m = instances[k].t_m2c_m;

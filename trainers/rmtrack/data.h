@@ -21,6 +21,7 @@ struct RmtrackSample {
   int scene_id = 0, im_id = 0, obj_id = 0, gt_index = 0;
   std::string rgb_path;
   std::string depth_path;    // the image's depth PNG (BOP's depth/), which may not exist
+  std::string mask_visib_path;  // the instance's visible mask (BOP's mask_visib/), which may not exist
   double depth_scale = 1.0;  // its PNG value * depth_scale = millimetres (scene_camera.json)
   metrics::Pose gt;  // metres
   Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
