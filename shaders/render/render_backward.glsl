@@ -1,9 +1,11 @@
 #ifndef VKPOSE_RENDER_BACKWARD_GLSL
 #define VKPOSE_RENDER_BACKWARD_GLSL
 // Shared by the render node's gradient kernels (render/render_backward_edges.comp, then render/render_backward.comp):
-// the gradient with respect to each item's pose [R | t] and K' (fx, fy, cx, cy), pixel by pixel. Every pixel gets
-// three contributions of 16 partials, each with the slot (item in the image) it belongs to, which
-// render/render_grad_sum.comp sums per item in a fixed order (deterministic, no atomics):
+// the gradient with respect to each item's pose [R | t] and K' (fx, fy, cx, cy), pixel by pixel, and with
+// COLOUR_GRAD the per-vertex colours' (a fixed-point scatter, colour_fixed_point.glsl). Every pixel gets three
+// contributions of 16 partials, each with the slot (item in the image) it belongs to; with one item per image
+// (REDUCE) lanes and workgroups sum them in a fixed order, else they are stored per pixel and
+// render/render_grad_sum.comp sums them per item in a fixed order (deterministic either way, no float atomics):
 // 0. the surface seen at the pixel: depth, object coordinates and the shaded colour as functions of the triangle's
 //    camera-frame corners X_i = R v_i + t and the pixel's ray r = ((u - cx) / fx, (v - cy) / fy, 1): depth
 //    z = n.X_0 / n.r with n = (X_1 - X_0) x (X_2 - X_0), barycentrics w_i = r.(X_j x X_k) / r.n, the object point
