@@ -58,8 +58,11 @@ Tensor render_depth_loss(const RenderTensors& r, Tensor observed, double scale_m
   Tensor x = scale(sub(r.depth, observed_mm), float(1.0 / scale_mm));
   Tensor x2 = mul(x, x);
   Tensor rho = div(x2, scale(x2, 1.0f, 1.0f));
-  // The mean over the pixels that count; max(count, 1) keeps a rendering without any at 0.
-  return div(sum(mul(weight, rho)), scale(relu(scale(sum(weight), 1.0f, -1.0f)), 1.0f, 1.0f));
+  return mean_over_count(sum(mul(weight, rho)), sum(weight));
+}
+
+Tensor mean_over_count(Tensor sum, Tensor count) {
+  return div(sum, scale(relu(scale(count, 1.0f, -1.0f)), 1.0f, 1.0f));  // max(count, 1) = relu(count - 1) + 1
 }
 
 }  // namespace vkp

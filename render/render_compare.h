@@ -28,6 +28,9 @@ Tensor render_compare_loss(const RenderTensors& rendering, Tensor window, double
 // window (crop_resize): their ratio undoes the bilinear blend with pixels without depth.
 Tensor render_depth_loss(const RenderTensors& rendering, Tensor observed, double scale_mm);
 
+// sum / max(count, 1) for counts of whole elements: a mean over what counted, 0 rather than 0 / 0 when nothing did.
+Tensor mean_over_count(Tensor sum, Tensor count);
+
 // Per-channel Gaussian blur of x [N, 3, H, W] (standard deviation sigma pixels, zero padding), as two 1-D
 // depthwise convolutions.
 Tensor gaussian_blur(Tensor x, double sigma);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <map>
 
 #include "data/bop.h"
 #include "layers/ops/crop_resize.h"
@@ -10,6 +11,7 @@
 #include "layers/ops/reduce.h"
 #include "layers/ops/shape.h"
 #include "layers/optimizers.h"
+#include "render/render_compare.h"
 #include "render/renderer.h"
 #include "runtime/error.h"
 #include "runtime/graph.h"
@@ -81,6 +83,20 @@ FitColoursResult fit_vertex_colours(std::shared_ptr<Device> device, RmtrackDatas
   const int64_t V = int64_t(library.vertex_count());
   std::vector<float> start = o.from_grey ? std::vector<float>(size_t(3 * V), 0.5f) : library.vertex_colors({0.5f, 0.5f, 0.5f});
 
+  // Each sample's visible mask (1 where the instance shows; everywhere where the dataset has none), decoded once.
+  std::map<const RmtrackSample*, std::vector<float>> visible;
+  auto visible_mask = [&](const RmtrackSample* s) -> const std::vector<float>& {
+    auto [at, fresh] = visible.try_emplace(s);
+    if (!fresh) return at->second;
+    if (!fs::exists(s->mask_visib_path)) return at->second = std::vector<float>(hw, 1.0f);
+    const data::ImageU8 mask = bop::read_mask(s->mask_visib_path);
+    if (mask.width != W || mask.height != H)
+      fail("fit colours: mask '{}' is {}x{}, its frame {}x{}", s->mask_visib_path, mask.width, mask.height, W, H);
+    at->second.resize(hw);
+    for (size_t i = 0; i < hw; ++i) at->second[i] = mask.pixels[i * size_t(mask.channels)] > 127 ? 1.0f : 0.0f;
+    return at->second;
+  };
+
   // The inputs of a batch of samples.
   RenderAlignOptions window_options;
   window_options.window_scale = o.window_scale;
@@ -95,14 +111,8 @@ FitColoursResult fit_vertex_colours(std::shared_ptr<Device> device, RmtrackDatas
       crops.insert(crops.end(), {float(w.x0), float(w.y0), float(w.width), float(w.height)});
       const std::shared_ptr<const std::vector<float>> rgb = data.frame(s->rgb_path);
       frames.insert(frames.end(), rgb->begin(), rgb->end());
-      if (fs::exists(s->mask_visib_path)) {
-        const data::ImageU8 mask = bop::read_mask(s->mask_visib_path);
-        if (mask.width != W || mask.height != H)
-          fail("fit colours: mask '{}' is {}x{}, its frame {}x{}", s->mask_visib_path, mask.width, mask.height, W, H);
-        for (size_t i = 0; i < hw; ++i) frames.push_back(mask.pixels[i * size_t(mask.channels)] > 127 ? 1.0f : 0.0f);
-      } else {
-        frames.insert(frames.end(), hw, 1.0f);
-      }
+      const std::vector<float>& mask = visible_mask(s);
+      frames.insert(frames.end(), mask.begin(), mask.end());
     }
     step.upload(c.poses, poses);
     step.upload(c.intrinsics, k);
@@ -114,7 +124,7 @@ FitColoursResult fit_vertex_colours(std::shared_ptr<Device> device, RmtrackDatas
   Graph g(device);
   Tensor colours = g.parameter("fit.colours", {V, 3}, Init::from(start));
   const Comparison fc = compare(g, library, colours, B, W, H, S);
-  Tensor loss = div(fc.squared_sum, scale(relu(scale(fc.weight_sum, 1.0f, -1.0f)), 1.0f, 1.0f));
+  Tensor loss = mean_over_count(fc.squared_sum, fc.weight_sum);
   g.retain(loss);
   g.backward(loss);
   Optimizer adam(g, OptimizerConfig{.kind = OptimizerKind::Adam, .lr = o.lr});
